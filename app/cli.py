@@ -1,0 +1,113 @@
+"""The ``lqrl-study`` command line: one parser, each command's work in its own ``cmd_*`` module.
+
+Errors a person can cause end in one line on stderr and exit code 2 (DESIGN.md §5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from lqrl.errors import InputError
+
+SCENARIOS = ("best-case", "observation-model", "hypothesis-space", "study")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="lqrl-study", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("serve", help="run the study: experimenter console + participant display")
+    s.add_argument("--robot", choices=("twin", "openwrist"), default="twin")
+    s.add_argument("--data", default="data", help="data folder (default: data/)")
+    s.add_argument("--protocol", default=None, help="protocol TOML file (default: the paper's)")
+    s.add_argument("--console-port", type=int, default=8080)
+    s.add_argument("--participant-port", type=int, default=8081)
+    s.add_argument("--participant-host", default="127.0.0.1",
+                   help="interface for the participant display (console is always 127.0.0.1)")
+
+    m = sub.add_parser("simulate", help="the paper's Section 6 simulations, or a simulated study")
+    m.add_argument("scenario", choices=SCENARIOS, metavar="SCENARIO",
+                   help="one of: " + ", ".join(SCENARIOS))
+    m.add_argument("--out", default=None, help="output folder (default: data/simulations/)")
+    m.add_argument("--seed", type=_seed, default=0)
+    m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    m.add_argument("--participants", type=_positive_int, default=12, help="(study) how many")
+    m.add_argument("--data", default="data", help="(study) data folder")
+    m.add_argument("--workers", type=_positive_int, default=2, help="(study) processes")
+    m.add_argument("--protocol", default=None, help="(study) protocol TOML file")
+
+    b = sub.add_parser("bench", help="measure strategy steps, or the 1 kHz loop with --loop")
+    b.add_argument("--loop", action="store_true", help="the controller loop at 1 kHz")
+    b.add_argument("--seconds", type=_positive_float, default=5.0, help="(loop) per condition")
+    b.add_argument("--json", action="store_true")
+
+    e = sub.add_parser("export", help="write a study's records as tidy CSV")
+    e.add_argument("data_dir", metavar="DATA_DIR")
+    e.add_argument("--out", default=None)
+
+    a = sub.add_parser("analyze", help="the paper's statistics, figures and tables")
+    a.add_argument("data_dir", metavar="DATA_DIR")
+    a.add_argument("--out", default=None, help="report folder (default: DATA_DIR/report/)")
+    a.add_argument("--json", action="store_true", help="print results.json on stdout")
+    return p
+
+
+def _handler(args) -> str:
+    if args.command == "simulate":
+        return "app.cmd_simulate_study" if args.scenario == "study" else "app.cmd_simulate"
+    if args.command == "bench":
+        return "app.cmd_bench_loop" if args.loop else "app.cmd_bench"
+    return f"app.cmd_{args.command}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(importlib.import_module(_handler(args)).run(args) or 0)
+    except InputError as exc:
+        print(f"lqrl-study: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lqrl-study: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""What ``lqrl-study bench`` measures; recorded results live in benchmarks/results/."""

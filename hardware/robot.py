@@ -1,0 +1,67 @@
+"""The one interface every robot implements: the real OpenWrist, its twin, the 2-DoF arm."""
+
+from __future__ import annotations
+
+import enum
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class RobotState(enum.Enum):
+    DISABLED = "disabled"
+    ENABLED = "enabled"
+    FAULT = "fault"
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Joint limits in SI units (rad, rad/s, N·m), one entry per joint."""
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    qd_max: np.ndarray
+    tau_max: np.ndarray
+
+
+@dataclass
+class Reading:
+    """One read of the robot: time (s), q (rad), q̇ (rad/s) and the measured human torque (N·m).
+
+    ``tau_h`` is the robot's own estimate of the human's torque (current sense on the OpenWrist,
+    the applied torque on a simulation); None when the robot cannot measure it.
+    """
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    tau_h: np.ndarray | None = None
+
+
+class Robot(ABC):
+    """enable/disable, read, write joint torques, limits, a clear state."""
+
+    n_joints: int
+    limits: Limits
+    state: RobotState = RobotState.DISABLED
+
+    @abstractmethod
+    def enable(self) -> None:
+        """Power the actuators (after a fault only once the cause is cleared)."""
+
+    @abstractmethod
+    def disable(self) -> None:
+        """Zero torque, actuators off. Must be safe to call at any time, more than once."""
+
+    @abstractmethod
+    def read(self) -> Reading:
+        """The current reading."""
+
+    @abstractmethod
+    def write(self, tau: np.ndarray) -> None:
+        """Command joint torques (N·m) for the gravity-compensated robot."""
+
+    def close(self) -> None:
+        """Release the robot; always leaves it disabled."""
+        self.disable()

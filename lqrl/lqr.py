@@ -1,0 +1,83 @@
+"""LQR gains for the linearised, gravity-compensated robot (Eq. 1) and the control law (Eq. 12).
+
+Names follow the textbook (and python-control): ``K, S, E = lqr(A, B, Q, R)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg
+
+from lqrl.errors import InputError
+
+
+def _check(A, B, Q, R):
+    A, B, Q, R = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, Q, R))
+    n, m = B.shape
+    if A.shape != (n, n) or Q.shape != (n, n) or R.shape != (m, m):
+        raise InputError(f"lqr: shapes do not fit: A{A.shape} B{B.shape} Q{Q.shape} R{R.shape}")
+    if np.any(np.linalg.eigvalsh((R + R.T) / 2) <= 0):
+        raise InputError("lqr: R must be positive definite")
+    return A, B, Q, R
+
+
+def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous infinite-horizon LQR: K = R⁻¹BᵀS with S from the algebraic Riccati equation.
+
+    Returns the gain K (so that u_r = −K(x − ξ), Eq. 12), S (the paper's P) and the closed-loop
+    eigenvalues E.
+    """
+    A, B, Q, R = _check(A, B, Q, R)
+    S = linalg.solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ S)
+    return K, S, np.linalg.eigvals(A - B @ K)
+
+
+def dlqr(Ad, Bd, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete infinite-horizon LQR: K = (R + BᵀSB)⁻¹BᵀSA."""
+    Ad, Bd, Q, R = _check(Ad, Bd, Q, R)
+    S = linalg.solve_discrete_are(Ad, Bd, Q, R)
+    K = np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+    return K, S, np.linalg.eigvals(Ad - Bd @ K)
+
+
+def finite_horizon_dlqr(Ad, Bd, Q, R, steps: int, Qf=None) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-horizon discrete LQR by the backward Riccati recursion (Eq. 12, finite horizon).
+
+    Returns time-varying gains K[k] (steps, m, n) and the cost-to-go S[k] (steps + 1, n, n).
+    """
+    Ad, Bd, Q, R = _check(Ad, Bd, Q, R)
+    if steps < 1:
+        raise InputError("finite_horizon_dlqr: steps must be >= 1")
+    n, m = Bd.shape
+    S = np.empty((steps + 1, n, n))
+    K = np.empty((steps, m, n))
+    S[steps] = Q if Qf is None else np.asarray(Qf, dtype=float)
+    for k in range(steps - 1, -1, -1):
+        Sk = S[k + 1]
+        K[k] = np.linalg.solve(R + Bd.T @ Sk @ Bd, Bd.T @ Sk @ Ad)
+        S[k] = Q + Ad.T @ Sk @ (Ad - Bd @ K[k])
+    return K, S
+
+
+def joint_space_model(inertia, damping=None) -> tuple[np.ndarray, np.ndarray]:
+    """A, B of Eq. 1 for decoupled gravity-compensated joints: M q̈ = u − b q̇, x = [q; q̇]."""
+    inertia = np.atleast_1d(np.asarray(inertia, dtype=float))
+    n = inertia.shape[0]
+    b = np.zeros(n) if damping is None else np.broadcast_to(np.asarray(damping, float), (n,))
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    A[n:, n:] = np.diag(-b / inertia)
+    B = np.zeros((2 * n, n))
+    B[n:, :] = np.diag(1.0 / inertia)
+    return A, B
+
+
+def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of (A, B) with period dt (matrix exponential)."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = linalg.expm(M * dt)
+    return E[:n, :n], E[:n, n:]

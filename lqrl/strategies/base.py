@@ -1,0 +1,55 @@
+"""The interface every interaction strategy implements."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from lqrl.errors import InputError
+from lqrl.trajectories import Trajectory
+
+
+class Strategy(ABC):
+    """A controller that tracks a desired trajectory and reacts to the human torque u_h.
+
+    ``step(t, x, u_h, dt)`` takes the time, the state x = [q; q̇] and the human torque, and returns
+    the robot torque u_r (for the gravity-compensated robot, Eq. 1) and the desired state it
+    tracked. ``theta`` is the current trajectory estimate. The strategy keeps its own trajectory
+    clock τ, advanced by dt each step (and rescaled when a timing parameter changes).
+    """
+
+    name: str = "strategy"
+
+    def __init__(self, family: Trajectory, theta0, gain: np.ndarray):
+        self.family = family
+        self.theta0 = np.array(theta0, dtype=float)
+        if self.theta0.shape != (family.n_params,):
+            raise InputError(
+                f"{self.name}: theta0 has {self.theta0.size} values, the trajectory family "
+                f"needs {family.n_params}"
+            )
+        self.gain = np.asarray(gain, dtype=float)
+        n = family.n_joints
+        if self.gain.shape != (n, 2 * n):
+            raise InputError(f"{self.name}: gain must be {n}x{2 * n}, got {self.gain.shape}")
+        self.reset()
+
+    def reset(self, t0: float = 0.0) -> None:
+        """Start a new trial at time t0 with θ = θ0."""
+        self.theta = self.theta0.copy()
+        self.tau = t0
+
+    @abstractmethod
+    def step(self, t: float, x: np.ndarray, u_h: np.ndarray, dt: float):
+        """One control tick: returns (u_r, desired state)."""
+
+    def _check_finite(self, x: np.ndarray, u_h: np.ndarray) -> None:
+        # one sum catches NaN and ±inf in either input (inf − inf is NaN too)
+        if not math.isfinite(float(x.sum()) + float(u_h.sum())):
+            raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
+
+    def _track(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Eq. 12: u_r = −K (x − ξ)."""
+        return self.gain @ (xi - x)

@@ -1,0 +1,17 @@
+"""A no-learning impedance baseline: LQR tracking of the initial trajectory ξ(θ0)."""
+
+from __future__ import annotations
+
+from lqrl.strategies.base import Strategy
+
+
+class Impedance(Strategy):
+    """Tracks ξ(θ0, t) with Eq. 12 and never changes it; the human feels a fixed impedance."""
+
+    name = "impedance"
+
+    def step(self, t, x, u_h, dt):
+        self._check_finite(x, u_h)
+        xi = self.family.state(self.theta, self.tau)
+        self.tau += dt
+        return self._track(x, xi), xi

@@ -1,0 +1,46 @@
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lqrl.trajectories import WristFamily, stirring
+
+finite = st.floats(-1.5, 1.5, allow_nan=False)
+
+
+def numeric_jacobian(family, theta, t, h=1e-6):
+    J = np.zeros((2 * family.n_joints, family.n_params))
+    for i in range(family.n_params):
+        d = np.zeros(family.n_params)
+        d[i] = h
+        J[:, i] = (family.state(theta + d, t) - family.state(theta - d, t)) / (2 * h)
+    return J
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(finite, min_size=7, max_size=7), st.floats(0, 35))
+def test_wrist_jacobian_matches_finite_differences(theta, t):
+    family = WristFamily()
+    theta = np.array(theta)
+    theta[6] = abs(theta[6]) + 0.1
+    np.testing.assert_allclose(
+        family.jacobian(theta, t), numeric_jacobian(family, theta, t), atol=1e-5
+    )
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(finite, min_size=4, max_size=4), st.floats(0, 20))
+def test_stirring_velocity_rows_are_the_time_derivative(theta, t):
+    family = stirring()
+    theta = np.array(theta)
+    h = 1e-6
+    dq = (family.state(theta, t + h)[:2] - family.state(theta, t - h)[:2]) / (2 * h)
+    np.testing.assert_allclose(family.state(theta, t)[2:], dq, atol=1e-6)
+
+
+def test_wrist_velocity_is_the_time_derivative_of_position():
+    family = WristFamily()
+    theta = np.array([0.3, 0.2, 0.1, 0.05, -0.05, np.pi / 8, 1.3])
+    for t in np.linspace(0, 30, 13):
+        h = 1e-6
+        dq = (family.state(theta, t + h)[:3] - family.state(theta, t - h)[:3]) / (2 * h)
+        np.testing.assert_allclose(family.state(theta, t)[3:], dq, atol=1e-6)
