@@ -1,0 +1,429 @@
+"""What a study runs: strategies, tasks (θ0 → θ*), the cost of Eq. 3, timing, the questionnaire.
+
+The default is the paper's study (Section 7, ``study/protocols/paper.toml``); any other protocol
+is a TOML file of the same shape. A bad file gets one ``InputError`` naming the file, the key and
+what is wrong. ``Protocol.trial_spec(strategy, task)`` is what the controller runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hardware.trial import FAMILIES, TrialSpec
+from lqrl.errors import InputError
+from lqrl.learning import LearningRule, TimingRule
+from lqrl.lqr import joint_space_model, lqr
+from lqrl.strategies import STRATEGIES
+
+PAPER = Path(__file__).with_name("protocols") / "paper.toml"
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    theta0: tuple[float, ...]
+    theta_star: tuple[float, ...]
+    recorded: bool = True
+
+
+@dataclass(frozen=True)
+class Item:
+    """One questionnaire item; ``reverse`` items are reverse-worded (score = 8 − value on 1..7)."""
+
+    id: str
+    text: str
+    scale: tuple[int, int] = (1, 7)
+    reverse: bool = False
+    anchors: tuple[str, str] = ("strongly disagree", "strongly agree")
+    topic: str = ""
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    strategies: list[str]
+    tasks: dict[str, Task]
+    Q: np.ndarray
+    R: np.ndarray
+    interaction_threshold: float
+    duration: float
+    ramp: float
+    questionnaire: list[Item]
+    family: str = "wrist"
+    dt: float = 1e-3
+    practice_trials: int = 1
+    inertia: tuple[float, ...] = ()
+    damping: tuple[float, ...] = ()
+    strategy_options: dict[str, dict] = field(default_factory=dict)
+    source: str = "paper"
+
+    # --- derived -------------------------------------------------------------------------
+    @property
+    def recorded_tasks(self) -> list[str]:
+        return [name for name, task in self.tasks.items() if task.recorded]
+
+    @property
+    def practice_tasks(self) -> list[str]:
+        """Tasks that are never recorded (e.g. "training"): run once at the start."""
+        return [name for name, task in self.tasks.items() if not task.recorded]
+
+    def item(self, item_id: str) -> Item:
+        for it in self.questionnaire:
+            if it.id == item_id:
+                return it
+        raise InputError(
+            f"unknown questionnaire item {item_id!r}; the protocol's items are: "
+            + ", ".join(it.id for it in self.questionnaire)
+        )
+
+    def gain(self) -> np.ndarray:
+        """The LQR gain K (n × 2n) of Eq. 12 on the linearised plant, from this protocol's Q, R."""
+        A, B = joint_space_model(self.inertia, self.damping)
+        K, _, _ = lqr(A, B, self.Q, self.R)
+        return K
+
+    def gain_report(self) -> str:
+        """The LQR gains next to the authors' effective PD gains (DESIGN.md §4)."""
+        K = self.gain()
+        n = K.shape[0]
+        kp, kd = np.diag(K[:, :n]), np.diag(K[:, n:])
+        return (
+            f"Kp = {np.round(kp, 3).tolist()} N·m/rad (authors 6.25, 5, 5); "
+            f"Kd = {np.round(kd, 4).tolist()} N·m·s/rad (authors 0.29, 0.25, 0.0625)"
+        )
+
+    def trial_spec(self, strategy: str, task: str) -> TrialSpec:
+        if strategy not in self.strategies:
+            raise InputError(
+                f"strategy {strategy!r} is not in protocol {self.name!r}: {self.strategies}"
+            )
+        if task not in self.tasks:
+            raise InputError(f"task {task!r} is not in protocol {self.name!r}: {list(self.tasks)}")
+        t = self.tasks[task]
+        return TrialSpec(
+            strategy=strategy,
+            theta0=t.theta0,
+            theta_star=t.theta_star,
+            gain=tuple(tuple(float(v) for v in row) for row in self.gain()),
+            family=self.family,
+            strategy_options=json.loads(json.dumps(self.strategy_options.get(strategy, {}))),
+            duration=self.duration,
+            ramp=self.ramp,
+            interaction_threshold=self.interaction_threshold,
+            dt=self.dt,
+            label=f"{strategy}/{task}",
+        )
+
+    # --- storage -------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The protocol as plain data (the TOML's shape), as stored with a study."""
+        return {
+            "study": {
+                "name": self.name,
+                "family": self.family,
+                "strategies": list(self.strategies),
+                "duration": self.duration,
+                "ramp": self.ramp,
+                "practice_trials": self.practice_trials,
+                "interaction_threshold": self.interaction_threshold,
+                "dt": self.dt,
+            },
+            "cost": {"Q": self.Q.tolist(), "R": self.R.tolist()},
+            "plant": {"inertia": list(self.inertia), "damping": list(self.damping)},
+            "tasks": {
+                n: {"theta0": list(t.theta0), "theta_star": list(t.theta_star),
+                    "recorded": t.recorded}
+                for n, t in self.tasks.items()
+            },
+            "strategies": json.loads(json.dumps(self.strategy_options)),
+            "questionnaire": [
+                {"id": i.id, "text": i.text, "scale": list(i.scale), "reverse": i.reverse,
+                 "anchors": list(i.anchors), "topic": i.topic}
+                for i in self.questionnaire
+            ],
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def fingerprint(self) -> str:
+        """sha256 of the canonical protocol: two protocols run the same study iff equal."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+
+# --- reading --------------------------------------------------------------------------------
+
+
+class _Reader:
+    """Pulls typed values out of the parsed TOML, naming file and key in every error."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, what: str):
+        raise InputError(f"{self.source}: key '{key}': {what}")
+
+    def table(self, data: dict, key: str, allowed: set[str] | None = None,
+              required: bool = True) -> dict:
+        value = _get(data, key)
+        if value is None:
+            if required:
+                self.fail(key, "missing table")
+            return {}
+        if not isinstance(value, dict):
+            self.fail(key, f"expected a table, got {type(value).__name__}")
+        if allowed is not None:
+            unknown = sorted(set(value) - allowed)
+            if unknown:
+                self.fail(f"{key}.{unknown[0]}",
+                          f"unknown key; allowed here: {', '.join(sorted(allowed))}")
+        return value
+
+    def number(self, data: dict, key: str, default=None, *, positive=False, minimum=None):
+        value = _get(data, key, default)
+        if value is None:
+            self.fail(key, "missing")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(key, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(key, "must be finite")
+        if positive and value <= 0:
+            self.fail(key, f"must be > 0, got {value}")
+        if minimum is not None and value < minimum:
+            self.fail(key, f"must be >= {minimum}, got {value}")
+        return value
+
+    def integer(self, data, key, default=None, minimum=0):
+        value = _get(data, key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(key, f"expected a whole number, got {value!r}")
+        if value < minimum:
+            self.fail(key, f"must be >= {minimum}, got {value}")
+        return value
+
+    def boolean(self, data, key, default=None):
+        value = _get(data, key, default)
+        if not isinstance(value, bool):
+            self.fail(key, f"expected true or false, got {value!r}")
+        return value
+
+    def string(self, data, key, default=None):
+        value = _get(data, key, default)
+        if not isinstance(value, str) or not value.strip():
+            self.fail(key, f"expected a non-empty string, got {value!r}")
+        return value
+
+    def vector(self, data, key, length: int, default=None, *, positive=False):
+        value = _get(data, key, default)
+        if (not isinstance(value, list) or len(value) != length
+                or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
+            self.fail(key, f"expected a list of {length} numbers, got {value!r}")
+        arr = np.asarray(value, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            self.fail(key, "values must be finite")
+        if positive and np.any(arr <= 0):
+            self.fail(key, f"values must be > 0, got {value}")
+        return tuple(float(v) for v in arr)
+
+    def matrix(self, data, key, size: int) -> np.ndarray:
+        """A size×size symmetric positive (semi)definite matrix, or its diagonal as a list."""
+        value = _get(data, key)
+        if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                self.fail(key, "rows must be lists of numbers")
+            if arr.shape != (size, size):
+                self.fail(key, f"expected a {size}x{size} matrix, got shape {arr.shape}")
+        else:
+            arr = np.diag(self.vector(data, key, size))
+        if not np.all(np.isfinite(arr)):
+            self.fail(key, "values must be finite")
+        if not np.allclose(arr, arr.T):
+            self.fail(key, "must be symmetric")
+        return arr
+
+
+_MISSING = object()
+
+
+def _get(data: dict, key: str, default=None):
+    value = data.get(key.rsplit(".", 1)[-1], _MISSING)
+    return default if value is _MISSING else value
+
+
+def _strategy_keys(name: str) -> set[str]:
+    """The options a strategy takes: its constructor's keywords (LearningRule's for LQR+L)."""
+    if name == "lqrl":
+        params = inspect.signature(LearningRule).parameters
+        return {p for p in params if not p.startswith("_")}
+    params = list(inspect.signature(STRATEGIES[name].__init__).parameters)
+    return set(params[4:]) - {"dt"}  # self, family, theta0, gain; dt comes from the study
+
+
+def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int) -> dict:
+    key = f"strategies.{name}"
+    opts = dict(r.table(raw, key, allowed=_strategy_keys(name), required=False))
+    out: dict = {}
+    for k, v in opts.items():
+        sub = f"{key}.{k}"
+        if name == "lqrl" and k in ("alpha", "lower", "upper"):
+            if isinstance(v, list):
+                vec = r.vector(opts, sub, n_params)
+                if k == "alpha" and min(vec) < 0:
+                    r.fail(sub, "learning rates must be >= 0")
+                out[k] = list(vec)
+            else:
+                out[k] = r.number(opts, sub, minimum=0.0 if k == "alpha" else None)
+        elif name == "lqrl" and k == "timing":
+            t = r.table(opts, sub, allowed={"step", "bounds"})
+            step = r.number(t, f"{sub}.step", TimingRule.step, positive=True)
+            bounds = r.vector(t, f"{sub}.bounds", 2, list(TimingRule.bounds), positive=True)
+            if bounds[0] >= bounds[1]:
+                r.fail(f"{sub}.bounds", f"lower bound must be below the upper, got {bounds}")
+            out[k] = {"step": step, "bounds": list(bounds)}
+        elif name == "lqrl" and k == "sparse":
+            out[k] = r.integer(opts, sub, minimum=1)
+        else:
+            out[k] = r.number(opts, sub, minimum=0.0)
+    return out
+
+
+def parse_protocol(raw: dict, source: str) -> Protocol:
+    """A Protocol from parsed TOML (or a stored ``to_dict()``); errors name ``source`` and key."""
+    r = _Reader(source)
+    top = set(raw) - {"study", "cost", "plant", "tasks", "strategies", "questionnaire"}
+    if top:
+        r.fail(sorted(top)[0], "unknown section; allowed: study, cost, plant, tasks, "
+               "strategies, questionnaire")
+    st = r.table(raw, "study", allowed={"name", "family", "strategies", "duration", "ramp",
+                                        "practice_trials", "interaction_threshold", "dt"})
+    name = r.string(st, "study.name")
+    family_name = r.string(st, "study.family", "wrist")
+    if family_name not in FAMILIES:
+        r.fail("study.family", f"unknown family {family_name!r}; known: {', '.join(FAMILIES)}")
+    family = FAMILIES[family_name]()
+    n, m = family.n_joints, family.n_params
+
+    strategies = _get(st, "strategies")
+    if (not isinstance(strategies, list) or not strategies
+            or not all(isinstance(s, str) for s in strategies)):
+        r.fail("study.strategies", f"expected a non-empty list of names, got {strategies!r}")
+    for s in strategies:
+        if s not in STRATEGIES:
+            r.fail("study.strategies", f"unknown strategy {s!r}; known: {', '.join(STRATEGIES)}")
+    if len(set(strategies)) != len(strategies):
+        r.fail("study.strategies", "a strategy is listed twice")
+    duration = r.number(st, "study.duration", positive=True)
+    ramp = r.number(st, "study.ramp", 0.0, minimum=0.0)
+    if ramp >= duration:
+        r.fail("study.ramp", f"must be shorter than the trial ({duration} s), got {ramp}")
+    dt = r.number(st, "study.dt", 1e-3, positive=True)
+    practice = r.integer(st, "study.practice_trials", 1, minimum=0)
+    threshold = r.number(st, "study.interaction_threshold", 0.01, minimum=0.0)
+
+    cost = r.table(raw, "cost", allowed={"Q", "R"})
+    Q = r.matrix(cost, "cost.Q", 2 * n)
+    R = r.matrix(cost, "cost.R", n)
+    if np.any(np.linalg.eigvalsh(Q) < 0):
+        r.fail("cost.Q", "must be positive semidefinite")
+    if np.any(np.linalg.eigvalsh(R) <= 0):
+        r.fail("cost.R", "must be positive definite")
+    plant = r.table(raw, "plant", allowed={"inertia", "damping"})
+    inertia = r.vector(plant, "plant.inertia", n, positive=True)
+    damping = r.vector(plant, "plant.damping", n, [0.0] * n)
+    if min(damping) < 0:
+        r.fail("plant.damping", "must be >= 0")
+
+    tasks_raw = r.table(raw, "tasks")
+    if not tasks_raw:
+        r.fail("tasks", "a protocol needs at least one task")
+    tasks = {}
+    for tname in tasks_raw:
+        key = f"tasks.{tname}"
+        t = r.table(tasks_raw, key, allowed={"theta0", "theta_star", "recorded"})
+        tasks[tname] = Task(
+            name=tname,
+            theta0=r.vector(t, f"{key}.theta0", m),
+            theta_star=r.vector(t, f"{key}.theta_star", m),
+            recorded=r.boolean(t, f"{key}.recorded", True),
+        )
+    if not any(t.recorded for t in tasks.values()):
+        r.fail("tasks", "no task is recorded; set recorded = true on at least one")
+
+    strat_raw = r.table(raw, "strategies", allowed=set(STRATEGIES), required=False)
+    options = {s: _read_strategy_options(r, strat_raw, s, m) for s in strategies}
+
+    items_raw = _get(raw, "questionnaire", [])
+    if not isinstance(items_raw, list):
+        r.fail("questionnaire", "expected a list of [[questionnaire]] tables")
+    items: list[Item] = []
+    for i, it in enumerate(items_raw):
+        key = f"questionnaire[{i}]"
+        if not isinstance(it, dict):
+            r.fail(key, "expected a table")
+        unknown = sorted(set(it) - {"id", "text", "scale", "reverse", "anchors", "topic"})
+        if unknown:
+            r.fail(f"{key}.{unknown[0]}",
+                   "unknown key; allowed here: anchors, id, reverse, scale, text, topic")
+        iid = r.string(it, f"{key}.id")
+        if any(x.id == iid for x in items):
+            r.fail(f"{key}.id", f"item id {iid!r} is used twice")
+        scale = _get(it, "scale", [1, 7])
+        if (not isinstance(scale, list) or len(scale) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in scale)
+                or scale[0] >= scale[1]):
+            r.fail(f"{key}.scale", f"expected [low, high] whole numbers, got {scale!r}")
+        anchors = _get(it, "anchors", list(Item.anchors))
+        if (not isinstance(anchors, list) or len(anchors) != 2
+                or not all(isinstance(a, str) for a in anchors)):
+            r.fail(f"{key}.anchors", f"expected two labels, got {anchors!r}")
+        topic = _get(it, "topic", "")
+        if not isinstance(topic, str):
+            r.fail(f"{key}.topic", f"expected a string, got {topic!r}")
+        items.append(Item(id=iid, text=r.string(it, f"{key}.text"), scale=tuple(scale),
+                          reverse=r.boolean(it, f"{key}.reverse", False),
+                          anchors=tuple(anchors), topic=topic))
+
+    protocol = Protocol(
+        name=name, strategies=list(strategies), tasks=tasks, Q=Q, R=R,
+        interaction_threshold=threshold, duration=duration, ramp=ramp, questionnaire=items,
+        family=family_name, dt=dt, practice_trials=practice, inertia=inertia, damping=damping,
+        strategy_options=options, source=source,
+    )
+    try:  # the gains must exist for this Q, R and plant
+        protocol.gain()
+    except (InputError, np.linalg.LinAlgError, ValueError) as exc:
+        r.fail("cost", f"no LQR gain for this Q, R and plant ({exc})")
+    return protocol
+
+
+def load_protocol(path: str | Path | None = None) -> Protocol:
+    """The protocol in a TOML file, or the paper's study when ``path`` is None."""
+    file = PAPER if path is None else Path(path)
+    source = "paper" if path is None else str(file)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{file}: protocol file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{file}: cannot read the protocol file ({exc})") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{file}: not valid TOML ({exc})") from None
+    return parse_protocol(raw, source)
+
+
+def protocol_from_json(text: str, source: str = "stored protocol") -> Protocol:
+    return parse_protocol(json.loads(text), source)

@@ -1,0 +1,496 @@
+"""The study's records in one SQLite file: participants, sessions, trials, samples, events, answers.
+
+One file per study (default ``data/lqrl-study.sqlite``) in WAL mode with a recorded schema
+version. Samples (1 kHz, ``hardware.samples.sample_dtype``) are stored as raw little-endian
+record bytes, one BLOB per batch; each batch is its own transaction, so a crash loses at most
+the batch not yet written (the session manager writes one at least every 100 ms) and never
+corrupts the file. A trial is ``incomplete`` from its first sample until it is finished, so a
+crash leaves it marked so.
+
+Reading (the analysis and the app): ``trials()``, ``samples(trial_id)``, ``answers()``,
+``events()``, ``participants()``, ``protocol()``. Writing: the session manager.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sqlite3
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from hardware.samples import sample_dtype
+from lqrl.errors import InputError
+from study.protocol import Protocol, load_protocol, protocol_from_json
+
+SCHEMA_VERSION = 1
+DEFAULT_PATH = Path("data") / "lqrl-study.sqlite"
+APPLICATION_ID = 0x4C515231  # "LQR1": marks the file as an lqrl-study store
+CODE_PATTERN = re.compile(r"^(?=.*[0-9])[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
+TRIAL_STATUSES = ("complete", "aborted", "incomplete")
+TRIAL_KINDS = ("practice", "recorded")
+
+_SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE participants (
+    participant_id INTEGER PRIMARY KEY,
+    code TEXT NOT NULL UNIQUE,
+    number INTEGER NOT NULL UNIQUE,
+    synthetic INTEGER NOT NULL DEFAULT 0,
+    seed INTEGER,
+    created_at REAL NOT NULL
+);
+CREATE TABLE sessions (
+    session_id INTEGER PRIMARY KEY,
+    participant_id INTEGER NOT NULL UNIQUE REFERENCES participants,
+    strategy_order TEXT NOT NULL,
+    task_order TEXT NOT NULL,
+    n_steps INTEGER NOT NULL,
+    status TEXT NOT NULL DEFAULT 'open' CHECK (status IN ('open', 'done')),
+    started_at REAL NOT NULL,
+    ended_at REAL
+);
+CREATE TABLE trials (
+    trial_id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions,
+    participant_id INTEGER NOT NULL REFERENCES participants,
+    step INTEGER NOT NULL,
+    block INTEGER NOT NULL,
+    strategy TEXT NOT NULL,
+    task TEXT NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ('practice', 'recorded')),
+    attempt INTEGER NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('complete', 'aborted', 'incomplete')),
+    started_at REAL NOT NULL,
+    ended_at REAL,
+    synthetic INTEGER NOT NULL DEFAULT 0,
+    n_joints INTEGER NOT NULL,
+    n_params INTEGER NOT NULL,
+    n_samples INTEGER NOT NULL DEFAULT 0,
+    rate_hz REAL, late_p50_us REAL, late_p99_us REAL, late_max_us REAL, missed INTEGER,
+    spec TEXT NOT NULL,
+    UNIQUE (participant_id, step, attempt)
+);
+CREATE TABLE samples (
+    trial_id INTEGER NOT NULL REFERENCES trials,
+    batch INTEGER NOT NULL,
+    n INTEGER NOT NULL,
+    data BLOB NOT NULL,
+    PRIMARY KEY (trial_id, batch)
+);
+CREATE TABLE events (
+    event_id INTEGER PRIMARY KEY,
+    participant_id INTEGER REFERENCES participants,
+    trial_id INTEGER REFERENCES trials,
+    t REAL,
+    wall REAL NOT NULL,
+    kind TEXT NOT NULL,
+    detail TEXT NOT NULL DEFAULT ''
+);
+CREATE TABLE answers (
+    answer_id INTEGER PRIMARY KEY,
+    participant_id INTEGER NOT NULL REFERENCES participants,
+    session_id INTEGER NOT NULL REFERENCES sessions,
+    strategy TEXT NOT NULL,
+    item TEXT NOT NULL,
+    reverse INTEGER NOT NULL,
+    value INTEGER NOT NULL,
+    answered_at REAL NOT NULL,
+    synthetic INTEGER NOT NULL DEFAULT 0,
+    UNIQUE (participant_id, strategy, item)
+);
+CREATE INDEX events_trial ON events (trial_id);
+"""
+
+
+def _utc(series: pd.Series) -> pd.Series:
+    return pd.to_datetime(series, unit="s", utc=True)
+
+
+class Store:
+    """One study file. ``Store(path, create=True, protocol=p)`` makes a new study for protocol p
+    (the paper's if None); opening an existing study with a ``protocol`` checks that it matches.
+
+    Safe to share between threads (one lock around the connection).
+    """
+
+    def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
+                 protocol: Protocol | None = None, durable: bool = True):
+        self.path = Path(path)
+        self._lock = threading.RLock()
+        self._batches: dict[int, int] = {}
+        exists = self.path.exists()
+        if not exists and not create:
+            raise InputError(f"{self.path}: no study file here; create one with "
+                             "`lqrl-study serve` or `lqrl-study simulate study`")
+        if exists and self.path.is_dir():
+            raise InputError(f"{self.path}: is a folder, not a study file")
+        if not exists:
+            self._create(protocol if protocol is not None else load_protocol(), durable)
+        else:
+            self._open(durable)
+            if protocol is not None and protocol.fingerprint != self._protocol.fingerprint:
+                raise InputError(
+                    f"{self.path}: protocol {protocol.name!r} ({protocol.source}) does not match "
+                    f"the study's stored protocol {self._protocol.name!r}; use the same protocol "
+                    "or a new study file"
+                )
+
+    # --- opening ---------------------------------------------------------------------------
+    def _connect(self, mode: str, durable: bool) -> sqlite3.Connection:
+        uri = f"{self.path.resolve().as_uri()}?mode={mode}"
+        con = sqlite3.connect(uri, uri=True, check_same_thread=False, timeout=10.0,
+                              isolation_level=None)
+        con.execute("PRAGMA foreign_keys = ON")
+        con.execute(f"PRAGMA synchronous = {'FULL' if durable else 'NORMAL'}")
+        return con
+
+    def _create(self, protocol: Protocol, durable: bool) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".creating")
+        tmp.unlink(missing_ok=True)
+        con = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            con.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            con.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
+            con.executemany(
+                "INSERT INTO meta VALUES (?, ?)",
+                [("schema_version", str(SCHEMA_VERSION)), ("protocol", protocol.to_json()),
+                 ("protocol_fingerprint", protocol.fingerprint),
+                 ("protocol_source", protocol.source), ("created_at", repr(time.time()))],
+            )
+            con.execute("PRAGMA journal_mode = WAL")
+        finally:
+            con.close()
+        tmp.replace(self.path)  # the study file appears whole or not at all
+        self._open(durable)
+
+    def _open(self, durable: bool) -> None:
+        try:
+            con = self._connect("rw", durable)
+            app_id = con.execute("PRAGMA application_id").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise InputError(f"{self.path}: not a study file ({exc})") from None
+        if app_id != APPLICATION_ID:
+            con.close()
+            raise InputError(f"{self.path}: not an lqrl-study study file")
+        try:
+            meta = dict(con.execute("SELECT key, value FROM meta"))
+            version = int(meta["schema_version"])
+        except (sqlite3.DatabaseError, KeyError, ValueError):
+            con.close()
+            raise InputError(f"{self.path}: study file is damaged (no schema version)") from None
+        if version != SCHEMA_VERSION:
+            con.close()
+            raise InputError(
+                f"{self.path}: study schema version {version}; this lqrl-study reads version "
+                f"{SCHEMA_VERSION}"
+            )
+        self.schema_version = version
+        self._protocol = protocol_from_json(meta["protocol"], f"{self.path} (stored protocol)")
+        self._con = con
+
+    def close(self) -> None:
+        with self._lock:
+            if getattr(self, "_con", None) is not None:
+                self._con.close()
+                self._con = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _q(self, sql: str, params=()):
+        with self._lock:
+            return self._con.execute(sql, params)
+
+    def _write(self, statements):
+        """Run (sql, params) pairs in one transaction."""
+        with self._lock:
+            con = self._con
+            con.execute("BEGIN IMMEDIATE")
+            try:
+                cur = None
+                for sql, params in statements:
+                    cur = con.execute(sql, params)
+                con.execute("COMMIT")
+            except BaseException:
+                con.execute("ROLLBACK")
+                raise
+            return cur
+
+    # --- read API (contract) ---------------------------------------------------------------
+    def protocol(self) -> Protocol:
+        return self._protocol
+
+    def integrity_check(self) -> str:
+        return self._q("PRAGMA integrity_check").fetchone()[0]
+
+    def participants(self) -> pd.DataFrame:
+        df = self._df(
+            "SELECT code AS participant, number, synthetic, seed, created_at, participant_id "
+            "FROM participants ORDER BY number")
+        df["synthetic"] = df["synthetic"].astype(bool)
+        df["created_at"] = _utc(df["created_at"])
+        return df
+
+    def trials(self) -> pd.DataFrame:
+        """One row per trial attempt (practice and recorded, every status)."""
+        df = self._df(
+            "SELECT t.trial_id, p.code AS participant, t.strategy, t.task, t.kind, t.attempt, "
+            "t.status, t.started_at, t.ended_at, t.synthetic, t.rate_hz, t.late_p99_us, "
+            "t.missed, t.late_p50_us, t.late_max_us, t.n_samples, t.step, t.block, "
+            "t.session_id, p.number AS participant_number "
+            "FROM trials t JOIN participants p USING (participant_id) "
+            "ORDER BY p.number, t.step, t.attempt")
+        df["synthetic"] = df["synthetic"].astype(bool)
+        for col in ("started_at", "ended_at"):
+            df[col] = _utc(df[col])
+        for col in ("rate_hz", "late_p99_us", "late_p50_us", "late_max_us", "missed"):
+            df[col] = df[col].astype(float)
+        return df
+
+    def samples(self, trial_id: int) -> np.ndarray:
+        """All samples of one trial as a structured array of ``sample_dtype(n, m)``."""
+        with self._lock:
+            row = self._con.execute(
+                "SELECT n_joints, n_params FROM trials WHERE trial_id = ?", (int(trial_id),)
+            ).fetchone()
+            if row is None:
+                raise InputError(f"{self.path}: no trial {trial_id}")
+            blobs = [b for (b,) in self._con.execute(
+                "SELECT data FROM samples WHERE trial_id = ? ORDER BY batch", (int(trial_id),))]
+        dtype = sample_dtype(*row)
+        return np.frombuffer(bytearray(b"".join(blobs)), dtype=dtype)
+
+    def answers(self) -> pd.DataFrame:
+        df = self._df(
+            "SELECT p.code AS participant, a.strategy, a.item, a.reverse, a.value, "
+            "a.answered_at, a.synthetic, a.session_id "
+            "FROM answers a JOIN participants p USING (participant_id) "
+            "ORDER BY p.number, a.answer_id")
+        df["reverse"] = df["reverse"].astype(bool)
+        df["synthetic"] = df["synthetic"].astype(bool)
+        df["answered_at"] = _utc(df["answered_at"])
+        topics = {it.id: it.topic for it in self._protocol.questionnaire}
+        df["topic"] = df["item"].map(topics)
+        return df
+
+    def events(self, trial_id: int | None = None) -> pd.DataFrame:
+        """Events (t = trial time in s, or NaN for events outside a trial), kind, detail."""
+        sql = ("SELECT e.t, e.kind, e.detail, e.trial_id, p.code AS participant, e.wall "
+               "FROM events e LEFT JOIN participants p USING (participant_id)")
+        params: tuple = ()
+        if trial_id is not None:
+            sql += " WHERE e.trial_id = ?"
+            params = (int(trial_id),)
+        df = self._df(sql + " ORDER BY e.event_id", params)
+        df["t"] = df["t"].astype(float)
+        df["wall"] = _utc(df["wall"])
+        return df
+
+    def sessions(self) -> pd.DataFrame:
+        df = self._df(
+            "SELECT s.session_id, p.code AS participant, s.strategy_order, s.task_order, "
+            "s.n_steps, s.status, s.started_at, s.ended_at "
+            "FROM sessions s JOIN participants p USING (participant_id) ORDER BY p.number")
+        for col in ("started_at", "ended_at"):
+            df[col] = _utc(df[col])
+        return df
+
+    def _df(self, sql: str, params=()) -> pd.DataFrame:
+        with self._lock:  # never read half of another thread's transaction on this connection
+            return pd.read_sql_query(sql, self._con, params=params)
+
+    # --- lookups ---------------------------------------------------------------------------
+    def participant_id(self, code: str) -> int:
+        row = self._q("SELECT participant_id FROM participants WHERE code = ?", (code,)).fetchone()
+        if row is None:
+            raise InputError(f"unknown participant {code!r}; register them first")
+        return row[0]
+
+    def participant_info(self, code: str) -> dict:
+        row = self._q("SELECT participant_id, code, number, synthetic, seed FROM participants "
+                      "WHERE code = ?", (code,)).fetchone()
+        if row is None:
+            raise InputError(f"unknown participant {code!r}; register them first")
+        return dict(zip(("participant_id", "code", "number", "synthetic", "seed"), row,
+                        strict=True))
+
+    def session_of(self, participant_id: int) -> dict | None:
+        row = self._q("SELECT session_id, strategy_order, task_order, n_steps, status "
+                      "FROM sessions WHERE participant_id = ?", (participant_id,)).fetchone()
+        if row is None:
+            return None
+        return {"session_id": row[0], "strategy_order": json.loads(row[1]),
+                "task_order": json.loads(row[2]), "n_steps": row[3], "status": row[4]}
+
+    def step_attempts(self, participant_id: int) -> dict[int, list[tuple[int, int, str]]]:
+        """step -> [(trial_id, attempt, status), ...] for one participant."""
+        out: dict[int, list] = {}
+        for trial_id, step, attempt, status in self._q(
+                "SELECT trial_id, step, attempt, status FROM trials WHERE participant_id = ? "
+                "ORDER BY step, attempt", (participant_id,)):
+            out.setdefault(step, []).append((trial_id, attempt, status))
+        return out
+
+    def answered(self, participant_id: int, strategy: str) -> set[str]:
+        return {item for (item,) in self._q(
+            "SELECT item FROM answers WHERE participant_id = ? AND strategy = ?",
+            (participant_id, strategy))}
+
+    def next_number(self) -> int:
+        return int(self._q("SELECT COALESCE(MAX(number), 0) + 1 FROM participants").fetchone()[0])
+
+    # --- writing (the session manager) -----------------------------------------------------
+    def add_participant(self, code: str, number: int | None = None, synthetic: bool = False,
+                        seed: int | None = None) -> int:
+        """Register a pseudonymous participant; refuses a duplicate code or number."""
+        if not isinstance(code, str) or not CODE_PATTERN.match(code):
+            raise InputError(
+                f"participant code {code!r} is not a pseudonym: use letters, digits, '-' or '_' "
+                "with at least one digit (e.g. P07), never a name"
+            )
+        with self._lock:
+            if self._q("SELECT 1 FROM participants WHERE code = ?", (code,)).fetchone():
+                raise InputError(f"participant {code!r} is already registered in {self.path}")
+            number = self.next_number() if number is None else int(number)
+            if number < 1:
+                raise InputError(f"participant number must be >= 1, got {number}")
+            if self._q("SELECT 1 FROM participants WHERE number = ?", (number,)).fetchone():
+                raise InputError(f"participant number {number} is already taken in {self.path}")
+            cur = self._write([(
+                "INSERT INTO participants (code, number, synthetic, seed, created_at) "
+                "VALUES (?, ?, ?, ?, ?)", (code, number, int(synthetic), seed, time.time()))])
+            return cur.lastrowid
+
+    def add_session(self, participant_id: int, strategy_order, task_order, n_steps: int) -> int:
+        cur = self._write([(
+            "INSERT INTO sessions (participant_id, strategy_order, task_order, n_steps, "
+            "started_at) VALUES (?, ?, ?, ?, ?)",
+            (participant_id, json.dumps(list(strategy_order)), json.dumps(list(task_order)),
+             n_steps, time.time()))])
+        return cur.lastrowid
+
+    def finish_session(self, session_id: int) -> None:
+        self._write([("UPDATE sessions SET status = 'done', ended_at = ? WHERE session_id = ?",
+                      (time.time(), session_id))])
+
+    def begin_trial(self, *, session_id: int, participant_id: int, step: int, block: int,
+                    strategy: str, task: str, kind: str, spec_json: str, n_joints: int,
+                    n_params: int, synthetic: bool = False) -> tuple[int, int]:
+        """A new attempt of a plan step, status 'incomplete'. Returns (trial_id, attempt)."""
+        if kind not in TRIAL_KINDS:
+            raise InputError(f"trial kind must be one of {TRIAL_KINDS}, got {kind!r}")
+        with self._lock:
+            attempt = int(self._q(
+                "SELECT COALESCE(MAX(attempt), 0) + 1 FROM trials WHERE participant_id = ? "
+                "AND step = ?", (participant_id, step)).fetchone()[0])
+            cur = self._write([(
+                "INSERT INTO trials (session_id, participant_id, step, block, strategy, task, "
+                "kind, attempt, status, started_at, synthetic, n_joints, n_params, spec) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'incomplete', ?, ?, ?, ?, ?)",
+                (session_id, participant_id, step, block, strategy, task, kind, attempt,
+                 time.time(), int(synthetic), n_joints, n_params, spec_json))])
+            trial_id = cur.lastrowid
+            self._batches[trial_id] = 0
+            return trial_id, attempt
+
+    def _batch_statements(self, trial_id: int, samples: np.ndarray, batch_size: int):
+        dtype = sample_dtype(*self._q(
+            "SELECT n_joints, n_params FROM trials WHERE trial_id = ?", (trial_id,)).fetchone())
+        if samples.dtype != dtype:
+            raise InputError(f"trial {trial_id}: samples have dtype {samples.dtype}, "
+                             f"expected {dtype}")
+        samples = np.ascontiguousarray(samples)
+        if trial_id not in self._batches:
+            self._batches[trial_id] = int(self._q(
+                "SELECT COALESCE(MAX(batch), -1) + 1 FROM samples WHERE trial_id = ?",
+                (trial_id,)).fetchone()[0])
+        stmts = []
+        for k in range(0, len(samples), batch_size):
+            chunk = samples[k:k + batch_size]
+            stmts.append(("INSERT INTO samples (trial_id, batch, n, data) VALUES (?, ?, ?, ?)",
+                          (trial_id, self._batches[trial_id], len(chunk), chunk.tobytes())))
+            self._batches[trial_id] += 1
+        stmts.append(("UPDATE trials SET n_samples = n_samples + ? WHERE trial_id = ?",
+                      (len(samples), trial_id)))
+        return stmts
+
+    def append_samples(self, trial_id: int, samples: np.ndarray,
+                       batch_size: int = 1_000_000) -> None:
+        """Commit samples (one transaction; split into BLOBs of at most ``batch_size``)."""
+        if len(samples) == 0:
+            return
+        with self._lock:
+            self._write(self._batch_statements(trial_id, samples, batch_size))
+
+    def finish_trial(self, trial_id: int, status: str, stats: dict | None = None,
+                     events=()) -> None:
+        """Close an attempt: 'complete' or 'aborted', the loop's timing stats, its events.
+
+        ``events`` are (t, kind, detail) tuples of trial time.
+        """
+        if status not in ("complete", "aborted"):
+            raise InputError(f"a trial finishes 'complete' or 'aborted', not {status!r}")
+        stats = stats or {}
+        pid = self._q("SELECT participant_id FROM trials WHERE trial_id = ?",
+                      (trial_id,)).fetchone()[0]
+        now = time.time()
+        stmts = [(
+            "UPDATE trials SET status = ?, ended_at = ?, rate_hz = ?, late_p50_us = ?, "
+            "late_p99_us = ?, late_max_us = ?, missed = ? WHERE trial_id = ?",
+            (status, now, stats.get("rate_hz"), stats.get("late_p50_us"),
+             stats.get("late_p99_us"), stats.get("late_max_us"), stats.get("missed"),
+             trial_id))]
+        stmts += [("INSERT INTO events (participant_id, trial_id, t, wall, kind, detail) "
+                   "VALUES (?, ?, ?, ?, ?, ?)", (pid, trial_id, t, now, kind, detail))
+                  for t, kind, detail in events]
+        self._write(stmts)
+        self._batches.pop(trial_id, None)
+
+    def add_event(self, kind: str, detail: str = "", *, participant_id: int | None = None,
+                  trial_id: int | None = None, t: float | None = None) -> None:
+        self._write([("INSERT INTO events (participant_id, trial_id, t, wall, kind, detail) "
+                      "VALUES (?, ?, ?, ?, ?, ?)",
+                      (participant_id, trial_id, t, time.time(), kind, detail))])
+
+    def add_answers(self, participant_id: int, session_id: int, strategy: str,
+                    answers: dict[str, int], synthetic: bool = False) -> None:
+        """All answers of one questionnaire in one transaction; values checked by the caller."""
+        now = time.time()
+        items = {it.id: it for it in self._protocol.questionnaire}
+        self._write([(
+            "INSERT INTO answers (participant_id, session_id, strategy, item, reverse, value, "
+            "answered_at, synthetic) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (participant_id, session_id, strategy, item, int(items[item].reverse), int(value),
+             now, int(synthetic))) for item, value in answers.items()])
+
+
+def find_studies(data_dir: str | Path) -> list[Path]:
+    """The study files (``*.sqlite``) in a folder, or an InputError if it holds none."""
+    folder = Path(data_dir)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: no such folder")
+    found = []
+    for path in sorted(folder.glob("*.sqlite")):
+        try:
+            con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+            try:
+                ok = con.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
+            finally:
+                con.close()
+        except sqlite3.DatabaseError:
+            ok = False
+        if ok:
+            found.append(path)
+    if not found:
+        raise InputError(f"{folder}: not a study folder (no lqrl-study *.sqlite files in it)")
+    return found
