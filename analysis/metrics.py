@@ -1,0 +1,113 @@
+"""The paper's objective measures of one trial (Section 7.2), from its recorded samples.
+
+Every function takes the structured sample array of ``hardware.samples.sample_dtype(n, m)``
+(fields t, q, qd, u_h, u_r, xi, xi_star, theta, flags, late) as the store returns it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from analysis.smoothness import sparc
+from lqrl.trajectories import Trajectory
+
+#: the per-trial measures, in the order of trials.csv
+MEASURES = ("cost", "interaction_time", "smoothness", "final_parameter_error")
+
+
+def _check(samples: np.ndarray, need: int = 2) -> None:
+    if samples.dtype.names is None or "t" not in samples.dtype.names:
+        raise ValueError("expected a structured sample array (hardware.samples.sample_dtype)")
+    if samples.shape[0] < need:
+        raise ValueError(f"a trial needs at least {need} samples, got {samples.shape[0]}")
+
+
+def state(samples: np.ndarray) -> np.ndarray:
+    """The robot's state x = [q; q̇] per sample, shape (N, 2n)."""
+    return np.concatenate([samples["q"], samples["qd"]], axis=1)
+
+
+def loss(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Eq. 3 per sample: ‖x − ξ(θ*)‖²_Q + ‖u_r‖²_R, shape (N,)."""
+    e = state(samples) - samples["xi_star"]
+    u = samples["u_r"]
+    Q = np.asarray(Q, dtype=float)
+    R = np.asarray(R, dtype=float)
+    return np.einsum("ni,ij,nj->n", e, Q, e) + np.einsum("ni,ij,nj->n", u, R, u)
+
+
+def total_cost(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
+    """Eq. 2: J(θ*) = ∫ L dt over the whole trial, trapezoidal in the recorded sample times."""
+    _check(samples)
+    return float(np.trapezoid(loss(samples, Q, R), samples["t"]))
+
+
+def _durations(t: np.ndarray) -> np.ndarray:
+    """The time each sample stands for: the step to the next sample (the last gets the median)."""
+    dt = np.diff(t)
+    return np.append(dt, np.median(dt))
+
+
+def interaction_time(samples: np.ndarray, threshold: float) -> float:
+    """Time (s) during which the participant's torque ‖u_h‖ exceeded ``threshold`` (N·m)."""
+    _check(samples)
+    above = np.linalg.norm(samples["u_h"], axis=1) > threshold
+    return float(_durations(samples["t"])[above].sum())
+
+
+def speed(samples: np.ndarray) -> np.ndarray:
+    """The robot's joint-space speed ‖q̇‖ (rad/s) per sample."""
+    return np.linalg.norm(samples["qd"], axis=1)
+
+
+def sample_rate(samples: np.ndarray) -> float:
+    """The recording rate (Hz) from the median sample interval."""
+    _check(samples)
+    dt = float(np.median(np.diff(samples["t"])))
+    if not dt > 0:
+        raise ValueError("sample times do not increase")
+    return 1.0 / dt
+
+
+def smoothness(samples: np.ndarray) -> float:
+    """SPARC of the robot's speed profile over the trial (Section 7.2; more negative = jerkier)."""
+    return sparc(speed(samples), sample_rate(samples))
+
+
+def final_theta(samples: np.ndarray) -> np.ndarray:
+    """θ at the end of the trial."""
+    _check(samples, need=1)
+    return np.array(samples["theta"][-1], dtype=float)
+
+
+def final_parameter_error(samples: np.ndarray, theta_star) -> float:
+    """‖θ_final − θ*‖ (Euclidean, in the family's mixed units)."""
+    return float(np.linalg.norm(final_theta(samples) - np.asarray(theta_star, dtype=float)))
+
+
+def learned_trajectory(family: Trajectory, samples: np.ndarray, times) -> np.ndarray:
+    """The trajectory the robot ends the trial with, ξ(θ_final, t) at ``times``: shape (T, 2n).
+
+    For a strategy that does not learn θ (Share, Deform) this is the initial trajectory.
+    """
+    return family.sample(final_theta(samples), np.asarray(times, dtype=float))
+
+
+def trial_measures(samples: np.ndarray, *, Q, R, threshold: float, theta_star) -> dict:
+    """All per-trial measures of ``MEASURES`` as a dict of floats."""
+    return {
+        "cost": total_cost(samples, Q, R),
+        "interaction_time": interaction_time(samples, threshold),
+        "smoothness": smoothness(samples),
+        "final_parameter_error": final_parameter_error(samples, theta_star),
+    }
+
+
+def period(family: Trajectory, theta) -> float:
+    """One period of a periodic family at θ (for plotting), 2π/rate; NaN without a rate."""
+    if family.rate_index is None:
+        return math.nan
+    rate = abs(float(np.asarray(theta, dtype=float)[family.rate_index]))
+    return 2 * math.pi / rate if rate > 0 else math.nan
