@@ -60,7 +60,18 @@ class Robot(ABC):
 
     @abstractmethod
     def write(self, tau: np.ndarray) -> None:
-        """Command joint torques (N·m) for the gravity-compensated robot."""
+        """Command joint torques (N·m): the controller's u_r plus ``gravity(q)``."""
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """The torque (N·m) that holds the robot still against gravity at q.
+
+        The controller adds it to every command. Zero for gravity-compensated simulations.
+        """
+        return np.zeros(self.n_joints)
+
+    def advance(self, dt: float) -> None:  # noqa: B027 - real robots move by themselves
+        """Simulations integrate their dynamics over dt with the torques last written (and any
+        external torque); a real robot ignores it: its world advances by itself."""
 
     def close(self) -> None:
         """Release the robot; always leaves it disabled."""

@@ -29,3 +29,33 @@ def sample_dtype(n_joints: int, n_params: int) -> np.dtype:
             ("late", "f4"),
         ]
     )
+
+
+def row_slices(n_joints: int, n_params: int) -> dict[str, slice]:
+    """Where each field of ``sample_dtype`` sits in a flat float64 row (same order).
+
+    The controller fills such a row every tick (cheaper than a structured record) and the ring
+    buffer carries rows; ``from_rows`` turns them into samples.
+    """
+    out, k = {}, 0
+    dtype = sample_dtype(n_joints, n_params)
+    for name in dtype.names:
+        size = int(np.prod(dtype[name].shape)) if dtype[name].shape else 1
+        out[name] = slice(k, k + size)
+        k += size
+    return out
+
+
+def row_width(n_joints: int, n_params: int) -> int:
+    """Length of a flat sample row."""
+    return list(row_slices(n_joints, n_params).values())[-1].stop
+
+
+def from_rows(rows: np.ndarray, n_joints: int, n_params: int) -> np.ndarray:
+    """Flat float64 rows (k, row_width) → structured samples of ``sample_dtype``."""
+    rows = np.asarray(rows, dtype=float).reshape(-1, row_width(n_joints, n_params))
+    out = np.zeros(rows.shape[0], sample_dtype(n_joints, n_params))
+    for name, sl in row_slices(n_joints, n_params).items():
+        col = rows[:, sl]
+        out[name] = col[:, 0] if out[name].ndim == 1 else col
+    return out

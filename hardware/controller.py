@@ -1,0 +1,214 @@
+"""THE controller tick: one piece of code for the OpenWrist, its twin, the Section 6 simulations
+and the simulated studies (DESIGN.md §3).
+
+Every tick:  read robot → human torque u_h (robot's measurement, through the estimator if any)
+→ strategy.step → gravity compensation → safety → write torque → advance (simulations) → record.
+
+``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.realtime`` paces the
+same ``tick`` at 1 kHz in its own process.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hardware.participants import Participant
+from hardware.robot import Robot, RobotState
+from hardware.samples import (
+    INTERACTING,
+    RAMP,
+    SAFE,
+    SATURATED,
+    from_rows,
+    row_slices,
+    row_width,
+    sample_dtype,
+)
+from hardware.trial import TrialSpec, build_family, build_strategy
+from lqrl.errors import InputError
+from lqrl.strategies import Strategy
+from lqrl.trajectories import Trajectory
+
+
+class Controller:
+    """Runs a strategy on a robot, one tick at a time, and records a sample per tick.
+
+    robot: any ``Robot``; simulated ones also take the participant's torque
+        (``apply_external_torque``) and move on ``advance(dt)``.
+    strategy: a fresh ``Strategy`` (reset to t = 0 by ``start``).
+    correct, theta_star: the correct trajectory ξ(θ*, t), shown to the participant and recorded.
+    participant: a simulated person; its torque is applied to the robot as an external torque
+        from the end of the ramp on (during the ramp the person waits).
+    estimator: turns the robot's raw ``Reading.tau_h`` into u_h (``update(raw) -> u_h``).
+    supervisor: the safety layer (``hardware.safety.Supervisor``); None runs without one.
+    ramp: start-up ramp (s): the strategy's torque is scaled by t/ramp, it sees u_h = 0 (no
+        learning, no interaction) and the RAMP flag is set.
+    interaction_threshold: ‖u_h‖ (N·m) above which the tick counts as interaction.
+
+    The strategy sees the human torque the robot measured. On a simulated robot that is the
+    participant's torque of the previous tick (a sensor samples what acted over the last step).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        strategy: Strategy,
+        *,
+        correct: Trajectory,
+        theta_star,
+        participant: Participant | None = None,
+        estimator=None,
+        supervisor=None,
+        ramp: float = 0.0,
+        interaction_threshold: float = 0.01,
+        dt: float = 1e-3,
+    ):
+        if not dt > 0:
+            raise InputError(f"controller period dt must be > 0 s, got {dt}")
+        if ramp < 0:
+            raise InputError(f"ramp must be >= 0 s, got {ramp}")
+        n = robot.n_joints
+        if strategy.family.n_joints != n or correct.n_joints != n:
+            raise InputError(
+                f"the robot has {n} joints but the strategy's trajectory has "
+                f"{strategy.family.n_joints} and the correct one {correct.n_joints}"
+            )
+        self.theta_star = np.array(theta_star, dtype=float)
+        if self.theta_star.shape != (correct.n_params,):
+            raise InputError(
+                f"theta_star has {self.theta_star.size} values, the correct trajectory's family "
+                f"needs {correct.n_params}"
+            )
+        self.robot = robot
+        self.strategy = strategy
+        self.correct = correct
+        self.participant = participant
+        self.estimator = estimator
+        self.supervisor = supervisor
+        self.ramp = float(ramp)
+        self.threshold = float(interaction_threshold)
+        self.dt = float(dt)
+        self.n = n
+        self.m = strategy.family.n_params
+        self.dtype = sample_dtype(n, self.m)
+        self.width = row_width(n, self.m)
+        self.row = np.zeros(self.width)  # the last tick's record, as a flat row
+        sl = row_slices(n, self.m)
+        self._sl = tuple(sl[k] for k in ("q", "qd", "u_h", "u_r", "xi", "xi_star", "theta"))
+        self._i_flags, self._i_late = sl["flags"].start, sl["late"].start
+        self._x = np.zeros(2 * n)
+        self._zeros = np.zeros(n)
+        self.start()
+
+    def start(self) -> None:
+        """Begin a trial at t = 0: strategy, participant and estimator start afresh."""
+        self.strategy.reset(0.0)
+        if self.participant is not None:
+            self.participant.reset()
+        if self.estimator is not None:
+            self.estimator.reset()
+        s = self.strategy
+        self.xi = s.family.state(s.theta, s.tau)  # what the participant sees before tick 0
+
+    def tick(self, t: float, dt: float | None = None, out=None):
+        """One control tick at trial time t (s) over the period dt (default: the nominal one).
+
+        Writes the tick's record as a flat row (``hardware.samples.row_slices``) into ``out``
+        or ``self.row`` and returns it; ``sample`` gives it as a structured record.
+        """
+        dt = self.dt if dt is None else dt
+        robot, sup, n = self.robot, self.supervisor, self.n
+        row = self.row if out is None else out
+        r = robot.read()
+        x = self._x
+        x[:n] = r.q
+        x[n:] = r.qd
+        flags = 0
+        ok = True if sup is None else sup.check(t, r)
+        ramping = t < self.ramp
+        xi_star = self.correct.state(self.theta_star, t)
+
+        pushed = None
+        if self.participant is not None:
+            if ok and not ramping:
+                pushed = self.participant.torque(t, x, self.xi, xi_star)
+            else:
+                pushed = self._zeros
+            robot.apply_external_torque(pushed)
+
+        raw = r.tau_h if r.tau_h is not None else pushed
+        if raw is None or not ok:
+            u_h = self._zeros
+        else:
+            u_h = raw if self.estimator is None else self.estimator.update(raw)
+
+        gravity = robot.gravity(r.q)
+        if ok:
+            if ramping:
+                u_r, xi = self.strategy.step(t, x, self._zeros, dt)
+                u_r = u_r * (t / self.ramp)
+                flags |= RAMP
+            else:
+                u_r, xi = self.strategy.step(t, x, u_h, dt)
+                if float(np.dot(u_h, u_h)) > self.threshold**2:
+                    flags |= INTERACTING
+            self.xi = xi
+            tau = u_r + gravity
+            if sup is not None:
+                tau, saturated = sup.limit(t, r, tau)
+                if saturated:
+                    flags |= SATURATED
+        else:
+            tau = sup.safe_torque(r)
+        if sup is not None and sup.safe:
+            flags |= SAFE
+            if ok:  # limit() tripped the supervisor this tick
+                tau = sup.safe_torque(r)
+
+        robot.write(tau)
+        robot.advance(dt)
+
+        s_q, s_qd, s_uh, s_ur, s_xi, s_xs, s_th = self._sl
+        row[0] = t
+        row[s_q] = r.q
+        row[s_qd] = r.qd
+        row[s_uh] = u_h
+        row[s_ur] = tau - gravity
+        row[s_xi] = self.xi
+        row[s_xs] = xi_star
+        row[s_th] = self.strategy.theta
+        row[self._i_flags] = flags
+        row[self._i_late] = 0.0
+        return row
+
+    @property
+    def sample(self):
+        """The last tick's record as a ``sample_dtype`` record."""
+        return from_rows(self.row, self.n, self.m)[0]
+
+    def run(self, duration: float) -> np.ndarray:
+        """Tick unpaced from t = 0 for ``duration`` s; the structured samples, one per tick."""
+        if not duration > 0:
+            raise InputError(f"trial duration must be > 0 s, got {duration}")
+        steps = int(round(duration / self.dt))
+        rows = np.zeros((steps, self.width))
+        dt = self.dt
+        for k in range(steps):
+            self.tick(k * dt, dt, rows[k])
+        return from_rows(rows, self.n, self.m)
+
+
+def run_trial(robot: Robot, spec: TrialSpec, participant: Participant | None = None, **kw):
+    """Run one trial of ``spec`` unpaced on ``robot`` (enabled if it is not) and return its
+    samples. Keyword arguments go to ``Controller`` (estimator, supervisor, ...)."""
+    strategy = build_strategy(spec)
+    kw.setdefault("ramp", spec.ramp)
+    kw.setdefault("interaction_threshold", spec.interaction_threshold)
+    kw.setdefault("dt", spec.dt)
+    controller = Controller(
+        robot, strategy, correct=build_family(spec), theta_star=spec.theta_star,
+        participant=participant, **kw,
+    )
+    if robot.state is not RobotState.ENABLED:
+        robot.enable()
+    return controller.run(spec.duration)
