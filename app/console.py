@@ -1,0 +1,253 @@
+"""The experimenter console: one browser tab on 127.0.0.1 that runs the session.
+
+A large e-stop on top, always visible; under it the live status (loop rate, lateness, missed
+ticks, the interaction indicator, faults in plain words) and tabs for the session (participant,
+plan and progress, start / abort / redo, questionnaire progress, end of session) and θ against
+θ*. The console's scene shows what the participant sees.
+
+Only one console at a time: a second tab is told so and gets no controls (it takes over when the
+first one closes). While a console is open it sends the controller's heartbeat; when the last
+console tab closes the heartbeat stops and the app puts the robot in its safe state.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from app.display import Frame
+from lqrl.errors import InputError
+
+HEARTBEAT_HZ = 20.0
+THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
+
+
+def _deg(v: float) -> str:
+    return f"{math.degrees(v):7.1f}°"
+
+
+def theta_table(theta, theta_star, rate_index: int | None = 6) -> str:
+    """θ against θ* as a markdown table (angles in degrees, the rate in rad/s)."""
+    rows = ["| | θ | θ* | θ − θ* |", "|---|---:|---:|---:|"]
+    for k, (v, s) in enumerate(zip(theta, theta_star, strict=False)):
+        name = THETA_NAMES[k] if k < len(THETA_NAMES) else f"θ{k}"
+        if k == rate_index:
+            rows.append(f"| {name} (rate) | {v:.3f}/s | {s:.3f}/s | {v - s:+.3f}/s |")
+        else:
+            rows.append(f"| {name} | {_deg(v)} | {_deg(s)} | {math.degrees(v - s):+.1f}° |")
+    return "\n".join(rows)
+
+
+def status_text(status: dict, frame: Frame | None, duration: float | None) -> str:
+    """The live status block in plain words."""
+    state = status.get("state", "?")
+    words = {
+        "idle": "idle — no trial running", "ramp": "trial starting (gains ramping up)",
+        "running": "trial running", "done": "trial finished", "safe": "ROBOT IN SAFE STATE",
+        "fault": "FAULT — robot stopped",
+    }.get(state, state)
+    if not status.get("alive", True):
+        words = "CONTROLLER PROCESS NOT RUNNING"
+    lines = [f"**Robot:** {words}"]
+    fault = status.get("fault")
+    if fault:
+        lines.append(f"<span style='color:#b91c1c'>**Fault:** {fault}</span>")
+    if frame is not None and state in ("ramp", "running"):
+        dur = f" / {duration:.0f}" if duration else ""
+        push = ("<span style='color:#16a34a'>● participant pushing</span>" if frame.interacting
+                else "○ no interaction")
+        lines.append(f"**Trial time:** {frame.t:5.1f}{dur} s &nbsp; {push}")
+    rate = status.get("rate_hz")
+    if rate is not None:
+        lines.append(
+            f"**Loop:** {rate:6.0f} Hz · late p50 {status.get('late_p50_us', 0):.0f} µs · "
+            f"p99 {status.get('late_p99_us', 0):.0f} µs · max {status.get('late_max_us', 0):.0f}"
+            f" µs · missed {status.get('missed', 0)}"
+        )
+    return "  \n".join(lines)
+
+
+class Console:
+    """The console on ``server`` (bound to 127.0.0.1 by the caller) driving ``app``.
+
+    ``app`` is the serve command's runtime (app.cmd_serve.StudyApp): it owns the controller
+    process and the session manager; the console only calls it.
+    """
+
+    def __init__(self, server, app):
+        self.server = server
+        self.app = app
+        self._lock = threading.RLock()
+        self.active = None  # the client that has the controls
+        self.waiting: list = []
+        self.h: dict = {}  # the active client's handles
+        self._last_plan = None
+        self._stop = threading.Event()
+        self._heartbeat = threading.Thread(target=self._beat, name="heartbeat", daemon=True)
+        server.gui.set_panel_label("lqrl-study — experimenter console")
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+        self._heartbeat.start()
+
+    # -- who has the console ----------------------------------------------------------------
+    def _connect(self, client) -> None:
+        with self._lock:
+            if self.active is None:
+                self.active = client
+                self._build(client)
+                return
+            self.waiting.append(client)
+        client.gui.add_markdown(
+            "## Console already open\nThe experimenter console is open in another tab or "
+            "browser. Only one console can control the study; use that one (this tab takes "
+            "over if it is closed)."
+        )
+
+    def _disconnect(self, client) -> None:
+        with self._lock:
+            if client in self.waiting:
+                self.waiting.remove(client)
+                return
+            if self.active is None or client.client_id != self.active.client_id:
+                return
+            self.active, self.h = None, {}
+            promoted = self.waiting.pop(0) if self.waiting else None
+            if promoted is not None:
+                self.active = promoted
+        if promoted is None:
+            self.app.console_lost()
+            return
+        promoted.gui.reset()
+        self._build(promoted)
+
+    @property
+    def connected(self) -> bool:
+        with self._lock:
+            return self.active is not None
+
+    def _beat(self) -> None:
+        while not self._stop.wait(1.0 / HEARTBEAT_HZ):
+            if self.connected:
+                self.app.heartbeat()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    # -- building the controls --------------------------------------------------------------
+    def _build(self, client) -> None:
+        gui = client.gui
+        h = {}
+        h["estop"] = gui.add_button("EMERGENCY STOP", color="red", icon=None,
+                                    hint="stop the robot now (safe state)")
+        h["estop"].on_click(lambda _e: self._act(self.app.estop))
+        h["reenable"] = gui.add_button("Re-enable the robot", color="orange", visible=False)
+        h["reenable"].on_click(lambda _e: self._act(self.app.reenable))
+        h["status"] = gui.add_markdown("**Robot:** starting…")
+        h["message"] = gui.add_markdown("")
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Session"):
+            h["who"] = gui.add_markdown("**Participant:** none selected")
+            with gui.add_folder("Participant", expand_by_default=True):
+                h["pick"] = gui.add_dropdown("Registered", ["—"], initial_value="—")
+                h["open"] = gui.add_button("Open this participant")
+                h["code"] = gui.add_text("New code", "", hint="pseudonymous code, no names")
+                h["register"] = gui.add_button("Register new participant")
+            h["open"].on_click(lambda _e: self._act(self.app.select, h["pick"].value))
+            h["register"].on_click(lambda _e: self._act(self._register))
+            with gui.add_folder("Trial", expand_by_default=True):
+                h["next"] = gui.add_markdown("")
+                h["start"] = gui.add_button("Start next trial", color="green", disabled=True)
+                h["abort"] = gui.add_button("Abort trial", color="orange", disabled=True)
+                h["redo"] = gui.add_button("Redo the last trial", disabled=True,
+                                           hint="run the last trial again as a new attempt")
+                h["learned"] = gui.add_checkbox(
+                    "Show learned trajectory to participant", False,
+                    hint="off by default, as in the paper")
+            h["start"].on_click(lambda _e: self._act(self.app.start_next))
+            h["abort"].on_click(lambda _e: self._act(self.app.abort))
+            h["redo"].on_click(lambda _e: self._act(self.app.redo))
+            h["learned"].on_update(lambda _e: self.app.show_learned(h["learned"].value))
+            with gui.add_folder("Questionnaires", expand_by_default=True):
+                h["quest"] = gui.add_markdown("")
+            with gui.add_folder("Plan", expand_by_default=False):
+                h["plan"] = gui.add_markdown("")
+            h["end"] = gui.add_button("End session", disabled=True)
+            h["end"].on_click(lambda _e: self._act(self.app.end_session))
+        with tabs.add_tab("θ vs θ*"):
+            h["theta"] = gui.add_markdown("no trial yet")
+        with self._lock:
+            self.h = h
+        self.refresh_session()
+
+    def _register(self) -> None:
+        code = self.h["code"].value.strip()
+        self.app.register(code)
+        self.h["code"].value = ""
+
+    def _act(self, fn, *args) -> None:
+        """Run a button's action; a person's mistake shows as a message, never a traceback."""
+        try:
+            fn(*args)
+            self.say("")
+        except InputError as exc:
+            self.say(f"<span style='color:#b91c1c'>**Cannot do that:** {exc}</span>")
+        self.refresh_session()
+
+    def say(self, text: str) -> None:
+        h = self.h
+        if "message" in h:
+            h["message"].content = text
+
+    # -- updates ------------------------------------------------------------------------------
+    def refresh_session(self) -> None:
+        """Participant, plan, buttons, questionnaires: from the app's current view of the session."""
+        with self._lock:
+            h = self.h
+        if not h:
+            return
+        view = self.app.session_view()
+        codes = view["participants"] or ["—"]
+        h["pick"].options = codes
+        if view["participant"] in codes:
+            h["pick"].value = view["participant"]
+        h["who"].content = (f"**Participant:** {view['participant']}" if view["participant"]
+                            else "**Participant:** none selected — register or open one")
+        h["next"].content = view["next"]
+        h["start"].disabled = not view["can_start"]
+        h["start"].label = view["start_label"]
+        h["abort"].disabled = not view["can_abort"]
+        h["redo"].disabled = not view["can_redo"]
+        h["end"].disabled = not view["can_end"]
+        h["quest"].content = view["questionnaires"]
+        if view["plan"] != self._last_plan:
+            h["plan"].content = view["plan"]
+            self._last_plan = view["plan"]
+
+    def update(self, frame: Frame | None, status: dict) -> None:
+        """Live status (from the publisher, a few times a second)."""
+        with self._lock:
+            h = self.h
+        if not h:
+            return
+        trial = self.app.trial_info()
+        h["status"].content = status_text(status, frame, trial.get("duration"))
+        safe = status.get("state") in ("safe", "fault") and status.get("alive", True)
+        h["reenable"].visible = bool(safe and not status.get("trial_running"))
+        if frame is not None and trial.get("theta_star") is not None:
+            h["theta"].content = (f"**{trial.get('label', '')}**\n\n"
+                                  + theta_table(frame.theta, np.asarray(trial["theta_star"])))
+        if self.app.session_changed():
+            self.refresh_session()
+
+
+def wait_connected(console: Console, timeout: float) -> bool:
+    """True once a console tab is connected (for tests and the benchmark)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if console.connected:
+            return True
+        time.sleep(0.05)
+    return False

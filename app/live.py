@@ -1,0 +1,109 @@
+"""The app's publisher: a 60 Hz thread that drains the controller's new samples and feeds the views.
+
+Never in the tick: the controller runs in its own process and hands samples over through its
+ring (``drain``); this thread takes them, keeps a short trail and the newest sample, and calls
+the display (every round) and the console (a few times a second). It also keeps the numbers the
+display benchmark reports: publish rate and the age of the newest sample when it was published.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+import traceback
+from collections.abc import Callable
+
+import numpy as np
+
+from app.display import Frame
+from hardware.samples import INTERACTING
+
+
+class Publisher:
+    """Calls ``pump()`` (new samples, possibly empty) at ``rate_hz``; fans frames out to sinks.
+
+    ``status()`` is the controller's status dict. ``display(frame)`` runs every round that has a
+    sample; ``console(frame, status)`` about ``console_hz`` times a second (frame may be None).
+    ``age(sample)`` (optional) says how old a sample is now (s), for the latency statistics.
+    """
+
+    def __init__(self, pump: Callable[[], np.ndarray], status: Callable[[], dict], *,
+                 display: Callable[[Frame], None] | None = None,
+                 console: Callable[[Frame | None, dict], None] | None = None,
+                 age: Callable[[np.void], float] | None = None,
+                 rate_hz: float = 60.0, console_hz: float = 8.0, trail_points: int = 120):
+        self.pump, self.status = pump, status
+        self.display, self.console, self.age = display, console, age
+        self.period = 1.0 / rate_hz
+        self.console_every = max(1, round(rate_hz / console_hz))
+        self.trail: collections.deque = collections.deque(maxlen=trail_points)
+        self.last: np.void | None = None
+        self.frame: Frame | None = None
+        self.publish_times: collections.deque = collections.deque(maxlen=600)
+        self.ages: collections.deque = collections.deque(maxlen=600)
+        self.errors = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="publisher", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=2.0)
+
+    def rate(self) -> float:
+        """Display updates per second over the last few seconds."""
+        times = list(self.publish_times)
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
+    def _frame(self, samples: np.ndarray, state: str) -> Frame | None:
+        if len(samples):
+            newest = samples[-1]
+            if self.last is not None and newest["t"] < self.last["t"]:
+                self.trail.clear()  # a new trial: its clock starts again
+            self.last = newest
+            self.trail.append(np.array(newest["q"], dtype=float))
+        if self.last is None:
+            return None
+        s = self.last
+        return Frame(t=float(s["t"]), q=np.array(s["q"], float), xi_star=np.array(s["xi_star"]),
+                     theta=np.array(s["theta"]), trail=np.array(self.trail), state=state,
+                     interacting=bool(int(s["flags"]) & INTERACTING))
+
+    def round(self, k: int = 0) -> None:
+        """One publishing round (public for tests)."""
+        samples = self.pump()
+        status = self.status()
+        frame = self._frame(samples, status.get("state", "idle"))
+        self.frame = frame
+        if frame is not None and len(samples) and self.display is not None:
+            self.display(frame)
+            now = time.monotonic()
+            self.publish_times.append(now)
+            if self.age is not None:
+                self.ages.append(self.age(samples[-1]))
+        if self.console is not None and k % self.console_every == 0:
+            self.console(frame, status)
+
+    def _run(self) -> None:
+        k = 0
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.round(k)
+            except Exception:  # a view error must not stop the feed (the robot keeps going)
+                self.errors += 1
+                if self.errors <= 3:
+                    traceback.print_exc()
+            k += 1
+            next_t += self.period
+            delay = next_t - time.monotonic()
+            if delay < -self.period:  # fell behind: do not try to catch up in a burst
+                next_t = time.monotonic()
+                delay = 0.0
+            self._stop.wait(max(0.0, delay))
