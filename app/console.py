@@ -203,7 +203,7 @@ class Console:
 
     # -- updates ------------------------------------------------------------------------------
     def refresh_session(self) -> None:
-        """Participant, plan, buttons, questionnaires: from the app's current view of the session."""
+        """Participant, plan, buttons, questionnaires: from the app's view of the session."""
         with self._lock:
             h = self.h
         if not h:

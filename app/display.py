@@ -153,8 +153,8 @@ class ParticipantDisplay:
                             anchor="center-right", font_screen_scale=0.8)
         scene.add_label("/ticks/fe", "FE: flexion / extension (°)", position=(0, ru0 - 0.07, 0),
                         anchor="top-center")
-        scene.add_label("/ticks/ru", "RU: radial / ulnar deviation (°)", position=(fe0 - 0.02, ru1 + 0.04, 0),
-                        anchor="bottom-left")
+        scene.add_label("/ticks/ru", "RU: radial / ulnar deviation (°)",
+                        position=(fe0 - 0.02, ru1 + 0.04, 0), anchor="bottom-left")
         # the PS gauge
         ps0, ps1 = q_min[0] * RAD, q_max[0] * RAD
         scene.add_line_segments("/ps/bar", np.array([[[ps0, PS_ROW, 0], [ps1, PS_ROW, 0]]],

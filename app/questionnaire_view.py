@@ -22,7 +22,8 @@ class QuestionnaireModal:
     """
 
     def __init__(self, client, items, *, title: str,
-                 submit: Callable[[dict[str, int]], None], on_done: Callable[[], None] = None):
+                 submit: Callable[[dict[str, int]], None],
+                 on_done: Callable[[], None] | None = None):
         self.client = client
         self.items = list(items)
         self._submit = submit
