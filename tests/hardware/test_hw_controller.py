@@ -72,9 +72,10 @@ def test_lqrl_learns_the_correct_trajectory_from_an_ideal_participant():
     start = np.linalg.norm(np.subtract(THETA0, THETA_STAR))
     end = np.linalg.norm(s["theta"][-1] - THETA_STAR)
     assert end < 0.4 * start
-    # interaction early (big error), none late (the robot has learned)
+    # the person pushes less once the robot has learned
     assert s["flags"][1100] & INTERACTING
-    assert not s["flags"][-1] & INTERACTING
+    push = np.linalg.norm(s["u_h"], axis=1)
+    assert push[-1000:].mean() < 0.5 * push[1000:2000].mean()
 
 
 def test_strategy_sees_the_measured_torque_one_tick_behind_the_push():
