@@ -346,6 +346,12 @@ class Store:
             "SELECT item FROM answers WHERE participant_id = ? AND strategy = ?",
             (participant_id, strategy))}
 
+    def events_of(self, participant_id: int, kind: str) -> list[str]:
+        """The details of one participant's events of one kind."""
+        return [d for (d,) in self._q(
+            "SELECT detail FROM events WHERE participant_id = ? AND kind = ? ORDER BY event_id",
+            (participant_id, kind))]
+
     def next_number(self) -> int:
         return int(self._q("SELECT COALESCE(MAX(number), 0) + 1 FROM participants").fetchone()[0])
 
