@@ -42,6 +42,16 @@ MESSAGES = {
 }
 
 
+LEGEND = (
+    "<span style='color:#16a34a'>●</span> where the robot should be now<br>"
+    "<span style='color:#16a34a'>━</span> the correct trajectory<br>"
+    "<span style='color:#2563eb'>●</span> the robot, "
+    "<span style='color:#93b4fa'>━</span> where it just was"
+)
+LEGEND_LEARNED = LEGEND + "<br><span style='color:#ea580c'>━</span> what the robot has learned"
+HANDLE_HINT = "<br><br>Drag the arrows at the robot to push it."
+
+
 @dataclass
 class Frame:
     """One display update: the newest sample and the recent trail (SI units, rad)."""
@@ -93,7 +103,7 @@ class ParticipantDisplay:
 
     def __init__(self, server: viser.ViserServer, *, limits=None,
                  on_handle: Callable[[np.ndarray | None], None] | None = None,
-                 trail_points: int = 120):
+                 trail_points: int = 120, panel: bool = True):
         self.server = server
         self._lock = threading.Lock()
         self._on_handle = on_handle
@@ -102,16 +112,16 @@ class ParticipantDisplay:
         self._show_learned = False
         self._family = None
         self._trail_points = trail_points
-        server.gui.set_panel_label("Participant")
+        self._message = None
         self._build_camera()
         self._build_static(limits)
         self._build_dynamic()
-        self.status = server.gui.add_markdown(f"### {MESSAGES['idle']}")
-        server.gui.add_markdown(
-            "<span style='color:#16a34a'>●</span> where the robot should be &nbsp; "
-            "<span style='color:#2563eb'>●</span> the robot &nbsp; "
-            "green line: the correct trajectory"
-        )
+        self.status = self.legend = None
+        if panel:
+            server.gui.set_panel_label("Participant")
+            self.status = server.gui.add_markdown(f"### {MESSAGES['idle']}")
+            self.legend = server.gui.add_markdown(
+                LEGEND + (HANDLE_HINT if on_handle is not None else ""))
 
     # -- building ---------------------------------------------------------------------------
     def _build_camera(self) -> None:
@@ -190,10 +200,10 @@ class ParticipantDisplay:
         self.handle = self.ps_handle = None
         if self._on_handle is not None:
             self.handle = scene.add_transform_controls(
-                "/handle", scale=0.12, active_axes=(True, True, False), disable_rotations=True,
+                "/handle", scale=0.2, active_axes=(True, True, False), disable_rotations=True,
                 depth_test=False, line_width=3.0)
             self.ps_handle = scene.add_transform_controls(
-                "/ps/handle", scale=0.09, active_axes=(True, False, False),
+                "/ps/handle", scale=0.14, active_axes=(True, False, False),
                 disable_rotations=True, disable_sliders=True, depth_test=False,
                 position=gauge(0.0), line_width=3.0)
             self.handle.on_update(self._handle_moved)
@@ -241,8 +251,19 @@ class ParticipantDisplay:
             self._show_learned = bool(on)
             family = self._family
         self.learned.visible = bool(on) and family is not None
+        if self.legend is not None:
+            self.legend.content = (LEGEND_LEARNED if on else LEGEND) + (
+                HANDLE_HINT if self.handle is not None else "")
+
+    @staticmethod
+    def message_for(status: dict) -> str:
+        """The participant's line for the controller's state."""
+        return MESSAGES.get(status.get("state", "idle"), MESSAGES["safe"])
 
     def set_message(self, text: str) -> None:
+        if self.status is None or text == self._message:
+            return
+        self._message = text
         self.status.content = f"### {text}"
 
     def update(self, frame: Frame, *, learned_curve: bool = False) -> None:

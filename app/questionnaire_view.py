@@ -96,3 +96,47 @@ class QuestionnaireModal:
             if self.modal.closed:
                 return
             self.modal.close()
+
+
+class QuestionnaireDesk:
+    """Shows the due questionnaire on every participant tab, and again after a reload.
+
+    ``due()`` returns (strategy, items) while a questionnaire is due, else None; ``submit``
+    stores the answers (the session manager refuses a second submission). ``sync()`` opens or
+    closes the modals to match.
+    """
+
+    def __init__(self, server, due: Callable[[], tuple[str, list] | None],
+                 submit: Callable[[dict[str, int]], None]):
+        self.server = server
+        self._due = due
+        self._submit = submit
+        self._lock = threading.Lock()
+        self.modals: dict[int, QuestionnaireModal] = {}
+        self._current = None
+        server.on_client_connect(lambda client: self.sync())
+        server.on_client_disconnect(self._gone)
+
+    def _gone(self, client) -> None:
+        with self._lock:
+            self.modals.pop(client.client_id, None)
+
+    def sync(self) -> None:
+        due = self._due()
+        with self._lock:
+            if due is None or due[0] != self._current:
+                for modal in self.modals.values():
+                    modal.close()
+                self.modals.clear()
+                self._current = None if due is None else due[0]
+            if due is None:
+                return
+            strategy, items = due
+            for client_id, client in self.server.get_clients().items():
+                if client_id not in self.modals:
+                    self.modals[client_id] = QuestionnaireModal(
+                        client, items, title="About the robot you just worked with",
+                        submit=self._submit, on_done=self._done)
+
+    def _done(self) -> None:
+        threading.Thread(target=self.sync, daemon=True).start()

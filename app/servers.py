@@ -9,6 +9,7 @@ port viser actually took and removes the tunnel.
 from __future__ import annotations
 
 import contextlib
+import io
 import socket
 
 import viser
@@ -58,7 +59,8 @@ def lock_share_tunnel(server: viser.ViserServer) -> None:
 def bind(host: str, port: int, flag: str, *, label: str) -> viser.ViserServer:
     """A viser server on exactly (host, port), share tunnel off; InputError if not possible."""
     check_free(host, port, flag)
-    server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: serve prints its own
+        server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
     if server.get_port() != port:  # taken between the check and the bind: viser moved
         server.stop()
         raise InputError(f"port {port} on {host} was taken while starting; choose another "

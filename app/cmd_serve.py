@@ -1,0 +1,124 @@
+"""``lqrl-study serve``: the study on the twin (default) or the OpenWrist, with its two browser UIs.
+
+Starts the controller process, opens (or creates) the study file in ``--data``, binds the
+experimenter console to 127.0.0.1:``--console-port`` and the participant display to
+``--participant-host``:``--participant-port``, prints both addresses and runs until Ctrl-C.
+Ctrl-C (or SIGTERM) stops cleanly: a running trial is stored and marked aborted, the robot is
+left in its safe state, the study file is closed.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from app.console import Console
+from app.display import ParticipantDisplay
+from app.live import Publisher
+from app.questionnaire_view import QuestionnaireDesk
+from app.runtime import StudyApp
+from app.servers import bind, check_free
+from lqrl.errors import InputError
+
+STUDY_FILE = "lqrl-study.sqlite"
+
+
+def _process_factory(robot: str):
+    from hardware.realtime import ControllerProcess
+
+    participant = "spring" if robot == "twin" else "none"
+
+    def make():
+        process = ControllerProcess(robot, participant=participant)
+        process.start()
+        return process
+
+    return make
+
+
+def _open_store(data: Path, protocol_path: str | None):
+    from study.protocol import load_protocol
+    from study.store import Store
+
+    if data.exists() and not data.is_dir():
+        raise InputError(f"--data {data}: is a file, not a folder")
+    protocol = load_protocol(protocol_path) if protocol_path else None
+    path = data / STUDY_FILE
+    return Store(path, create=not path.exists(), protocol=protocol)
+
+
+def run(args) -> int:
+    from study.session import SessionManager
+
+    console_host = "127.0.0.1"  # never another interface: the console has no authentication
+    if args.console_port == args.participant_port:
+        raise InputError("--console-port and --participant-port must differ")
+    check_free(console_host, args.console_port, "--console-port")
+    check_free(args.participant_host, args.participant_port, "--participant-port")
+    store = _open_store(Path(args.data), args.protocol)
+    app = servers = publisher = console = None
+    try:
+        app = StudyApp(store, _process_factory(args.robot), SessionManager,
+                       log=lambda m: print(m, file=sys.stderr, flush=True))
+        limits = getattr(app.tee.process, "limits", None)
+        console_server = bind(console_host, args.console_port, "--console-port",
+                              label="lqrl-study console")
+        servers = [console_server]
+        participant_server = bind(args.participant_host, args.participant_port,
+                                  "--participant-port", label="lqrl-study")
+        servers.append(participant_server)
+        twin = args.robot == "twin"
+        display = ParticipantDisplay(participant_server, limits=limits,
+                                     on_handle=app.set_handle if twin else None)
+        mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
+        app.display = display
+        console = Console(console_server, app)
+        app.console = console
+        app.questionnaires = QuestionnaireDesk(participant_server, app.due_questionnaire,
+                                               app.submit_answers)
+
+        def slow(frame, status):
+            console.update(frame, status)
+            if frame is not None:
+                mirror.update(frame)
+            display.set_message(app.participant_message(status.get("state", "idle"))
+                                or display.message_for(status))
+
+        publisher = Publisher(app.tee.pull, app.tee.status, display=display.update,
+                              console=slow)
+        app.publisher = publisher
+        app.start()
+        publisher.start()
+        stop = threading.Event()
+        _on_signals(stop)
+        exposed = ("" if args.participant_host in ("127.0.0.1", "localhost", "::1")
+                   else "  (reachable from the network)")
+        print(f"experimenter console: http://{console_host}:{args.console_port}", flush=True)
+        print(f"participant display:  http://{args.participant_host}:{args.participant_port}"
+              f"{exposed}", flush=True)
+        print(f"study file: {store.path}   robot: {args.robot}   Ctrl-C to stop", flush=True)
+        while not stop.wait(0.5):
+            pass
+        print("stopping: robot to its safe state, storing data…", file=sys.stderr, flush=True)
+    finally:
+        if publisher is not None:
+            publisher.stop()
+        if console is not None:
+            console.stop()
+        if app is not None:
+            app.shutdown("serve stopped (Ctrl-C)")
+        for server in servers or ():
+            server.stop()
+        store.close()
+    print(f"stopped: robot safe, data stored in {store.path}", file=sys.stderr, flush=True)
+    return 0
+
+
+def _on_signals(stop: threading.Event) -> None:
+    def handler(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
