@@ -77,13 +77,15 @@ class _Active:
             setattr(self, attr, bool(now[-1]))
 
     def stats(self, paced: bool) -> dict:
+        if not paced:  # an unpaced (simulated) run has no loop timing to report
+            return {}
         late = np.concatenate(self.late) if self.late else np.zeros(0, np.float32)
         out = {"missed": self.missed}
         if late.size:
             p50, p99 = np.percentile(late, [50, 99])
             out |= {"late_p50_us": float(p50) * 1e6, "late_p99_us": float(p99) * 1e6,
                     "late_max_us": float(late.max()) * 1e6}
-        if paced and self.n > 1 and self.t_last > self.t_first:
+        if self.n > 1 and self.t_last > self.t_first:
             out["rate_hz"] = (self.n - 1) / (self.t_last - self.t_first)
         return out
 
@@ -277,14 +279,17 @@ class SessionManager:
                 raise
         return spec
 
-    def feed(self, samples: np.ndarray | None) -> None:
-        """Store a batch of the running trial's samples (one transaction; ≤ 100 ms apart)."""
+    def feed(self, samples: np.ndarray | None, batch_size: int = 1_000_000) -> None:
+        """Store a batch of the running trial's samples (one transaction; ≤ 100 ms apart).
+
+        ``batch_size`` splits a long array (a whole unpaced trial) into BLOBs of that many.
+        """
         if samples is None or len(samples) == 0:
             return
         with self._lock:
             if self._active is None:
                 raise InputError("no trial is running: samples have nowhere to go")
-            self.store.append_samples(self._active.trial_id, samples)
+            self.store.append_samples(self._active.trial_id, samples, batch_size)
             self._active.observe(samples)
 
     def poll(self) -> dict:

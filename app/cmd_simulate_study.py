@@ -1,0 +1,28 @@
+"""``lqrl-study simulate study``: the whole protocol for N simulated participants, headless."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from study.protocol import load_protocol
+from study.simulated import simulate_study
+
+
+def run(args) -> int:
+    protocol = load_protocol(args.protocol)
+    as_json = getattr(args, "json", False)
+    summary = simulate_study(
+        args.data, participants=args.participants, seed=args.seed, workers=args.workers,
+        protocol=protocol, progress=not as_json and sys.stderr.isatty(),
+    )
+    if as_json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{summary['path']}: {summary['participants']} simulated participants, "
+            f"{summary['trials']} trials ({summary['simulated_s']:.0f} s at 1 kHz) in "
+            f"{summary['wall_s']:.1f} s on {summary['workers']} workers "
+            f"({summary['realtime_factor']:.0f}x real time); all data marked synthetic"
+        )
+    return 0
