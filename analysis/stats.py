@@ -82,10 +82,13 @@ def _check_complete(df: pd.DataFrame, dv: str, within: list[str], subject: str) 
 
 
 def _row(effect: str, r: pd.Series) -> dict:
-    F, df1, df2 = float(r["F"]), float(r["ddof1"]), float(r["ddof2"])
-    eps = float(r["eps"]) if "eps" in r and pd.notna(r["eps"]) else 1.0
-    p = float(r["p_unc"])
-    p_gg = float(r["p_GG_corr"]) if "p_GG_corr" in r and pd.notna(r["p_GG_corr"]) else p
+    # pingouin drops the columns it cannot compute (e.g. no variance at all): they become None
+    F, df1, df2 = (float(r.get(k, np.nan)) for k in ("F", "ddof1", "ddof2"))
+    eps = float(r.get("eps", np.nan))
+    eps = 1.0 if math.isnan(eps) and df1 == 1 else eps
+    p = float(r.get("p_unc", np.nan))
+    p_gg = float(r.get("p_GG_corr", np.nan))
+    p_gg = p if math.isnan(p_gg) and df1 == 1 else p_gg
     # Mauchly's test does not apply to a one-degree-of-freedom effect (sphericity holds)
     w = r.get("W_spher", np.nan) if df1 > 1 else np.nan
     p_spher = r.get("p_spher", np.nan) if df1 > 1 else np.nan
@@ -101,7 +104,7 @@ def _row(effect: str, r: pd.Series) -> dict:
         "df2_gg": _num(df2 * eps),
         "mauchly_W": _num(w),
         "mauchly_p": _num(p_spher),
-        "effect_size": _num(r["ng2"]),  # generalised eta squared
+        "effect_size": _num(r.get("ng2", np.nan)),  # generalised eta squared
         "np2": _num(F * df1 / (F * df1 + df2)) if math.isfinite(F) else None,
     }
 
@@ -220,10 +223,14 @@ def analyze_measure(
             "interaction": interaction}
 
 
-def reverse_code(values, reverse, low: int = 1, high: int = 7):
-    """Reverse-code the reverse-worded items of a Likert scale: x -> (low + high) − x (8 − x)."""
+def reverse_code(values, reverse, low=1, high=7):
+    """Reverse-code the reverse-worded items of a Likert scale: x -> (low + high) − x (8 − x).
+
+    ``low``/``high`` may be per-answer arrays (items with different ranges).
+    """
     values = np.asarray(values, dtype=float)
-    return np.where(np.asarray(reverse, dtype=bool), (low + high) - values, values)
+    flip = np.asarray(low, dtype=float) + np.asarray(high, dtype=float) - values
+    return np.where(np.asarray(reverse, dtype=bool), flip, values)
 
 
 def cronbach_alpha(wide: pd.DataFrame, ci: float = 0.95) -> tuple[float | None, list]:
@@ -245,14 +252,17 @@ def questionnaire(
 ) -> dict:
     """Table 1's analysis: reliability, scale scores, one-way RM-ANOVA and post hoc per scale.
 
-    ``answers`` has subject, strategy, item, reverse, value (1..7). ``scales`` maps each scale to
-    its item ids. The reverse-worded items are reverse-coded (8 − x); Cronbach's α (95% CI) is
+    ``answers`` has subject, strategy, item, reverse, value (1..7; optional columns low, high for
+    other item ranges). ``scales`` maps each scale to its item ids. The reverse-worded items are
+    reverse-coded (8 − x, i.e. low + high − x); Cronbach's α (95% CI) is
     computed over all participant × strategy responses of the scale's items; the scale score is
     the mean of its (reverse-coded) items; a one-way RM-ANOVA of the score by strategy follows,
     with paired t-tests of LQR+L against each other strategy, Holm-corrected within the scale.
     """
     a = answers.copy()
-    a["coded"] = reverse_code(a["value"], a["reverse"])
+    low = a["low"] if "low" in a else 1
+    high = a["high"] if "high" in a else 7
+    a["coded"] = reverse_code(a["value"], a["reverse"], low, high)
     strategies = list(strategies or pd.unique(a["strategy"]))
     out = {}
     for scale, items in scales.items():

@@ -1,0 +1,209 @@
+"""The paper's figures and table from the analysis results: Fig. 7, Fig. 8, Table 1.
+
+matplotlib with the Agg backend (no display needed); every figure is saved as PNG and SVG.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from analysis import labels, stats  # noqa: E402
+from analysis.pipeline import ANOVA_MEASURES  # noqa: E402
+
+plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
+                     "axes.spines.right": False, "svg.hashsalt": "lqrl-study"})
+
+
+def _margins(fig: Figure) -> None:
+    # fixed margins: a layout engine would cost a full extra draw per saved format
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.13, top=0.85, wspace=0.32)
+
+
+def _bracket(ax, x1, x2, y, h, text, down=False):
+    ax.plot([x1, x1, x2, x2], [y, y + h, y + h, y], color="black", lw=0.8)
+    ax.text((x1 + x2) / 2, y + h, text, ha="center", va="top" if down else "bottom",
+            fontsize=10)
+
+
+def fig8(results: dict, synthetic: bool = False) -> Figure:
+    """Fig. 8: mean ± SEM per strategy × task for each measure, asterisks on the pairs that
+    differ (Holm-corrected p < .05 within the task; over all tasks when there is no
+    interaction, marked above the panel)."""
+    strategies, tasks = results["strategies"], results["tasks"]
+    fig, axes = plt.subplots(1, len(ANOVA_MEASURES), figsize=(3.6 * len(ANOVA_MEASURES), 3.4))
+    _margins(fig)
+    width = 0.8 / len(strategies)
+    for ax, m in zip(np.atleast_1d(axes), ANOVA_MEASURES, strict=True):
+        desc = results["descriptives"][m]
+        offsets = {s: (k - (len(strategies) - 1) / 2) * width for k, s in enumerate(strategies)}
+        tops = {}
+        for k, s in enumerate(strategies):
+            means = np.array([desc[t][s]["mean"] for t in tasks])
+            sems = np.array([desc[t][s]["sem"] for t in tasks])
+            xs = np.arange(len(tasks)) + offsets[s]
+            ax.bar(xs, means, width * 0.95, yerr=sems, capsize=2, label=labels.strategy(s),
+                   color=labels.color(s, k), error_kw={"lw": 0.8})
+            for t, x, mu, se in zip(tasks, xs, means, sems, strict=True):
+                tops[(t, s)] = (x, mu, se)
+        ax.set_xticks(np.arange(len(tasks)), [labels.task(t, tasks).replace(" (", "\n(")
+                                              for t in tasks])
+        ax.set_title(labels.MEASURE[m])
+        ax.axhline(0, color="black", lw=0.6)
+        # significance brackets, stacked beyond the bars of each task (below for SPARC < 0)
+        lo, hi = ax.get_ylim()
+        span = hi - lo
+        res = results["measures"][m]
+        down = all(mu <= 0 for _, mu, _ in tops.values())
+        sign = -1.0 if down else 1.0
+        for t in tasks:
+            reach = max(sign * mu + se for _, mu, se in (tops[(t, s)] for s in strategies))
+            level = max(reach, 0.0) + 0.04 * span
+            for r in res["posthoc"]:
+                if r.get("task") != t or not r.get("significant"):
+                    continue
+                _bracket(ax, tops[(t, r["A"])][0], tops[(t, r["B"])][0], sign * level,
+                         sign * 0.02 * span, "*", down)
+                level += 0.09 * span
+        marginal = [r for r in res["posthoc"] if r.get("task") == "all" and r["significant"]]
+        if marginal:
+            text = "; ".join(f"{labels.strategy(r['A'])} vs {labels.strategy(r['B'])}*"
+                             for r in marginal)
+            ax.text(0.5, 1.0, f"(all tasks) {text}", transform=ax.transAxes, ha="center",
+                    va="bottom", fontsize=7)
+        ax.relim()
+        ax.autoscale_view()
+    np.atleast_1d(axes)[0].legend(frameon=False, fontsize=8)
+    title = "Objective measures (mean ± SEM); * Holm-corrected p < .05"
+    fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9)
+    return fig
+
+
+def fig7(panels: list[dict], family: str, tasks: list[str], synthetic: bool = False) -> Figure:
+    """Fig. 7: the correct and the learned trajectories (mean over participants) per task."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4), squeeze=False)
+    _margins(fig)
+    for ax, p in zip(axes[0], panels, strict=True):
+        i, j = p["joints"]
+        deg = 180.0 / math.pi
+        curves = [("correct", p["correct"], dict(color="black", lw=2.0, ls="--"))]
+        for k, (s, curve) in enumerate(p["learned"].items()):
+            if curve is not None:
+                curves.append((labels.strategy(s), curve,
+                               dict(color=labels.color(s, k), lw=1.4)))
+        if p["kind"] == "path":
+            for name, c, style in curves:
+                ax.plot(c[:, i] * deg, c[:, j] * deg, label=name, **style)
+            ax.set_xlabel(f"{labels.joint(family, i)} (deg)")
+            ax.set_ylabel(f"{labels.joint(family, j)} (deg)")
+            ax.set_aspect("equal", adjustable="datalim")
+        else:
+            q = p["moving"]  # the joint that moves, against time
+            for name, c, style in curves:
+                ax.plot(p["times"], c[:, q] * deg, label=name, **style)
+            ax.set_xlabel("time after the ramp (s)")
+            ax.set_ylabel(f"{labels.joint(family, q)} (deg)")
+        ax.set_title(labels.task(p["task"], tasks))
+    axes[0][0].legend(frameon=False, fontsize=7)
+    fig.suptitle("Correct vs learned trajectories (mean over participants; Share keeps the "
+                 "initial one)" + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9)
+    return fig
+
+
+def table1_rows(results: dict, protocol) -> list[dict]:
+    """Table 1's rows: item text, α on the scale's first row, mean ± SD per strategy,
+    post hoc p (LQR+L vs the k-th other strategy on the scale's k-th row)."""
+    items = {r["item"]: r for r in results.get("items", [])}
+    strategies = focus_first(results["strategies"])
+    rows = []
+    by_scale: dict[str, list] = {}
+    for it in protocol.questionnaire:
+        by_scale.setdefault(it.topic or it.id, []).append(it)
+    for scale, its in by_scale.items():
+        q = results["questionnaire"].get(scale, {})
+        posthoc = q.get("posthoc", [])
+        for k, it in enumerate(its):
+            r = items.get(it.id, {})
+            row = {"scale": scale, "item": it.id, "text": it.text, "reverse": it.reverse,
+                   "alpha": q.get("alpha") if k == 0 else None,
+                   "cells": {s: (r.get(f"{s}_mean"), r.get(f"{s}_sd")) for s in strategies},
+                   "posthoc": None}
+            if k < len(posthoc):
+                ph = posthoc[k]
+                row["posthoc"] = (f"{labels.strategy(ph['A'])} vs {labels.strategy(ph['B'])}: "
+                                  f"{labels.p_text(ph['p_holm'])}{labels.stars(ph['p_holm'])}")
+            rows.append(row)
+    return rows
+
+
+def focus_first(strategies: list[str]) -> list[str]:
+    """The proposed method first (Table 1's column order)."""
+    return sorted(strategies, key=lambda s: s != stats.FOCUS)
+
+
+def fmt_mean_sd(m, sd) -> str:
+    if m is None or (isinstance(m, float) and math.isnan(m)):
+        return "–"
+    return f"{labels.apa(m, 1)} ± {labels.apa(sd, 2)}" if sd == sd else labels.apa(m, 1)
+
+
+def table1(rows: list[dict], strategies: list[str], synthetic: bool = False) -> Figure:
+    """Table 1 as a figure (the report also has it as an HTML table)."""
+    head = ["Questionnaire item", "α", *[labels.strategy(s) for s in strategies], "Post hoc"]
+    body = []
+    for r in rows:
+        text = r["text"] if len(r["text"]) <= 70 else r["text"][:67] + "..."
+        alpha = "" if r["alpha"] is None else labels.apa(r["alpha"])
+        body.append([("– " + text), alpha,
+                     *[fmt_mean_sd(*r["cells"][s]) for s in strategies], r["posthoc"] or ""])
+    fig = plt.figure(figsize=(11, 0.25 * (len(body) + 1) + 0.45))
+    ax = fig.add_axes((0.01, 0.01, 0.98, 0.25 * (len(body) + 1) / (0.25 * (len(body) + 1) + 0.45)))
+    ax.axis("off")
+    if body:
+        tab = ax.table(cellText=body, colLabels=head, bbox=(0, 0, 1, 1), cellLoc="left",
+                       colLoc="left")
+        tab.auto_set_font_size(False)
+        tab.set_fontsize(7)
+        tab.auto_set_column_width(list(range(len(head))))
+    title = "Table 1: 7-point questionnaire (mean ± SD of the raw answers; α per item pair)"
+    fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9,
+                 y=0.99, va="top")
+    return fig
+
+
+def render(fig: Figure) -> dict[str, bytes]:
+    """The figure as PNG and SVG bytes."""
+    out = {}
+    for fmt, kw in (("png", {"dpi": 150}), ("svg", {})):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, metadata=_metadata(fmt), **kw)
+        out[fmt] = buf.getvalue()
+    plt.close(fig)
+    return out
+
+
+def _metadata(fmt: str) -> dict:
+    return {"Date": None} if fmt == "svg" else {"Software": "lqrl-study (matplotlib)"}
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all (temp file + rename)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,233 @@
+"""From a data folder to the analysis's tidy tables, read through ``study.store`` only.
+
+Every study file in the folder is read; they must share one protocol, and a participant may
+appear in one file only. Of each participant's recorded trials the last complete attempt per
+strategy × task is used. A participant without a complete trial for every condition is excluded
+from the objective analysis, one without every questionnaire answer from the questionnaire
+analysis: listwise, and listed with the reason (never silently).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis import metrics
+from hardware.trial import build_family
+from lqrl.errors import InputError
+from lqrl.trajectories import Trajectory
+from study.protocol import Protocol
+from study.store import Store, find_studies
+
+MIN_PARTICIPANTS = 2
+
+
+@dataclass
+class StudyData:
+    """What the statistics, figures and report work from."""
+
+    files: list[Path]
+    protocol: Protocol
+    family: Trajectory
+    strategies: list[str]
+    tasks: list[str]
+    #: one row per used recorded trial: participant, strategy, task, the measures,
+    #: theta_final (tuple), file, trial_id, attempt
+    trials: pd.DataFrame
+    #: one row per answer of the participants in the questionnaire analysis
+    answers: pd.DataFrame
+    #: [{"participant", "analysis": "objective"|"questionnaire", "reason"}]
+    excluded: list[dict] = field(default_factory=list)
+    synthetic: bool = False
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def participants(self) -> list[str]:
+        return list(pd.unique(self.trials["participant"]))
+
+    @property
+    def questionnaire_participants(self) -> list[str]:
+        return list(pd.unique(self.answers["participant"])) if len(self.answers) else []
+
+
+def _open_all(files: list[Path]) -> list[Store]:
+    stores = []
+    try:
+        for path in files:
+            stores.append(Store(path))
+    except InputError:
+        for s in stores:
+            s.close()
+        raise
+    return stores
+
+
+def _check_same_protocol(stores: list[Store]) -> Protocol:
+    first = stores[0]
+    for other in stores[1:]:
+        if other.protocol().fingerprint != first.protocol().fingerprint:
+            raise InputError(
+                f"{first.path.name} and {other.path.name} were run with different protocols "
+                f"({first.protocol().name!r} vs {other.protocol().name!r}); put them in "
+                "separate folders and analyse each on its own"
+            )
+    return first.protocol()
+
+
+def _check_no_duplicates(stores: list[Store], tables: list[pd.DataFrame]) -> None:
+    seen: dict[str, Path] = {}
+    for store, participants in zip(stores, tables, strict=True):
+        for code in participants["participant"]:
+            if code in seen:
+                raise InputError(
+                    f"participant {code!r} is in both {seen[code].name} and {store.path.name}; "
+                    "one participant's data must be in one study file: move one of them out "
+                    "of the folder"
+                )
+            seen[code] = store.path
+
+
+def _missing(cells: set[tuple[str, str]], have: set[tuple[str, str]]) -> str:
+    gone = sorted(cells - have)
+    return ", ".join(f"{s}/{t}" for s, t in gone)
+
+
+def load_study(
+    data_dir: str | Path,
+    progress: Callable[[int, int], None] | None = None,
+) -> StudyData:
+    """Read every study file in ``data_dir`` and compute the per-trial measures.
+
+    ``progress(done, total)`` is called after each trial's samples are processed.
+    Raises InputError (one line) when nothing can be analysed.
+    """
+    files = find_studies(data_dir)
+    stores = _open_all(files)
+    try:
+        protocol = _check_same_protocol(stores)
+        parts = [s.participants() for s in stores]
+        _check_no_duplicates(stores, parts)
+        strategies = list(protocol.strategies)
+        tasks = list(protocol.recorded_tasks)
+        if not tasks:
+            raise InputError(f"protocol {protocol.name!r} has no recorded tasks to analyse")
+        family = build_family(protocol.trial_spec(strategies[0], tasks[0]))
+        cells = {(s, t) for s in strategies for t in tasks}
+
+        chosen, excluded, notes, synthetic = [], [], [], False
+        all_answers = []
+        for store, people in zip(stores, parts, strict=True):
+            trials = store.trials()
+            synthetic |= bool(people["synthetic"].any()) or bool(trials["synthetic"].any())
+            rec = trials[(trials["kind"] == "recorded") & trials["task"].isin(tasks)
+                         & trials["strategy"].isin(strategies)]
+            n_aborted = int((rec["status"] == "aborted").sum())
+            n_incomplete = int((rec["status"] == "incomplete").sum())
+            if n_aborted or n_incomplete:
+                notes.append(f"{store.path.name}: {n_aborted} aborted and {n_incomplete} "
+                             "incomplete recorded attempts not used (redone attempts are)")
+            ok = rec[(rec["status"] == "complete") & (rec["n_samples"] >= 2)]
+            last = ok.sort_values("attempt").groupby(
+                ["participant", "strategy", "task"], as_index=False).tail(1)
+            for code in people["participant"]:
+                mine = last[last["participant"] == code]
+                have = set(zip(mine["strategy"], mine["task"], strict=True))
+                if have != cells:
+                    reason = ("no recorded trials" if not have
+                              else f"missing complete recorded trials: {_missing(cells, have)}")
+                    excluded.append({"participant": code, "analysis": "objective",
+                                     "reason": reason})
+                    continue
+                for row in mine.itertuples(index=False):
+                    chosen.append((store, row))
+            answers = store.answers()
+            synthetic |= bool(answers["synthetic"].any()) if len(answers) else False
+            answers["file"] = store.path.name
+            all_answers.append(answers)
+
+        rows = []
+        for k, (store, row) in enumerate(chosen):
+            samples = store.samples(row.trial_id)
+            task = protocol.tasks[row.task]
+            try:
+                m = metrics.trial_measures(
+                    samples, Q=protocol.Q, R=protocol.R,
+                    threshold=protocol.interaction_threshold, theta_star=task.theta_star)
+            except ValueError as exc:
+                raise InputError(f"{store.path.name}: trial {row.trial_id} "
+                                 f"({row.participant} {row.strategy}/{row.task}): {exc}") from None
+            rows.append({"participant": row.participant, "strategy": row.strategy,
+                         "task": row.task, **m,
+                         "theta_final": tuple(metrics.final_theta(samples).tolist()),
+                         "file": store.path.name, "trial_id": int(row.trial_id),
+                         "attempt": int(row.attempt)})
+            if progress is not None:
+                progress(k + 1, len(chosen))
+        columns = ["participant", "strategy", "task", *metrics.MEASURES, "theta_final", "file",
+                   "trial_id", "attempt"]
+        trials_df = pd.DataFrame(rows, columns=columns)
+        nonfinite = trials_df[~np.isfinite(trials_df[list(metrics.MEASURES)]).all(axis=1)]
+        for code in pd.unique(nonfinite["participant"]):
+            bad = nonfinite[nonfinite["participant"] == code]
+            excluded.append({"participant": code, "analysis": "objective",
+                             "reason": "a measure is undefined (robot did not move) in "
+                                       + ", ".join(f"{s}/{t}" for s, t in
+                                                   zip(bad["strategy"], bad["task"],
+                                                       strict=True))})
+            trials_df = trials_df[trials_df["participant"] != code]
+
+        codes = [c for people in parts for c in people["participant"]]
+        answers_df = _questionnaire_answers(protocol, all_answers, codes, excluded)
+    finally:
+        for s in stores:
+            s.close()
+
+    n = trials_df["participant"].nunique()
+    if n < MIN_PARTICIPANTS:
+        who = f" ({', '.join(pd.unique(trials_df['participant']))})" if n else ""
+        why = "; ".join(f"{e['participant']}: {e['reason']}" for e in excluded
+                        if e["analysis"] == "objective")
+        raise InputError(
+            f"{data_dir}: {n} participant{'s' if n != 1 else ''} with complete recorded "
+            f"trials{who}; the repeated-measures analysis needs at least {MIN_PARTICIPANTS}"
+            + (f" (excluded: {why})" if why else "")
+        )
+    return StudyData(files=files, protocol=protocol, family=family, strategies=strategies,
+                     tasks=tasks, trials=trials_df.reset_index(drop=True), answers=answers_df,
+                     excluded=excluded, synthetic=synthetic, notes=notes)
+
+
+def _questionnaire_answers(protocol: Protocol, tables: list[pd.DataFrame], codes: list[str],
+                           excluded: list[dict]) -> pd.DataFrame:
+    """Answers of the participants who answered every item for every strategy."""
+    columns = ["participant", "strategy", "item", "reverse", "value", "topic", "low", "high",
+               "synthetic", "file"]
+    items = {it.id: it for it in protocol.questionnaire}
+    if not items:
+        return pd.DataFrame(columns=columns)
+    answers = pd.concat(tables, ignore_index=True)
+    answers = answers[answers["item"].isin(items) & answers["strategy"].isin(protocol.strategies)]
+    answers = answers.copy()
+    answers["low"] = answers["item"].map(lambda i: items[i].scale[0])
+    answers["high"] = answers["item"].map(lambda i: items[i].scale[1])
+    answers["reverse"] = answers["item"].map(lambda i: items[i].reverse)
+    need = {(s, i) for s in protocol.strategies for i in items}
+    keep = []
+    for code in codes:
+        mine = answers[answers["participant"] == code]
+        have = set(zip(mine["strategy"], mine["item"], strict=True))
+        if have >= need:
+            keep.append(code)
+        elif not have:
+            excluded.append({"participant": code, "analysis": "questionnaire",
+                             "reason": "no questionnaire answers"})
+        else:
+            gone = sorted(need - have)
+            shown = ", ".join(f"{s}/{i}" for s, i in gone[:4]) + (" ..." if len(gone) > 4 else "")
+            excluded.append({"participant": code, "analysis": "questionnaire",
+                             "reason": f"{len(gone)} answers missing: {shown}"})
+    return answers[answers["participant"].isin(keep)][columns].reset_index(drop=True)

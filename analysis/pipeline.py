@@ -1,0 +1,127 @@
+"""The whole analysis of a loaded study: measures' statistics, questionnaire, Fig. 7's curves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from analysis import metrics, stats
+from analysis.load import MIN_PARTICIPANTS, StudyData
+
+#: the measures analysed with the two-way RM-ANOVA (Fig. 8), in the paper's order
+ANOVA_MEASURES = ("cost", "interaction_time", "smoothness")
+
+
+def descriptives(trials: pd.DataFrame, strategies, tasks) -> dict:
+    """measure -> task -> strategy -> {mean, sd, sem, n} over participants."""
+    out: dict = {}
+    for m in metrics.MEASURES:
+        g = trials.groupby(["task", "strategy"])[m]
+        agg = g.agg(["mean", "std", "count"])
+        out[m] = {
+            t: {s: {"mean": float(agg.loc[(t, s), "mean"]),
+                    "sd": float(agg.loc[(t, s), "std"]),
+                    "sem": float(agg.loc[(t, s), "std"] / math.sqrt(agg.loc[(t, s), "count"])),
+                    "n": int(agg.loc[(t, s), "count"])}
+                for s in strategies}
+            for t in tasks
+        }
+    return out
+
+
+def scales_of(protocol) -> dict[str, list[str]]:
+    """Questionnaire scale (topic) -> its item ids, in the protocol's order."""
+    scales: dict[str, list[str]] = {}
+    for it in protocol.questionnaire:
+        scales.setdefault(it.topic or it.id, []).append(it.id)
+    return scales
+
+
+def is_timing_task(family, task) -> bool:
+    """A task whose θ0 and θ* differ only in the family's rate parameter."""
+    diff = np.flatnonzero(~np.isclose(task.theta0, task.theta_star))
+    return family.rate_index is not None and diff.tolist() == [family.rate_index]
+
+
+def trajectories(study: StudyData, n_points: int = 400) -> list[dict]:
+    """Fig. 7's curves per task: the correct, the initial, and per strategy the learned
+    trajectory ξ(θ_final, t) averaged over participants (pointwise, in time).
+
+    Two joints are shown, the two that move most over all tasks (FE and RU on the wrist). A
+    task whose correct trajectory moves both is drawn as a path in their plane over one period;
+    otherwise (a timing task, a task moving one joint) the moving joint against time: over the
+    trial after the ramp for a timing task, over two periods for the others.
+    """
+    fam, protocol = study.family, study.protocol
+    n = fam.n_joints
+    spread = np.zeros(n)
+    for name in study.tasks:
+        task = protocol.tasks[name]
+        span = metrics.period(fam, task.theta_star)
+        times = np.linspace(0.0, span if math.isfinite(span) else protocol.duration, 200)
+        for theta in (task.theta_star, task.theta0):
+            spread = np.maximum(spread, np.ptp(fam.sample(np.array(theta), times)[:, :n], axis=0))
+    joints = tuple(sorted(np.argsort(-spread, kind="stable")[:2].tolist()))
+    panels = []
+    for name in study.tasks:
+        task = protocol.tasks[name]
+        periods = [metrics.period(fam, task.theta_star), metrics.period(fam, task.theta0)]
+        periods = [p for p in periods if math.isfinite(p)]
+        one = max(periods) if periods else protocol.duration
+        probe = fam.sample(np.array(task.theta_star), np.linspace(0.0, one, 200))
+        moving = [j for j in joints if np.ptp(probe[:, j]) > 1e-9]
+        if is_timing_task(fam, task):
+            kind, span = "time", protocol.duration - protocol.ramp
+        elif len(moving) == len(joints) == 2:
+            kind, span = "path", one
+        else:
+            kind, span = "time", 2 * one
+        times = np.linspace(0.0, span, n_points if kind == "path" else 2 * n_points)
+        learned = {}
+        for s in study.strategies:
+            rows = study.trials[(study.trials["task"] == name) & (study.trials["strategy"] == s)]
+            curves = [fam.sample(np.array(th), times) for th in rows["theta_final"]]
+            learned[s] = np.mean(curves, axis=0) if curves else None
+        panels.append({"task": name, "kind": kind, "times": times, "joints": joints,
+                       "moving": moving[0] if moving else joints[-1],
+                       "correct": fam.sample(np.array(task.theta_star), times),
+                       "initial": fam.sample(np.array(task.theta0), times),
+                       "learned": learned})
+    return panels
+
+
+def analyze(study: StudyData) -> dict:
+    """All results: a superset of results.json (``report.results_json`` picks its keys)."""
+    trials = study.trials
+    res: dict = {
+        "n_participants": int(trials["participant"].nunique()),
+        "participants": study.participants,
+        "excluded": study.excluded,
+        "synthetic": study.synthetic,
+        "strategies": study.strategies,
+        "tasks": study.tasks,
+        "descriptives": descriptives(trials, study.strategies, study.tasks),
+        "measures": {},
+        "questionnaire": {},
+        "notes": list(study.notes),
+    }
+    for m in ANOVA_MEASURES:
+        res["measures"][m] = stats.analyze_measure(
+            trials, m, "strategy", "task", "participant",
+            factor_levels=study.strategies, by_levels=study.tasks)
+    answers = study.answers
+    n_q = int(answers["participant"].nunique()) if len(answers) else 0
+    res["n_questionnaire"] = n_q
+    scales = scales_of(study.protocol)
+    if n_q >= MIN_PARTICIPANTS and scales:
+        res["questionnaire"] = stats.questionnaire(answers, scales, study.strategies)
+        res["items"] = stats.item_table(
+            answers, study.strategies, [it.id for it in study.protocol.questionnaire]
+        ).to_dict(orient="records")
+    elif scales:
+        res["notes"].append(
+            f"questionnaire not analysed: {n_q} participant(s) answered every item "
+            f"(at least {MIN_PARTICIPANTS} needed)")
+    return res
