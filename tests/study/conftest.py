@@ -1,28 +1,14 @@
 """Small, fast protocols and study files for the study tests."""
 
-import copy
-import tomllib
-
 import numpy as np
 import pytest
+from st_helpers import tiny_dict, to_toml
 
 from hardware.participants import ActualParticipant
 from hardware.sim import LinearJoints
-from study.protocol import PAPER, parse_protocol
+from study.protocol import parse_protocol
 from study.session import InProcessRunner
 from study.store import Store
-
-
-def paper_dict():
-    return tomllib.loads(PAPER.read_text())
-
-
-def tiny_dict(duration=0.3, ramp=0.1):
-    raw = copy.deepcopy(paper_dict())
-    raw["study"]["name"] = "tiny"
-    raw["study"]["duration"] = duration
-    raw["study"]["ramp"] = ramp
-    return raw
 
 
 @pytest.fixture
@@ -42,3 +28,10 @@ def runner(tiny_protocol):
     p = tiny_protocol
     return InProcessRunner(lambda: LinearJoints(p.inertia, p.damping),
                            ActualParticipant(np.ones(3)))
+
+
+@pytest.fixture
+def tiny_toml(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(to_toml(tiny_dict()))
+    return path

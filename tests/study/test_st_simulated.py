@@ -1,0 +1,112 @@
+"""Simulated studies end to end: a real study file, synthetic answers, export, the CLI."""
+
+import csv
+
+import numpy as np
+import pytest
+from st_helpers import tiny_dict, to_toml
+
+from app.cli import main
+from hardware.samples import INTERACTING, RAMP, sample_dtype
+from study.protocol import load_protocol
+from study.simulated import Experience, experience, synthetic_answers
+from study.store import Store, find_studies
+
+
+def test_the_toml_helper_round_trips_the_tiny_protocol(tiny_toml, tiny_protocol):
+    assert load_protocol(tiny_toml).fingerprint == tiny_protocol.fingerprint
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    """Two participants of the tiny protocol, simulated through the CLI on two workers."""
+    root = tmp_path_factory.mktemp("sim")
+    proto = root / "tiny.toml"
+    proto.write_text(to_toml(tiny_dict()))
+    code = main(["simulate", "study", "--participants", "2", "--seed", "7", "--workers", "2",
+                 "--data", str(root / "data"), "--protocol", str(proto)])
+    assert code == 0
+    return root, proto
+
+
+def test_simulated_study_is_a_complete_synthetic_study(simulated):
+    root, _ = simulated
+    (path,) = find_studies(root / "data")
+    with Store(path) as store:
+        trials = store.trials()
+        assert len(trials) == 2 * 21 and set(trials["status"]) == {"complete"}
+        assert trials["synthetic"].all() and store.participants()["synthetic"].all()
+        p = store.protocol()
+        n = int(round(p.duration / p.dt))
+        assert (trials["n_samples"] == n).all()
+        s = store.samples(int(trials["trial_id"].iloc[-1]))
+        assert s.dtype == sample_dtype(3, 7) and np.allclose(np.diff(s["t"]), p.dt)
+        answers = store.answers()
+        assert len(answers) == 2 * 3 * 8 and answers["synthetic"].all()
+        assert answers["value"].between(1, 7).all()
+        assert store.integrity_check() == "ok"
+    assert not list((root / "data").glob("*.partial*"))
+
+
+def test_the_same_seed_gives_the_same_study(simulated, tmp_path):
+    root, proto = simulated
+    assert main(["simulate", "study", "--participants", "2", "--seed", "7", "--workers", "1",
+                 "--data", str(tmp_path), "--protocol", str(proto)]) == 0
+    with Store(find_studies(root / "data")[0]) as a, Store(find_studies(tmp_path)[0]) as b:
+        assert a.answers()["value"].tolist() == b.answers()["value"].tolist()
+        ta, tb = a.trials(), b.trials()
+        last_a, last_b = int(ta["trial_id"].iloc[-1]), int(tb["trial_id"].iloc[-1])
+        assert a.samples(last_a).tobytes() == b.samples(last_b).tobytes()
+
+
+def test_export_writes_tidy_csv(simulated, tmp_path):
+    root, _ = simulated
+    out = tmp_path / "csv"
+    assert main(["export", str(root / "data"), "--out", str(out)]) == 0
+    (folder,) = [p for p in out.iterdir()]
+    with open(folder / "trials.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 9 and {r["kind"] for r in rows} == {"recorded"}
+    with open(folder / "answers.csv") as f:
+        assert len(list(csv.DictReader(f))) == 2 * 24
+    with open(folder / rows[0]["samples_file"]) as f:
+        reader = csv.DictReader(f)
+        ticks = list(reader)
+    assert len(ticks) == 300 and "theta_g" in reader.fieldnames and "u_h_RU" in reader.fieldnames
+
+
+def test_bad_folders_are_one_line_errors_and_nothing_is_written(tmp_path, capsys):
+    (tmp_path / "notes.sqlite").write_text("not a database")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["export", str(tmp_path)]) == 2
+    assert main(["export", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("lqrl-study: error:") for line in err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def _samples(error_start, error_end, interacting=0.5):
+    n = 10_000
+    s = np.zeros(n, sample_dtype(3, 7))
+    s["t"] = np.arange(n) * 1e-3
+    s["flags"][:1000] = RAMP
+    e = np.linspace(error_start, error_end, n)
+    s["xi_star"][:, 1] = e
+    s["flags"][1000:1000 + int(interacting * 9000)] |= INTERACTING
+    return s
+
+
+def test_the_answer_model_follows_what_the_participant_experienced():
+    learned = experience(_samples(0.3, 0.0, interacting=0.2))
+    stuck = experience(_samples(0.3, 0.3, interacting=0.9))
+    assert learned.learned > 0.8 and stuck.learned == 0.0
+    assert learned.speed > stuck.speed and learned.interacting < stuck.interacting
+    p = load_protocol()
+    rng = np.random.default_rng(0)
+    good = [synthetic_answers(p, [learned], rng, 0.0) for _ in range(20)]
+    bad = [synthetic_answers(p, [stuck], rng, 0.0) for _ in range(20)]
+    mean = lambda answers, item: np.mean([a[item] for a in answers])  # noqa: E731
+    assert mean(good, "learned") > mean(bad, "learned") + 3
+    assert mean(good, "not_learned") < mean(bad, "not_learned") - 3
+    assert all(1 <= v <= 7 for a in good + bad for v in a.values())
+    assert isinstance(learned, Experience)
