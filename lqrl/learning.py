@@ -67,7 +67,9 @@ class LearningRule:
         """Eq. 9: θ̇ = α Jᵀ [λ1 I; λ2 I] u_h, for a Jacobian J of shape (2n, m)."""
         n = u_h.shape[0]
         m = J.shape[1]
-        grad = self.lambda1 * (u_h @ J[:n])
+        grad = u_h @ J[:n]
+        if self.lambda1 != 1.0:  # (1.0 * v is v: skipping it changes no bit)
+            grad = self.lambda1 * grad
         if self.lambda2:
             grad = grad + self.lambda2 * (u_h @ J[n:])
         if self.sparse is not None and self.sparse < m:
@@ -76,10 +78,15 @@ class LearningRule:
         return self.rates(m) * grad
 
     def update(
-        self, family: Trajectory, theta: np.ndarray, tau: float, u_h: np.ndarray, dt: float
+        self, family: Trajectory, theta: np.ndarray, tau: float, u_h: np.ndarray, dt: float,
+        J: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
-        """One tick of learning: returns the new θ and the (possibly rescaled) clock τ."""
-        J = family.jacobian(theta, tau)
+        """One tick of learning: returns the new θ and the (possibly rescaled) clock τ.
+
+        J: the Jacobian at (θ, τ) if the caller already has it (else it is evaluated here).
+        """
+        if J is None:
+            J = family.jacobian(theta, tau)
         dtheta = dt * self.theta_dot(J, u_h)
         r = family.rate_index if self.timing is not None else None
         if r is not None:

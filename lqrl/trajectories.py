@@ -20,6 +20,9 @@ class Trajectory(ABC):
     n_params: int
     #: index of a timing (rate) parameter learned by the timing rule, or None
     rate_index: int | None = None
+    #: True when ξ(θ, t) = jacobian(θ, t) @ θ exactly (linear regression): a strategy that has
+    #: the Jacobian at (θ, t) may then compute the state from it
+    linear: bool = False
 
     @abstractmethod
     def state(self, theta: np.ndarray, t: float) -> np.ndarray:
@@ -41,6 +44,8 @@ class LinearRegression(Trajectory):
     ``basis(t)`` returns Φ(t) of shape (2n, m): position rows first, then velocity rows.
     """
 
+    linear = True
+
     def __init__(self, basis: Callable[[float], np.ndarray], n_joints: int, n_params: int):
         self.basis = basis
         self.n_joints = n_joints
@@ -59,14 +64,24 @@ def stirring_basis(t: float) -> np.ndarray:
     The ``t`` column is the spurious offset the robot should learn to ignore (Section 6.1).
     """
     s, c = math.sin(t), math.cos(t)
-    return np.array(
-        [
-            [t, s, 1.0, 0.0],
-            [0.0, c, 0.0, 1.0],
-            [1.0, c, 0.0, 0.0],
-            [0.0, -s, 0.0, 0.0],
-        ]
-    )
+    # filled into a template: the same values as the nested list, in half the time
+    P = _STIRRING_TEMPLATE.copy()
+    P[0, 0] = t
+    P[0, 1] = s
+    P[1, 1] = c
+    P[2, 1] = c
+    P[3, 1] = -s
+    return P
+
+
+_STIRRING_TEMPLATE = np.array(
+    [
+        [0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0],
+    ]
+)
 
 
 def stirring() -> LinearRegression:

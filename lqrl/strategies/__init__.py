@@ -7,10 +7,11 @@ from lqrl.strategies.base import Strategy
 from lqrl.strategies.deform import Deform
 from lqrl.strategies.impedance import Impedance
 from lqrl.strategies.lqr_learning import LQRLearning
+from lqrl.strategies.replan import Replan
 from lqrl.strategies.share import Share
 
 STRATEGIES: dict[str, type[Strategy]] = {
-    cls.name: cls for cls in (LQRLearning, Share, Deform, Impedance)
+    cls.name: cls for cls in (LQRLearning, Share, Deform, Impedance, Replan)
 }
 
 
@@ -25,4 +26,7 @@ def make_strategy(name: str, family, theta0, gain, **options) -> Strategy:
     return cls(family, theta0, gain, **options)
 
 
-__all__ = ["STRATEGIES", "Deform", "Impedance", "LQRLearning", "Share", "Strategy", "make_strategy"]
+__all__ = [
+    "STRATEGIES", "Deform", "Impedance", "LQRLearning", "Replan", "Share", "Strategy",
+    "make_strategy",
+]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from lqrl.learning import LearningRule
 from lqrl.strategies.base import Strategy
 
@@ -10,6 +12,9 @@ class LQRLearning(Strategy):
     """Each tick: θ ← θ + dt·α Jᵀ[λ1 I; λ2 I] u_h (Eq. 9), then u_r = −K(x − ξ(θ, τ)) (Eq. 12).
 
     With no interaction (u_h exactly zero) θ̇ is exactly zero, so the Jacobian is not evaluated.
+    For a linear family (ξ = Φ(τ) θ) the state is Φ(τ) θ from the Jacobian the rule used; the
+    checks run on Python floats. Both keep every result bit for bit and halve the step's time
+    (see ``lqrl-study bench``).
     """
 
     name = "lqrl"
@@ -19,9 +24,18 @@ class LQRLearning(Strategy):
         super().__init__(family, theta0, gain)
 
     def step(self, t, x, u_h, dt):
-        self._check_finite(x, u_h)
-        if u_h.any():
-            self.theta, self.tau = self.rule.update(self.family, self.theta, self.tau, u_h, dt)
-        xi = self.family.state(self.theta, self.tau)
+        us = u_h.tolist()
+        if not math.isfinite(sum(x.tolist()) + sum(us)):
+            self._check_finite(x, u_h)  # raises the one message for NaN/inf
+        family, tau = self.family, self.tau
+        if any(us):
+            J = family.jacobian(self.theta, tau)
+            self.theta, self.tau = self.rule.update(family, self.theta, tau, u_h, dt, J=J)
+            if family.linear and self.tau == tau:
+                xi = J @ self.theta
+            else:
+                xi = family.state(self.theta, self.tau)
+        else:
+            xi = family.state(self.theta, tau)
         self.tau += dt
-        return self._track(x, xi), xi
+        return self.gain @ (xi - x), xi
