@@ -39,7 +39,9 @@ class Controller:
     correct, theta_star: the correct trajectory ξ(θ*, t), shown to the participant and recorded.
     participant: a simulated person; its torque is applied to the robot as an external torque
         from the end of the ramp on (during the ramp the person waits).
-    estimator: turns the robot's raw ``Reading.tau_h`` into u_h (``update(raw) -> u_h``).
+    estimator: turns the robot's raw ``Reading.tau_h`` into u_h (``update(raw) -> u_h``);
+        default: the robot's own (``robot.make_estimator()``, e.g. current sense on the
+        OpenWrist), None where tau_h already is the human torque.
     supervisor: the safety layer (``hardware.safety.Supervisor``); None runs without one.
     ramp: start-up ramp (s): the strategy's torque is scaled by t/ramp, it sees u_h = 0 (no
         learning, no interaction) and the RAMP flag is set.
@@ -83,7 +85,7 @@ class Controller:
         self.strategy = strategy
         self.correct = correct
         self.participant = participant
-        self.estimator = estimator
+        self.estimator = estimator if estimator is not None else robot.make_estimator()
         self.supervisor = supervisor
         self.ramp = float(ramp)
         self.threshold = float(interaction_threshold)

@@ -73,6 +73,11 @@ class Robot(ABC):
         """Simulations integrate their dynamics over dt with the torques last written (and any
         external torque); a real robot ignores it: its world advances by itself."""
 
+    def make_estimator(self):
+        """The estimator that turns this robot's raw ``Reading.tau_h`` into u_h, or None when
+        tau_h already is the human torque (the controller uses it unless given another)."""
+        return None
+
     def close(self) -> None:
         """Release the robot; always leaves it disabled."""
         self.disable()
