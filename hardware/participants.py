@@ -46,3 +46,27 @@ class ActualParticipant(Participant):
         n = x.shape[0] // 2
         e = xi_star - x
         return self.kp * e[:n] + self.kv * e[n:]
+
+
+class Intermittent(Participant):
+    """A person who corrects only when it matters: wraps a model, starts pushing once its torque
+    exceeds ``start`` (N·m) and lets go once it falls below ``stop`` (hysteresis, stop < start).
+
+    With it a simulated person makes distinct corrections that can be counted (Section 6.2-6.3).
+    """
+
+    def __init__(self, model: Participant, start: float, stop: float):
+        if not 0 <= stop < start:
+            raise ValueError("Intermittent: need 0 <= stop < start (N·m)")
+        self.model, self.start, self.stop = model, float(start), float(stop)
+        self.pushing = False
+
+    def reset(self, seed: int | None = None) -> None:
+        self.model.reset(seed)
+        self.pushing = False
+
+    def torque(self, t, x, xi, xi_star):
+        u = self.model.torque(t, x, xi, xi_star)
+        size = float(np.sqrt(np.dot(u, u)))
+        self.pushing = size > (self.stop if self.pushing else self.start)
+        return u if self.pushing else np.zeros_like(u)
