@@ -111,3 +111,16 @@ def period(family: Trajectory, theta) -> float:
         return math.nan
     rate = abs(float(np.asarray(theta, dtype=float)[family.rate_index]))
     return 2 * math.pi / rate if rate > 0 else math.nan
+
+
+def corrections(samples: np.ndarray, threshold: float) -> int:
+    """How many separate corrections: onsets of ‖u_h‖ > ``threshold`` (N·m) (Section 6.3)."""
+    _check(samples, need=1)
+    above = np.linalg.norm(samples["u_h"], axis=1) > threshold
+    return int(above[0]) + int(np.count_nonzero(above[1:] & ~above[:-1]))
+
+
+def human_effort(samples: np.ndarray) -> float:
+    """The person's effort ∫‖u_h‖ dt (N·m·s) over the trial (Section 6.1)."""
+    _check(samples)
+    return float(np.trapezoid(np.linalg.norm(samples["u_h"], axis=1), samples["t"]))
