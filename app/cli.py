@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--data", default="data", help="(study) data folder")
     m.add_argument("--workers", type=_positive_int, default=2, help="(study) processes")
     m.add_argument("--protocol", default=None, help="(study) protocol TOML file")
+    m.add_argument("--recorded-only", action="store_true",
+                   help="(study) skip the familiarisation trials (simulated people do not learn)")
 
     b = sub.add_parser("bench", help="measure strategy steps, or the 1 kHz loop with --loop")
     b.add_argument("--loop", action="store_true", help="the controller loop at 1 kHz")

@@ -15,6 +15,7 @@ def run(args) -> int:
     summary = simulate_study(
         args.data, participants=args.participants, seed=args.seed, workers=args.workers,
         protocol=protocol, progress=not as_json and sys.stderr.isatty(),
+        practice=not getattr(args, "recorded_only", False),
     )
     if as_json:
         print(json.dumps(summary))

@@ -26,6 +26,7 @@ is per answer, both from the participant's seed. Items whose topic is not one of
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -150,14 +151,28 @@ def _replace_target(path: Path) -> None:
         raise InputError(f"{path}: holds real participants; choose another --data folder")
 
 
+def recorded_only(protocol: Protocol) -> Protocol:
+    """The protocol without familiarisation: no practice trials, no unrecorded tasks.
+
+    A simulated person does not learn between trials, so its practice trials change nothing
+    in the recorded ones; the stored protocol says what was run (its own name and fingerprint).
+    """
+    return dataclasses.replace(
+        protocol, name=f"{protocol.name} (recorded trials only)", practice_trials=0,
+        tasks={k: t for k, t in protocol.tasks.items() if t.recorded})
+
+
 def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: int = 0,
                    workers: int = 2, protocol: Protocol | None = None,
-                   progress: bool = True) -> dict:
+                   progress: bool = True, practice: bool = True) -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
 
-    Returns a summary: path, trials, simulated seconds, wall seconds, realtime factor.
+    ``practice=False`` runs ``recorded_only(protocol)``. Returns a summary: path, trials,
+    simulated seconds, wall seconds, realtime factor.
     """
     protocol = protocol if protocol is not None else load_protocol()
+    if not practice:
+        protocol = recorded_only(protocol)
     if participants < 1 or workers < 1:
         raise InputError("participants and workers must be >= 1")
     target = study_path(data_dir, seed)
@@ -220,7 +235,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     return {"path": str(target), "participants": participants, "trials": n_trials,
             "simulated_s": sim_seconds, "wall_s": wall, "worker_cpu_s": cpu,
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
-            "workers": workers, "seed": seed}
+            "workers": workers, "seed": seed, "protocol": protocol.name}
 
 
 def _advance(sm: SessionManager, protocol: Protocol, results: dict, extra: dict) -> int:
