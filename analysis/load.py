@@ -23,7 +23,7 @@ from lqrl.trajectories import Trajectory
 from study.protocol import Protocol
 from study.store import Store, find_studies
 
-MIN_PARTICIPANTS = 2
+MIN_PARTICIPANTS = 3  # Mauchly's test needs n - 1 >= 2
 
 
 @dataclass
@@ -106,6 +106,7 @@ def load_study(
     Raises InputError (one line) when nothing can be analysed.
     """
     files = find_studies(data_dir)
+    skipped = sorted(set(Path(data_dir).glob("*.sqlite")) - set(files))
     stores = _open_all(files)
     try:
         protocol = _check_same_protocol(stores)
@@ -118,7 +119,8 @@ def load_study(
         family = build_family(protocol.trial_spec(strategies[0], tasks[0]))
         cells = {(s, t) for s in strategies for t in tasks}
 
-        chosen, excluded, notes, synthetic = [], [], [], False
+        chosen, excluded, synthetic = [], [], False
+        notes = [f"{p.name}: not an lqrl-study file, not read" for p in skipped]
         all_answers = []
         for store, people in zip(stores, parts, strict=True):
             trials = store.trials()

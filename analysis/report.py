@@ -18,6 +18,7 @@ import pingouin as pg
 
 from analysis import figures, labels, metrics, pipeline, stats
 from analysis.load import StudyData
+from lqrl.errors import InputError
 
 ANOVA_KEYS = ("effect", "F", "df1", "df2", "p", "p_gg", "eps", "effect_size")
 
@@ -174,10 +175,10 @@ _ANOVA_HEAD = ["Effect", "F", "df", "p", "ε (GG)", "df (GG)", "p (GG)", "Mauchl
                "Mauchly p", "η²_G", "η²_p"]
 
 
-def _posthoc_rows(rows: list[dict], by: str | None) -> list[list]:
+def _posthoc_rows(rows: list[dict], by: str, tasks: list[str]) -> list[list]:
     out = []
     for r in rows:
-        lead = [labels.task(r[by]) if by and r.get(by) != "all" else "all tasks"] if by else []
+        lead = [labels.task(r[by], tasks) if r.get(by) != "all" else "all tasks"]
         out.append(lead + [
             f"{labels.strategy(r['A'])} vs {labels.strategy(r['B'])}",
             _f(r["mean_A"], 3), _f(r["mean_B"], 3), _f(r["T"]), _f(r["dof"], 0), _p(r["p"]),
@@ -227,6 +228,7 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
     for m in pipeline.ANOVA_MEASURES:
         r = res["measures"][m]
         parts.append(f"<h3>{_e(labels.MEASURE[m])}</h3>")
+        parts.append("<p class='note'>Mean ± SEM over participants</p>")
         d = res["descriptives"][m]
         parts.append(_table(["Task", *[labels.strategy(s) for s in strategies]],
                             [[labels.task(t, tasks)] + [f"{_f(d[t][s]['mean'], 3)} ± "
@@ -246,7 +248,7 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
                          "strategies over all tasks.</p>")
         parts.append("<p class='note'>Post hoc: paired t-tests, Holm-corrected</p>")
         head = ["Task", "Comparison", "mean A", "mean B", "t", "df", "p", "p (Holm)", "d_av"]
-        parts.append(_table(head, _posthoc_rows(r["posthoc"], "task"), left=2))
+        parts.append(_table(head, _posthoc_rows(r["posthoc"], "task", tasks), left=2))
     fe = res["descriptives"]["final_parameter_error"]
     parts.append("<h3>Final parameter error ‖θ − θ*‖ (descriptive)</h3>")
     parts.append(_table(["Task", *[labels.strategy(s) for s in strategies]],
@@ -293,8 +295,13 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
 
 
 def write_report(study: StudyData, res: dict, out_dir: str | Path) -> dict[str, Path]:
-    """Write the whole report folder; returns the written files by name."""
+    """Write the whole report folder; returns the written files by name.
+
+    Raises InputError when the folder cannot be written (nothing is written then).
+    """
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; choose another --out")
     panels = pipeline.trajectories(study)
     t1_rows = figures.table1_rows(res, study.protocol) if res["questionnaire"] else []
     built = {
@@ -313,7 +320,14 @@ def write_report(study: StudyData, res: dict, out_dir: str | Path) -> dict[str, 
     files["answers.csv"] = _tidy_answers(study).to_csv(index=False).encode()
     files["results.json"] = (dumps(results_json(res)) + "\n").encode()
     files["report.html"] = build_html(study, res, built, t1_rows).encode()
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".lqrl-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"{out}: cannot write the report here ({exc.strerror or exc}); "
+                         "choose another --out") from None
     written = {}
     for name, data in files.items():
         figures.write_atomic(out / name, data)

@@ -77,8 +77,6 @@ def _check_complete(df: pd.DataFrame, dv: str, within: list[str], subject: str) 
         raise ValueError(
             f"{dv}: every {subject} needs exactly one value per {' x '.join(within)} cell"
         )
-    if df[subject].nunique() < 2:
-        raise ValueError("a repeated-measures ANOVA needs at least 2 participants")
 
 
 def _row(effect: str, r: pd.Series) -> dict:
@@ -120,10 +118,7 @@ def rm_anova_two_way(
     """
     a, b = within
     _check_complete(df, dv, [a, b], subject)
-    with _quiet():
-        res = pg.rm_anova(
-            data=df, dv=dv, within=[a, b], subject=subject, correction=True, effsize="ng2"
-        )
+    res = _rm_anova(df, dv, [a, b], subject)
     names = {a: a, b: b, f"{a} * {b}": f"{a}:{b}"}
     return [_row(names[r["Source"]], r) for _, r in res.iterrows()]
 
@@ -133,11 +128,18 @@ def rm_anova_one_way(
 ) -> dict:
     """One-way repeated-measures ANOVA (Mauchly, GG correction, η²_G): one dict as above."""
     _check_complete(df, dv, [within], subject)
-    with _quiet():
-        res = pg.rm_anova(
-            data=df, dv=dv, within=within, subject=subject, correction=True, effsize="ng2"
-        )
+    res = _rm_anova(df, dv, within, subject)
     return _row(within, res.iloc[0])
+
+
+def _rm_anova(df: pd.DataFrame, dv: str, within, subject: str) -> pd.DataFrame:
+    """pingouin's rm_anova with Mauchly's test and the GG correction (needs >= 3 subjects:
+    with 2, Mauchly's test divides by zero)."""
+    if df[subject].nunique() < 3:
+        raise ValueError("a repeated-measures ANOVA with sphericity test needs >= 3 participants")
+    with _quiet():
+        return pg.rm_anova(data=df, dv=dv, within=within, subject=subject, correction=True,
+                           effsize="ng2")
 
 
 def comparison_pairs(levels, focus: str = FOCUS) -> list[tuple[str, str]]:

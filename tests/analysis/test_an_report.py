@@ -1,0 +1,192 @@
+"""From a study folder to the report: what the analyst gets, and how bad folders are refused."""
+
+import json
+import sqlite3
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import synthetic_trial, write_study
+
+from analysis import figures, pipeline, report
+from analysis.load import load_study
+from app.cli import main
+from lqrl.errors import InputError
+from study.store import Store
+
+SMALL = {"duration": 2.0, "fs": 100.0}
+
+
+def test_loads_every_recorded_condition_with_its_measures(study_dir):
+    study = load_study(study_dir)
+    assert study.participants == ["P01", "P02", "P03", "P04", "P05"]
+    assert len(study.trials) == 5 * 9 and study.excluded == [] and study.synthetic
+    assert set(study.tasks) == {"global", "local", "timing"}
+    means = study.trials.groupby("strategy")["final_parameter_error"].mean()
+    assert means["lqrl"] < means["deform"] < means["share"]  # the fake data's structure
+    assert len(study.answers) == 5 * 3 * 8
+
+
+def test_missing_trials_exclude_the_participant_listwise_and_say_so(tmp_path):
+    write_study(tmp_path / "s.sqlite", n=4, skip={("P02", "deform", "timing")}, **SMALL)
+    study = load_study(tmp_path)
+    assert "P02" not in study.participants and len(study.participants) == 3
+    (ex,) = study.excluded
+    assert ex["participant"] == "P02" and ex["analysis"] == "objective"
+    assert "deform/timing" in ex["reason"]
+    assert "P02" in study.questionnaire_participants  # answered everything: kept there
+    res = pipeline.analyze(study)
+    assert report.results_json(res)["excluded"] == [ex]
+
+
+def test_a_redone_trial_replaces_its_aborted_attempt(tmp_path):
+    path = write_study(tmp_path / "s.sqlite", n=3, skip={("P01", "lqrl", "local")}, **SMALL)
+    with Store(path) as store:
+        old = store.trials().query("participant == 'P01' and strategy == 'lqrl' and "
+                                   "task == 'local'").iloc[0]
+        pid = store.participant_id("P01")
+        tid, attempt = store.begin_trial(
+            session_id=int(old.session_id), participant_id=pid, step=int(old.step), block=0,
+            strategy="lqrl", task="local", kind="recorded", spec_json="{}", n_joints=3,
+            n_params=7, synthetic=True)
+        s = synthetic_trial(store.protocol(), "lqrl", "local", np.random.default_rng(9), **SMALL)
+        store.append_samples(tid, s)
+        store.finish_trial(tid, "complete")
+    study = load_study(tmp_path)
+    assert study.excluded == []
+    used = study.trials.query("participant == 'P01' and strategy == 'lqrl' and task == 'local'")
+    assert used["attempt"].tolist() == [attempt] == [2]
+    assert any("1 aborted" in n for n in study.notes)
+
+
+def test_the_same_participant_in_two_files_is_refused(tmp_path):
+    write_study(tmp_path / "a.sqlite", n=2, **SMALL)
+    write_study(tmp_path / "b.sqlite", n=2, codes=["P02", "P09"], **SMALL)
+    with pytest.raises(InputError, match=r"'P02' is in both a.sqlite and b.sqlite"):
+        load_study(tmp_path)
+
+
+def test_two_files_with_different_participants_are_pooled(tmp_path):
+    write_study(tmp_path / "a.sqlite", n=2, **SMALL)
+    write_study(tmp_path / "b.sqlite", n=2, codes=["P07", "P08"], seed=3, **SMALL)
+    study = load_study(tmp_path)
+    assert study.participants == ["P01", "P02", "P07", "P08"]
+
+
+def test_bad_folders_get_one_clear_message(tmp_path):
+    with pytest.raises(InputError, match="not a study folder"):
+        load_study(tmp_path)  # empty
+    (tmp_path / "notes.sqlite").write_text("not a database")
+    (tmp_path / "data.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(InputError, match="not a study folder"):
+        load_study(tmp_path)
+    with pytest.raises(InputError, match="no such folder"):
+        load_study(tmp_path / "missing")
+
+
+def test_another_schema_version_is_refused(tmp_path):
+    path = write_study(tmp_path / "s.sqlite", n=2, **SMALL)
+    con = sqlite3.connect(path)
+    con.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
+    con.commit()
+    con.close()
+    with pytest.raises(InputError, match="schema version 99"):
+        load_study(tmp_path)
+
+
+def test_a_single_participant_cannot_be_analysed(tmp_path):
+    write_study(tmp_path / "s.sqlite", n=1, **SMALL)
+    with pytest.raises(InputError, match=r"1 participant with complete recorded trials \(P01\)"):
+        load_study(tmp_path)
+
+
+def test_two_participants_are_too_few_for_the_sphericity_test(tmp_path):
+    write_study(tmp_path / "s.sqlite", n=2, **SMALL)
+    with pytest.raises(InputError, match="needs at least 3"):
+        load_study(tmp_path)
+
+
+def _run(argv, capsys):
+    rc = main(argv)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_analyze_writes_the_report_folder_and_json(study_dir, tmp_path, capsys):
+    out = tmp_path / "rep"
+    rc, stdout, _ = _run(["analyze", str(study_dir), "--out", str(out), "--json"], capsys)
+    assert rc == 0
+    res = json.loads(stdout)
+    assert set(res) == {"n_participants", "excluded", "measures", "questionnaire"}
+    assert res["n_participants"] == 5
+    assert set(res["measures"]) == {"cost", "interaction_time", "smoothness"}
+    for m in res["measures"].values():
+        assert set(m) == {"anova", "simple_effects", "posthoc"}
+        assert [a["effect"] for a in m["anova"]] == ["strategy", "task", "strategy:task"]
+        assert all(set(a) == set(report.ANOVA_KEYS) for a in m["anova"])
+    assert set(res["questionnaire"]) == {"learning", "predictability", "speed", "effort"}
+    for q in res["questionnaire"].values():
+        assert set(q) == {"alpha", "alpha_ci", "anova", "posthoc"}
+        assert len(q["alpha_ci"]) == 2 and set(q["anova"]) == set(report.ANOVA_KEYS)
+        assert [(p["A"], p["B"]) for p in q["posthoc"]] == [("lqrl", "share"), ("lqrl", "deform")]
+    assert json.loads((out / "results.json").read_text()) == res
+    for name in ("fig7", "fig8", "table1"):
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert "<svg" in (out / f"{name}.svg").read_text()
+    trials = pd.read_csv(out / "trials.csv")
+    assert list(trials.columns) == ["participant", "strategy", "task", "cost",
+                                    "interaction_time", "smoothness", "final_parameter_error"]
+    assert len(trials) == 45
+    answers = pd.read_csv(out / "answers.csv")
+    assert len(answers) == 120
+    flipped = answers[answers["reverse"]]
+    assert (flipped["scored"] == 8 - flipped["value"]).all()
+
+
+def test_the_report_is_self_contained_and_says_the_data_are_synthetic(study_dir, tmp_path,
+                                                                        capsys):
+    out = tmp_path / "rep"
+    rc, stdout, _ = _run(["analyze", str(study_dir), "--out", str(out)], capsys)
+    assert rc == 0 and "SYNTHETIC DATA" in stdout and "report.html" in stdout
+    html = (out / "report.html").read_text()
+    assert "SYNTHETIC DATA" in html
+    assert html.count("<svg") >= 3  # the figures are inline
+    for external in ("<script src", "<link", "src=\"http", "src='http", "<img src=\"fig"):
+        assert external not in html
+    assert "one-way repeated-measures ANOVAs of strategy within each task" in html
+    assert "Cronbach" in html and "Holm" in html and "Mauchly" in html
+
+
+def test_real_participants_data_are_not_called_synthetic(tmp_path, capsys):
+    write_study(tmp_path / "s.sqlite", n=3, synthetic=False, **SMALL)
+    rc, stdout, _ = _run(["analyze", str(tmp_path)], capsys)
+    assert rc == 0 and "SYNTHETIC" not in stdout
+    assert "SYNTHETIC" not in (tmp_path / "report" / "report.html").read_text()
+
+
+@pytest.mark.parametrize("case", ["empty", "single", "out_is_a_file"])
+def test_bad_data_exit_2_with_one_line_and_no_report(tmp_path, capsys, case):
+    data = tmp_path / "data"
+    data.mkdir()
+    out = tmp_path / "rep"
+    if case == "single":
+        write_study(data / "s.sqlite", n=1, **SMALL)
+    if case == "out_is_a_file":
+        write_study(data / "s.sqlite", n=3, **SMALL)
+        out.write_text("x")
+    rc, stdout, stderr = _run(["analyze", str(data), "--out", str(out)], capsys)
+    assert rc == 2
+    assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr
+    assert stderr.startswith("lqrl-study: error: ")
+    assert not (out.is_dir() and any(out.iterdir()))
+
+
+def test_fig8_marks_exactly_the_significant_pairs(study_dir):
+    study = load_study(study_dir)
+    res = pipeline.analyze(study)
+    fig = figures.fig8(res)
+    for ax, m in zip(fig.axes, pipeline.ANOVA_MEASURES, strict=True):
+        stars = [t for t in ax.texts if t.get_text() == "*"]
+        expected = sum(r["significant"] for r in res["measures"][m]["posthoc"]
+                       if r["task"] != "all")
+        assert len(stars) == expected
