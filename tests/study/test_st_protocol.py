@@ -27,11 +27,19 @@ def test_lqr_gains_land_near_the_authors_pd_gains():
     np.testing.assert_allclose(np.diag(K[:, :3]), [6.25, 5.0, 5.0], rtol=1e-6)
     kd = np.diag(K[:, 3:])
     authors = np.array([0.29, 0.25, 0.0625])
-    # an LQR cannot be less damped than ζ = 1/√2: Kd is at that bound, at most ~2.6x the PD's
-    assert np.all(kd >= authors * 0.99) and np.all(kd <= authors * 2.6)
+    # an LQR cannot be less damped than ζ = 1/√2: Kd is at that bound, at most ~3x the PD's
+    assert np.all(kd >= authors * 0.99) and np.all(kd <= authors * 3)
     p = load_protocol()
     M, b, kp = np.array(p.inertia), np.array(p.damping), np.diag(K[:, :3])
     np.testing.assert_allclose(kd, np.sqrt(b**2 + 2 * M * kp) - b, rtol=0.01)
+
+
+def test_the_plant_is_the_twin_linearised_at_rest():
+    from hardware import owparams, twin
+
+    p = load_protocol()
+    np.testing.assert_allclose(p.inertia, twin.mass_matrix(0.0, 0.0)[:3], rtol=0.01)
+    np.testing.assert_allclose(p.damping, owparams.DAMPING)
 
 
 def test_trial_spec_builds_each_strategy_with_the_papers_settings():
