@@ -57,6 +57,7 @@ class _Active:
         self.late: list[np.ndarray] = []
         self.missed = 0
         self.t_first = self.t_last = None
+        self.seen_running = False
 
     def observe(self, samples: np.ndarray) -> None:
         if len(samples) == 0:
@@ -301,12 +302,18 @@ class SessionManager:
             raise InputError("no controller attached to this session")
         status = dict(self.runner.status())
         with self._lock:
-            if self._active is not None:
+            a = self._active
+            if a is not None:
                 self.feed(self.runner.drain())
-                if status.get("state") in ("safe", "fault"):
-                    self._close("aborted", status, [("fault", status.get("fault") or
-                                                     status.get("state"))])
-                elif status.get("state") == "done" and not status.get("trial_running"):
+                state = status.get("state")
+                # the runner may still report the previous trial's "done" until it has taken
+                # the start command: only a "done" after this trial was seen running ends it
+                if status.get("trial_running") or state in ("ramp", "running"):
+                    a.seen_running = True
+                if state in ("safe", "fault"):
+                    self._close("aborted", status, [("fault", status.get("fault") or state)])
+                elif state == "done" and not status.get("trial_running") and (
+                        a.seen_running or not getattr(self.runner, "paced", True)):
                     self.feed(self.runner.drain())
                     self._close("complete", status)
         status["session"] = self.progress()
