@@ -27,9 +27,13 @@ import math
 
 import numpy as np
 
-from hardware.robot import Limits
+from hardware.robot import Limits, RobotState
 from hardware.sim import SimulatedRobot
 from lqrl.errors import InputError
+
+
+class ArmDiverged(RuntimeError):
+    """The simulation blew up (speeds beyond 1000 rad/s or non-finite values)."""
 
 
 class PlanarArm(SimulatedRobot):
@@ -125,6 +129,12 @@ class PlanarArm(SimulatedRobot):
         t1, t2 = float(tau[0]), float(tau[1])
         q1, q2 = float(self.q[0]), float(self.q[1])
         v1, v2 = float(self.qd[0]), float(self.qd[1])
+        if not math.isfinite(t1 + t2 + q1 + q2 + v1 + v2) or abs(v1) + abs(v2) > 1e3:
+            self.state = RobotState.FAULT
+            raise ArmDiverged(
+                f"the simulated arm diverged at t = {self.t:.3f} s (q = {self.q}, q̇ = {self.qd},"
+                f" τ = {tau}): the controller or the simulated person is unstable"
+            )
         f = self._accel
         a1, a2 = f(q1, q2, v1, v2, t1, t2)
         h = dt / 2

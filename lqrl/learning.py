@@ -101,3 +101,19 @@ class LearningRule:
         if self.lower is not None or self.upper is not None:
             np.clip(new, self.lower, self.upper, out=new)
         return new, tau
+
+
+def normalised_rates(family: Trajectory, theta, times, gain: float = 1.0) -> np.ndarray:
+    """Per-parameter rates α_i = gain / mean_t ‖∂q/∂θ_i(t)‖² over ``times`` for Eq. 9.
+
+    A diagonal Gauss-Newton scaling: parameters whose Jacobian is small (DMP weights) or large
+    get a rate that makes one unit of position error correct about ``gain`` of itself per second
+    per N·m/rad of the person's stiffness, whatever the family's units.
+    """
+    n = family.n_joints
+    theta = np.asarray(theta, dtype=float)
+    energy = np.mean(
+        [np.sum(family.jacobian(theta, float(t))[:n] ** 2, axis=0) for t in np.asarray(times)],
+        axis=0,
+    )
+    return gain / np.maximum(energy, 1e-12)

@@ -45,6 +45,11 @@ class Strategy(ABC):
     def step(self, t: float, x: np.ndarray, u_h: np.ndarray, dt: float):
         """One control tick: returns (u_r, desired state)."""
 
+    def trajectory(self, times) -> np.ndarray:
+        """The joint positions the strategy would now follow at ``times`` if nobody pushed: its
+        learned trajectory ξ(θ) (for Share, Deform and Impedance the initial one)."""
+        return self.family.sample(self.theta, times)[:, : self.family.n_joints]
+
     def _check_finite(self, x: np.ndarray, u_h: np.ndarray) -> None:
         # one sum catches NaN and ±inf in either input (inf − inf is NaN too)
         if not math.isfinite(float(x.sum()) + float(u_h.sum())):

@@ -22,8 +22,8 @@ since the previous solve, θ̂ ← θ̂ − α ⊙ (Φ(ξ_H) − Φ(ξ_R)) = θ�
 re-plans the rest of the task (knots already in use stay fixed) and, once the new plan is in
 use, drops the deformation the plan absorbed. The update is bounded by the deformation, not by
 how long the person pushed. α defaults to a diagonal Gauss-Newton scaling,
-α_i = ``learn_gain`` / (window · mean_t ‖φ_i(t)‖²): a deformation that is exactly a change of θ over
-one window is then learned by about ``learn_gain`` of it.
+α_i = ``learn_gain`` / (window · mean_t ‖φ_i(t)‖²) (``normalised_rates``): a deformation that
+is exactly a change of θ over one window is then learned by about ``learn_gain`` of it.
 
 Replanning runs whenever there is new deformation and the last solve is done. A solve takes
 time: with a ``timer`` (e.g. time.perf_counter) its measured duration is also the simulated time
@@ -41,6 +41,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from lqrl.errors import InputError
+from lqrl.learning import normalised_rates
 from lqrl.strategies.base import Strategy
 from lqrl.strategies.deform import deformation_shape
 from lqrl.waypoints import Waypoints
@@ -103,8 +104,8 @@ class Replan(Strategy):
         ticks = t0 + self.dt * np.arange(self._ticks + self.N)
         self._F = np.array([fam.jacobian(self.theta0, t)[:n] for t in ticks])  # (T, n, m)
         if self.alpha is None:
-            energy = np.mean(np.sum(self._F[: self._ticks] ** 2, axis=1), axis=0)
-            self._alpha = self.learn_gain / (self.window * np.maximum(energy, 1e-12))
+            knots = self.knot_times
+            self._alpha = normalised_rates(fam, self.theta0, knots, self.learn_gain) / self.window
         else:
             self._alpha = np.broadcast_to(np.asarray(self.alpha, dtype=float), (m,)).copy()
         if np.any(self._alpha < 0):
@@ -175,6 +176,8 @@ class Replan(Strategy):
         self._fresh_span = None
         lead = (self.solve_seconds[-1] if self.solve_seconds else self.latency) + 2 * self.delta
         first_free = int(np.searchsorted(self.knot_times, self.tau + lead, side="right")) + 2
+        if first_free >= len(self.knot_times) - 1:
+            return  # only the fixed goal is left: nothing to re-plan (θ̂ has still learned)
         start = self.timer() if self.timer is not None else 0.0
         knots = self._solve(self.knots, first_free, self.theta)
         if self.timer is not None:
