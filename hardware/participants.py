@@ -6,9 +6,14 @@ desired state ξ(θ) and the correct state ξ(θ*).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
+
+from lqrl.errors import InputError
 
 
 class Participant(ABC):
@@ -70,3 +75,173 @@ class Intermittent(Participant):
         size = float(np.sqrt(np.dot(u, u)))
         self.pushing = size > (self.stop if self.pushing else self.start)
         return u if self.pushing else np.zeros_like(u)
+
+
+@dataclass(frozen=True)
+class Traits:
+    """One simulated person's individual characteristics (SI units, per joint where arrays).
+
+    delay: reaction delay (s): the person acts on what they saw ``delay`` s ago.
+    kp, kv: how hard they push per rad of position error and per rad/s of velocity error.
+    strength: the most torque they apply at each joint (N·m).
+    engage, release: they take hold once the position error ‖e_p‖ exceeds ``engage`` (rad) and
+        let go once it falls below ``release`` (hysteresis, release < engage).
+    muscle: time constant (s) of the first-order lag between intent and torque.
+    noise, noise_rel: motor noise, σ = noise + noise_rel·|u| (N·m), low-passed with ``muscle``.
+    """
+
+    delay: float
+    kp: np.ndarray
+    kv: np.ndarray
+    strength: np.ndarray
+    engage: float
+    release: float
+    muscle: float
+    noise: float
+    noise_rel: float
+
+    @classmethod
+    def sample(cls, seed: int) -> Traits:
+        """A person from the population: log-normal spreads around typical values."""
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7EA175]))
+
+        def spread(value, sigma, size=None):
+            return np.asarray(value) * rng.lognormal(0.0, sigma, size)
+
+        kp = spread(4.0, 0.3) * spread(1.0, 0.1, 3)  # an overall vigour, then per joint
+        release = float(spread(0.06, 0.25))
+        return cls(
+            delay=float(np.clip(rng.normal(0.2, 0.03), 0.12, 0.35)),
+            kp=kp,
+            kv=kp * float(spread(0.1, 0.3)),
+            strength=spread(1.0, 0.25) * np.array([2.0, 2.0, 1.5]),
+            engage=release * float(spread(2.5, 0.2)),
+            release=release,
+            muscle=float(spread(0.04, 0.25)),
+            noise=float(spread(0.02, 0.3)),
+            noise_rel=float(spread(0.08, 0.3)),
+        )
+
+
+class RealisticParticipant(Participant):
+    """A person who pushes the robot towards where it should be, the way people do.
+
+    The person sees the correct trajectory and the robot, with a reaction delay d. Their hand
+    on the handle acts as a spring-damper (the arm's own impedance, no delay) pulling towards
+    the correct point they saw d ago (Section 6.2: people correct where the robot *is*):
+
+        intent = clip(kp·(ξ*_p(t − d) − q) + kv·(ξ*_v(t − d) − q̇), ±strength)  while holding
+        u_h    = lag_muscle(intent) + noise,  noise = lag_muscle(N(0, noise + noise_rel·|u|))
+
+    Holding is decided on the delayed view too: they take hold when the error they saw,
+    ‖ξ*_p(t − d) − q(t − d)‖, exceeds ``engage`` and let go once it is below ``release``.
+    Traits come from ``seed`` (``Traits.sample``) unless given; the noise stream continues from
+    trial to trial, ``reset(seed)`` restarts it from a trial seed.
+    """
+
+    def __init__(self, seed: int = 0, traits: Traits | None = None, dt: float = 1e-3):
+        self.seed = seed
+        self.traits = tr = traits if traits is not None else Traits.sample(seed)
+        if tr.release >= tr.engage:
+            raise InputError("participant: release must be below engage (they let go when close)")
+        if tr.delay < 0 or tr.muscle <= 0:
+            raise InputError("participant: delay must be >= 0 s and muscle > 0 s")
+        self.dt = float(dt)
+        self._rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+        self._kp, self._kv, self._max = (np.asarray(v, float).tolist()
+                                         for v in (tr.kp, tr.kv, tr.strength))
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
+        self._seen: deque[tuple[float, list, float]] = deque()
+        self.holding = False
+        n = len(self._kp)
+        self._u = [0.0] * n
+        self._noise = [0.0] * n
+        self._draws = np.zeros((0, n))
+        self._k = 0
+
+    def _normal(self) -> np.ndarray:
+        """One standard-normal draw per joint (drawn 1000 at a time: cheap per tick)."""
+        if self._k >= len(self._draws):
+            self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp)))
+            self._k = 0
+        self._k += 1
+        return self._draws[self._k - 1]
+
+    def torque(self, t, x, xi, xi_star):
+        tr = self.traits
+        n = len(self._kp)
+        xs = xi_star.tolist()
+        xl = x.tolist()
+        seen = self._seen
+        dist_now = math.sqrt(sum((xs[j] - xl[j]) ** 2 for j in range(n)))
+        seen.append((t, xs, dist_now))
+        # what they saw ``delay`` ago: the newest observation at least that old
+        then = t - tr.delay + 1e-9
+        while len(seen) > 1 and seen[1][0] <= then:
+            seen.popleft()
+        target, dist = (seen[0][1], seen[0][2]) if seen[0][0] <= then else (None, 0.0)
+        if target is not None:
+            if self.holding and dist < tr.release:
+                self.holding = False
+            elif not self.holding and dist > tr.engage:
+                self.holding = True
+        a = min(1.0, self.dt / tr.muscle)
+        u, noise = self._u, self._noise
+        if self.holding:
+            kp, kv, mx = self._kp, self._kv, self._max
+            w = self._normal()
+            gain = math.sqrt((2.0 - a) / a)  # gives the lagged noise a stationary σ
+            for j in range(n):
+                f = kp[j] * (target[j] - xl[j]) + kv[j] * (target[n + j] - xl[n + j])
+                f = mx[j] if f > mx[j] else (-mx[j] if f < -mx[j] else f)
+                u[j] += a * (f - u[j])
+                sigma = tr.noise + tr.noise_rel * abs(u[j])
+                noise[j] += a * (float(w[j]) * sigma * gain - noise[j])
+        else:  # letting go: the torque fades with the muscle's lag
+            for j in range(n):
+                u[j] -= a * u[j]
+                noise[j] -= a * noise[j]
+        return np.array([u[j] + noise[j] for j in range(n)])
+
+
+class VirtualSpringParticipant(Participant):
+    """A hand on a spring to a handle set from outside (the browser drag on the twin).
+
+    u_h = clip(k (q_handle − q) − b q̇, ±max_torque) while a handle is set; 0 once released
+    (``set_handle(None)``). ``set_handle`` may be called from another thread between ticks.
+    """
+
+    def __init__(self, k=8.0, b=0.1, max_torque=3.0, n_joints: int = 3):
+        self.k = np.broadcast_to(np.asarray(k, dtype=float), (n_joints,)).copy()
+        self.b = np.broadcast_to(np.asarray(b, dtype=float), (n_joints,)).copy()
+        self.max_torque = np.broadcast_to(np.asarray(max_torque, float), (n_joints,)).copy()
+        self.n = n_joints
+        self._handle: np.ndarray | None = None
+
+    def set_handle(self, q) -> None:
+        """Where the handle is (rad), or None when the person lets go."""
+        if q is None:
+            self._handle = None
+            return
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
+            raise InputError(f"handle position must be {self.n} finite angles in rad, got {q!r}")
+        self._handle = q.copy()
+
+    @property
+    def handle(self) -> np.ndarray | None:
+        return None if self._handle is None else self._handle.copy()
+
+    def reset(self, seed: int | None = None) -> None:
+        self._handle = None
+
+    def torque(self, t, x, xi, xi_star):
+        h = self._handle
+        if h is None:
+            return np.zeros(self.n)
+        n = self.n
+        return np.clip(self.k * (h - x[:n]) - self.b * x[n:], -self.max_torque, self.max_torque)

@@ -355,9 +355,12 @@ class OpenWristTwin(SimulatedRobot):
     def read(self) -> Reading:
         r0, r1, r2 = self._res_t
         q0, q1, q2, v0, v1, v2 = self._s
-        q = np.array((round(q0 / r0) * r0, round(q1 / r1) * r1, round(q2 / r2) * r2))
+        # whole encoder counts (x // 1 is floor; + 0.5 rounds to the nearest count)
+        q = np.array(((q0 / r0 + 0.5) // 1 * r0, (q1 / r1 + 0.5) // 1 * r1,
+                      (q2 / r2 + 0.5) // 1 * r2))
         # the hardware velocity: one count per second
-        qd = np.array((round(v0 / r0) * r0, round(v1 / r1) * r1, round(v2 / r2) * r2))
+        qd = np.array(((v0 / r0 + 0.5) // 1 * r0, (v1 / r1 + 0.5) // 1 * r1,
+                       (v2 / r2 + 0.5) // 1 * r2))
         if self.sensor == "ideal":
             tau_h = np.array(self._ext_acted)
         else:
