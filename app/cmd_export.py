@@ -51,6 +51,13 @@ def samples_frame(samples: np.ndarray, joints=None, params=None) -> pd.DataFrame
     return pd.DataFrame(cols)
 
 
+def write_samples_csv(frame: pd.DataFrame, path: Path) -> None:
+    """numpy's writer (3x pandas' here): 9 significant digits, flags as 0/1."""
+    fmt = ["%d" if frame[c].dtype == bool else "%.9g" for c in frame.columns]
+    data = np.column_stack([frame[c].to_numpy(dtype=float) for c in frame.columns])
+    np.savetxt(path, data, fmt=fmt, delimiter=",", header=",".join(frame.columns), comments="")
+
+
 def _iso(df: pd.DataFrame) -> pd.DataFrame:
     df = df.copy()
     for col in df.columns:
@@ -79,9 +86,8 @@ def export_study(path: Path, out: Path) -> Path:
             (tmp / "protocol.json").write_text(store.protocol().to_json() + "\n")
             (tmp / "samples").mkdir()
             for trial_id in recorded["trial_id"]:
-                frame = samples_frame(store.samples(int(trial_id)))
-                frame.to_csv(tmp / "samples" / f"trial_{int(trial_id)}.csv", index=False,
-                             float_format="%.9g")
+                write_samples_csv(samples_frame(store.samples(int(trial_id))),
+                                  tmp / "samples" / f"trial_{int(trial_id)}.csv")
             if final.exists():
                 old = final.with_name(final.name + ".old")
                 shutil.rmtree(old, ignore_errors=True)
