@@ -1,0 +1,67 @@
+"""Child process of the crash test: a session recording a trial whose samples arrive at 1 kHz.
+
+The samples of one trial are computed up front by the one controller tick (unpaced) and handed
+out by ``Replay`` as a real-time ring would: every sample becomes available at its wall-clock
+time. The session polls every 50 ms, as the app's recorder does, until the parent kills it.
+Usage: python st_crash_child.py STUDY.sqlite PROTOCOL.toml
+"""
+
+import sys
+import time
+
+import numpy as np
+
+from hardware.controller import run_trial
+from hardware.participants import ActualParticipant
+from hardware.sim import LinearJoints
+from study.protocol import load_protocol
+from study.session import SessionManager
+from study.store import Store
+
+
+class Replay:
+    paced = True
+
+    def __init__(self, protocol):
+        self.protocol = protocol
+        self.t0 = None
+
+    def start_trial(self, spec):
+        p = self.protocol
+        self.samples = run_trial(LinearJoints(p.inertia, p.damping), spec,
+                                 ActualParticipant(np.ones(3)))
+        self.given = 0
+        self.t0 = time.time()
+        print(f"t0 {self.t0!r}", flush=True)
+
+    def status(self):
+        ready = self.t0 is not None and self._available() < len(self.samples)
+        return {"state": "running" if ready else "done", "trial_running": ready}
+
+    def _available(self):
+        return min(len(self.samples), int((time.time() - self.t0) * 1000))
+
+    def drain(self):
+        end = self._available()
+        out = self.samples[self.given:end]
+        self.given = end
+        return out
+
+    def abort_trial(self):
+        pass
+
+
+def main(path, protocol_path):
+    protocol = load_protocol(protocol_path)
+    store = Store(path, create=True, protocol=protocol)
+    sm = SessionManager(store, Replay(protocol))
+    sm.register("P01")
+    sm.start_trial()
+    while sm.state == "running":
+        sm.poll()
+        time.sleep(0.05)
+    print("finished before the kill", flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])
