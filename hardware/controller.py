@@ -99,6 +99,7 @@ class Controller:
         self._sl = tuple(sl[k] for k in ("q", "qd", "u_h", "u_r", "xi", "xi_star", "theta"))
         self._i_flags, self._i_late = sl["flags"].start, sl["late"].start
         self._x = np.zeros(2 * n)
+        self.reading = None  # the last tick's reading
         self._zeros = np.zeros(n)
         self.start()
 
@@ -109,6 +110,8 @@ class Controller:
             self.participant.reset()
         if self.estimator is not None:
             self.estimator.reset()
+        if self.supervisor is not None:
+            self.supervisor.restart()
         s = self.strategy
         self.xi = s.family.state(s.theta, s.tau)  # what the participant sees before tick 0
 
@@ -121,7 +124,7 @@ class Controller:
         dt = self.dt if dt is None else dt
         robot, sup, n = self.robot, self.supervisor, self.n
         row = self.row if out is None else out
-        r = robot.read()
+        r = self.reading = robot.read()
         x = self._x
         x[:n] = r.q
         x[n:] = r.qd
@@ -144,8 +147,8 @@ class Controller:
         else:
             u_h = raw if self.estimator is None else self.estimator.update(raw)
 
-        gravity = robot.gravity(r.q)
         if ok:
+            gravity = robot.gravity(r.q)
             if ramping:
                 u_r, xi = self.strategy.step(t, x, self._zeros, dt)
                 u_r = u_r * (t / self.ramp)
@@ -160,12 +163,14 @@ class Controller:
                 tau, saturated = sup.limit(t, r, tau)
                 if saturated:
                     flags |= SATURATED
+                if sup.safe:  # limit() tripped it this tick
+                    tau = sup.safe_torque(r)
+                    gravity = self._zeros
         else:
+            gravity = self._zeros
             tau = sup.safe_torque(r)
         if sup is not None and sup.safe:
             flags |= SAFE
-            if ok:  # limit() tripped the supervisor this tick
-                tau = sup.safe_torque(r)
 
         robot.write(tau)
         robot.advance(dt)

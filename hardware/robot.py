@@ -45,6 +45,9 @@ class Robot(ABC):
     n_joints: int
     limits: Limits
     state: RobotState = RobotState.DISABLED
+    #: what the safety supervisor does on a fault: "damp" (zero torque plus damping, for
+    #: simulations) or "disable" (amplifiers off, for real robots)
+    safe_action: str = "damp"
 
     @abstractmethod
     def enable(self) -> None:

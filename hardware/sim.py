@@ -35,6 +35,8 @@ class SimulatedRobot(Robot):
         self.tau_ext = np.zeros(n_joints)
         self._tau_sensed = np.zeros(n_joints)
         self.state = RobotState.DISABLED
+        #: fault injection for tests: a function Reading -> Reading applied to every read
+        self.reading_fault = None
 
     # -- the Robot interface ---------------------------------------------------------------
     def enable(self) -> None:
@@ -46,7 +48,8 @@ class SimulatedRobot(Robot):
             self.state = RobotState.DISABLED
 
     def read(self) -> Reading:
-        return Reading(self.t, self.q.copy(), self.qd.copy(), self._tau_sensed.copy())
+        r = Reading(self.t, self.q.copy(), self.qd.copy(), self._tau_sensed.copy())
+        return r if self.reading_fault is None else self.reading_fault(r)
 
     def write(self, tau) -> None:
         if self.state is RobotState.ENABLED:

@@ -366,7 +366,8 @@ class OpenWristTwin(SimulatedRobot):
         else:
             amps = self.tau_motor / ow.TORQUE_PER_AMP + self.rng.normal(0.0, self.current_noise, 3)
             tau_h = amps * ow.TORQUE_PER_AMP - self.gravity(q)
-        return Reading(self.t, q, qd, tau_h)
+        r = Reading(self.t, q, qd, tau_h)
+        return r if self.reading_fault is None else self.reading_fault(r)
 
     def make_estimator(self):
         """The current-sense estimator when the twin reports current (else None)."""

@@ -1,0 +1,184 @@
+"""The safety supervisor: below every strategy, every tick (DESIGN.md §3).
+
+Whatever a strategy asks, the supervisor
+- clamps each joint's torque to ``tau_max`` (flagged SATURATED, not a fault), and
+- drops to the safe state on any fault, within the tick that sees it:
+    * a reading that is NaN or ±inf, or jumps further than the velocity limit allows,
+    * a joint beyond its soft limit (``soft_margin`` inside the hard stops),
+    * a joint faster than the velocity limit,
+    * a stalled tick (no tick for more than ``stall`` s, on the supervisor's clock),
+    * the app's heartbeat lost for more than ``heartbeat_timeout`` s (armed by the first one),
+    * an e-stop (``estop()``).
+
+The safe state depends on the robot (its ``safe_action``): "damp" — zero torque plus viscous
+damping −b·q̇ (the twin and other simulations) — or "disable" — the amplifiers off at once
+(the OpenWrist). It holds until ``reenable()``, which refuses while the cause persists. The
+cause of every trip is kept (``fault``, ``history``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hardware.robot import Reading, Robot
+from lqrl.errors import InputError
+
+
+class Supervisor:
+    """Safety for one robot. ``clock`` (e.g. ``time.monotonic``) enables the stalled-tick and
+    heartbeat checks; without it (unpaced runs) they are off and trial time is used."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        tau_max=None,
+        soft_margin: float = math.radians(1.0),
+        qd_max=None,
+        stall: float = 0.010,
+        heartbeat_timeout: float = 0.250,
+        damping=0.05,
+        clock=None,
+    ):
+        lim = robot.limits
+        n = robot.n_joints
+        self.robot = robot
+        self.n = n
+        self.tau_max = np.broadcast_to(
+            np.asarray(lim.tau_max if tau_max is None else tau_max, dtype=float), (n,)).copy()
+        if np.any(self.tau_max <= 0):
+            raise InputError("safety: tau_max must be > 0 N·m for every joint")
+        self.q_lo = np.asarray(lim.q_min, dtype=float) + soft_margin
+        self.q_hi = np.asarray(lim.q_max, dtype=float) - soft_margin
+        if np.any(self.q_lo >= self.q_hi):
+            raise InputError("safety: soft_margin leaves no room between the joint limits")
+        self.qd_max = np.broadcast_to(
+            np.asarray(lim.qd_max if qd_max is None else qd_max, dtype=float), (n,)).copy()
+        self.stall = float(stall)
+        self.heartbeat_timeout = float(heartbeat_timeout)
+        self.damping = np.broadcast_to(np.asarray(damping, dtype=float), (n,)).copy()
+        self.clock = clock
+        self.action = getattr(robot, "safe_action", "damp")
+        if self.action not in ("damp", "disable"):
+            raise InputError(f"safety: unknown safe action {self.action!r}")
+        self.safe = False
+        self.fault: str | None = None
+        self.history: list[tuple[float, str]] = []
+        self._last_heartbeat: float | None = None
+        self._zeros = np.zeros(n)
+        # the jump check: the most a joint can move per second, plus a few encoder counts
+        self._jump_rate = 1.5 * self.qd_max
+        self._jump_floor = 1e-3
+        self.restart()
+
+    # -- commands --------------------------------------------------------------------------
+    def restart(self) -> None:
+        """Forget the previous reading (a trial starts; its time begins at 0). Faults stay."""
+        self._prev_t: float | None = None
+        self._prev_q: np.ndarray | None = None
+        self._prev_now: float | None = None
+
+    def trip(self, cause: str, t: float = math.nan) -> None:
+        """Enter the safe state now and record why (a no-op for the cause if already safe)."""
+        if not self.safe:
+            self.safe = True
+            self.fault = cause
+            self.history.append((t, cause))
+        if self.action == "disable":
+            self.robot.disable()
+
+    def estop(self, t: float = math.nan) -> None:
+        self.trip("e-stop pressed", t)
+
+    def heartbeat(self, now: float | None = None) -> None:
+        """The app is alive (call >= 10 Hz). The first call arms the lost-heartbeat check."""
+        self._last_heartbeat = self._now(now)
+
+    def disarm_heartbeat(self) -> None:
+        self._last_heartbeat = None
+
+    def reenable(self, reading: Reading | None = None) -> None:
+        """Leave the safe state. Refused (InputError) while a cause persists: a bad reading, a
+        joint outside its soft limits or too fast, or the heartbeat still missing."""
+        if reading is not None:
+            problem = self._reading_problem(reading, check_jump=False)
+            if problem:
+                raise InputError(f"cannot re-enable: {problem}")
+        if self._heartbeat_lost(self._now(None)):
+            raise InputError("cannot re-enable: the app's heartbeat is missing")
+        self.safe = False
+        self.fault = None
+        self.restart()
+        if self.action == "disable":
+            self.robot.enable()
+
+    # -- every tick ------------------------------------------------------------------------
+    def check(self, t: float, reading: Reading) -> bool:
+        """True if the strategy may run this tick; trips (and returns False) on a fault."""
+        now = self._now(t)
+        if self.clock is not None:
+            if self._prev_now is not None and now - self._prev_now > self.stall:
+                self.trip(f"stalled tick: no tick for {1e3 * (now - self._prev_now):.1f} ms", t)
+            if self._heartbeat_lost(now):
+                self.trip(f"lost heartbeat: none for {now - self._last_heartbeat:.2f} s", t)
+            self._prev_now = now
+        problem = self._reading_problem(reading, t=t)
+        if problem:
+            self.trip(problem, t)
+        if math.isfinite(float(reading.q.sum())):
+            self._prev_t, self._prev_q = t, reading.q
+        return not self.safe
+
+    def limit(self, t: float, reading: Reading, tau: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Clamp the torque per joint; returns (torque, whether any was clamped)."""
+        if not math.isfinite(float(tau.sum())):
+            self.trip("the strategy asked for a torque that is not finite", t)
+            return self._zeros.copy(), False
+        hi = self.tau_max
+        if np.any(np.abs(tau) > hi):
+            return np.clip(tau, -hi, hi), True
+        return tau, False
+
+    def safe_torque(self, reading: Reading) -> np.ndarray:
+        """Zero torque plus damping (what a tripped robot gets; zero when it is disabled)."""
+        if self.action == "disable":
+            return self._zeros.copy()
+        qd = np.where(np.isfinite(reading.qd), reading.qd, 0.0)
+        return np.clip(-self.damping * qd, -self.tau_max, self.tau_max)
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _now(self, t) -> float:
+        if self.clock is not None:
+            return float(self.clock())
+        return float(t) if t is not None else 0.0
+
+    def _heartbeat_lost(self, now: float) -> bool:
+        last = self._last_heartbeat
+        return last is not None and self.clock is not None and now - last > self.heartbeat_timeout
+
+    def _reading_problem(self, r: Reading, t: float = 0.0, check_jump: bool = True):
+        q, qd = r.q, r.qd
+        if not (math.isfinite(float(q.sum())) and math.isfinite(float(qd.sum()))):
+            return "reading is not finite (NaN or inf in q or q̇)"
+        if r.tau_h is not None and not math.isfinite(float(np.sum(r.tau_h))):
+            return "human torque reading is not finite (NaN or inf)"
+        if check_jump and self._prev_q is not None:
+            elapsed = max(t - self._prev_t, 0.0)
+            step = np.abs(q - self._prev_q)
+            allowed = self._jump_rate * elapsed + self._jump_floor
+            if np.any(step > allowed):
+                j = int(np.argmax(step - allowed))
+                return (f"impossible jump in joint {j}: {step[j]:.4f} rad in "
+                        f"{1e3 * elapsed:.1f} ms")
+        below, above = q < self.q_lo, q > self.q_hi
+        if below.any() or above.any():
+            j = int(np.argmax(below | above))
+            return f"joint {j} beyond its soft limit ({math.degrees(q[j]):.1f}°)"
+        fast = np.abs(qd) > self.qd_max
+        if fast.any():
+            j = int(np.argmax(fast))
+            return (f"joint {j} faster than the velocity limit "
+                    f"({math.degrees(abs(qd[j])):.0f}°/s)")
+        return None
