@@ -49,32 +49,44 @@ def _open_store(data: Path, protocol_path: str | None):
     return Store(path, create=not path.exists(), protocol=protocol)
 
 
-def run(args) -> int:
-    from study.session import SessionManager
+class Served:
+    """Everything ``serve`` runs, built and started; ``close()`` stops it all (robot safe)."""
 
-    console_host = "127.0.0.1"  # never another interface: the console has no authentication
-    if args.console_port == args.participant_port:
-        raise InputError("--console-port and --participant-port must differ")
-    check_free(console_host, args.console_port, "--console-port")
-    check_free(args.participant_host, args.participant_port, "--participant-port")
-    store = _open_store(Path(args.data), args.protocol)
-    app = servers = publisher = console = None
-    try:
-        app = StudyApp(store, _process_factory(args.robot), SessionManager,
-                       log=lambda m: print(m, file=sys.stderr, flush=True))
+    def __init__(self, args, make_process):
+        from study.session import SessionManager
+
+        console_host = "127.0.0.1"  # never another interface: the console has no authentication
+        if args.console_port == args.participant_port:
+            raise InputError("--console-port and --participant-port must differ")
+        check_free(console_host, args.console_port, "--console-port")
+        check_free(args.participant_host, args.participant_port, "--participant-port")
+        self.store = _open_store(Path(args.data), args.protocol)
+        self.app = self.publisher = self.console = None
+        self.servers = []
+        self.urls = (f"http://{console_host}:{args.console_port}",
+                     f"http://{args.participant_host}:{args.participant_port}")
+        try:
+            self._build(args, make_process, console_host, SessionManager)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self, args, make_process, console_host, session_cls):
+        app = self.app = StudyApp(self.store, make_process, session_cls,
+                                  log=lambda m: print(m, file=sys.stderr, flush=True))
         limits = getattr(app.tee.process, "limits", None)
         console_server = bind(console_host, args.console_port, "--console-port",
                               label="lqrl-study console")
-        servers = [console_server]
+        self.servers.append(console_server)
         participant_server = bind(args.participant_host, args.participant_port,
                                   "--participant-port", label="lqrl-study")
-        servers.append(participant_server)
+        self.servers.append(participant_server)
         twin = args.robot == "twin"
-        display = ParticipantDisplay(participant_server, limits=limits,
-                                     on_handle=app.set_handle if twin else None)
+        display = self.display = ParticipantDisplay(
+            participant_server, limits=limits, on_handle=app.set_handle if twin else None)
         mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
         app.display = display
-        console = Console(console_server, app)
+        console = self.console = Console(console_server, app)
         app.console = console
         app.questionnaires = QuestionnaireDesk(participant_server, app.due_questionnaire,
                                                app.submit_answers)
@@ -86,33 +98,42 @@ def run(args) -> int:
             display.set_message(app.participant_message(status.get("state", "idle"))
                                 or display.message_for(status))
 
-        publisher = Publisher(app.tee.pull, app.tee.status, display=display.update,
-                              console=slow)
-        app.publisher = publisher
+        self.publisher = Publisher(app.tee.pull, app.tee.status, display=display.update,
+                                   console=slow)
+        app.publisher = self.publisher
         app.start()
-        publisher.start()
+        self.publisher.start()
+
+    def close(self, reason: str = "serve stopped (Ctrl-C)") -> None:
+        if self.publisher is not None:
+            self.publisher.stop()
+        if self.console is not None:
+            self.console.stop()
+        if self.app is not None:
+            self.app.shutdown(reason)
+        for server in self.servers:
+            server.stop()
+        self.store.close()
+
+
+def run(args) -> int:
+    served = Served(args, _process_factory(args.robot))
+    try:
         stop = threading.Event()
         _on_signals(stop)
         exposed = ("" if args.participant_host in ("127.0.0.1", "localhost", "::1")
                    else "  (reachable from the network)")
-        print(f"experimenter console: http://{console_host}:{args.console_port}", flush=True)
-        print(f"participant display:  http://{args.participant_host}:{args.participant_port}"
-              f"{exposed}", flush=True)
-        print(f"study file: {store.path}   robot: {args.robot}   Ctrl-C to stop", flush=True)
+        print(f"experimenter console: {served.urls[0]}", flush=True)
+        print(f"participant display:  {served.urls[1]}{exposed}", flush=True)
+        print(f"study file: {served.store.path}   robot: {args.robot}   Ctrl-C to stop",
+              flush=True)
         while not stop.wait(0.5):
             pass
         print("stopping: robot to its safe state, storing data…", file=sys.stderr, flush=True)
     finally:
-        if publisher is not None:
-            publisher.stop()
-        if console is not None:
-            console.stop()
-        if app is not None:
-            app.shutdown("serve stopped (Ctrl-C)")
-        for server in servers or ():
-            server.stop()
-        store.close()
-    print(f"stopped: robot safe, data stored in {store.path}", file=sys.stderr, flush=True)
+        served.close()
+    print(f"stopped: robot safe, data stored in {served.store.path}", file=sys.stderr,
+          flush=True)
     return 0
 
 

@@ -143,6 +143,9 @@ class Console:
         h["estop"] = gui.add_button("EMERGENCY STOP", color="red", icon=None,
                                     hint="stop the robot now (safe state)")
         h["estop"].on_click(lambda _e: self._act(self.app.estop))
+        # make the e-stop large: viser buttons have one size, so style this one by its id
+        gui.add_html(f"<style>[id='{h['estop']._impl.uuid}']{{height:4.2em !important;"
+                     "font-size:1.35em !important;font-weight:700 !important}</style>")
         h["reenable"] = gui.add_button("Re-enable the robot", color="orange", visible=False)
         h["reenable"].on_click(lambda _e: self._act(self.app.reenable))
         h["status"] = gui.add_markdown("**Robot:** starting…")

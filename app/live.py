@@ -78,6 +78,8 @@ class Publisher:
     def round(self, k: int = 0) -> None:
         """One publishing round (public for tests)."""
         samples = self.pump()
+        if samples is None:
+            samples = ()
         status = self.status()
         frame = self._frame(samples, status.get("state", "idle"))
         self.frame = frame

@@ -1,0 +1,119 @@
+"""The serve runtime with a stand-in controller: trials reach the store, faults are handled."""
+
+import numpy as np
+import pytest
+from conftest import ThreadProcess
+
+from app.runtime import StudyApp, wait_for
+from lqrl.errors import InputError
+from study.protocol import load_protocol
+from study.session import SessionManager
+from study.store import Store
+
+
+@pytest.fixture
+def app(tmp_path, protocol_file):
+    store = Store(tmp_path / "s.sqlite", create=True, protocol=load_protocol(protocol_file))
+    made = []
+
+    def make():
+        made.append(ThreadProcess(speed=4.0))
+        return made[-1]
+
+    a = StudyApp(store, make, SessionManager, log=lambda m: None)
+    a.made = made
+    a.start()
+    yield a
+    a.shutdown("test over")
+    store.close()
+
+
+def _finish(app, timeout=5.0):
+    assert wait_for(lambda: app.session.state != "running", timeout)
+
+
+def test_a_trial_is_stored_whole_and_the_session_moves_on(app):
+    app.register("P01")
+    assert app.session_view()["can_start"]
+    app.start_next()
+    shown = []
+    while app.session.state == "running":  # the display pulls at the same time
+        s = app.tee.pull()
+        if s is not None:
+            shown.append(s)
+    _finish(app)
+    trials = app.store.trials()
+    assert list(trials["status"]) == ["complete"]
+    stored = app.store.samples(int(trials["trial_id"][0]))
+    assert len(stored) == 1000  # 1 s at 1 kHz: nothing lost between display and store
+    assert np.array_equal(stored["t"], np.arange(1000) * 1e-3)
+    assert sum(len(s) for s in shown) > 0
+    assert "2/" in app.session_view()["next"]
+
+
+def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
+    app.register("P02")
+    app.start_next()
+    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.abort()
+    view = app.session_view()
+    assert "attempt 2" in view["start_label"]
+    app.redo()
+    _finish(app)
+    trials = app.store.trials()
+    assert list(trials["status"]) == ["aborted", "complete"]
+    assert list(trials["attempt"]) == [1, 2]
+    assert "abort" in set(app.store.events()["kind"])
+
+
+def test_controller_dying_mid_trial_marks_it_and_the_study_goes_on(app):
+    app.register("P03")
+    app.start_next()
+    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.made[-1].die()
+    assert wait_for(lambda: len(app.made) == 2, 3)
+    assert list(app.store.trials()["status"]) == ["aborted"]
+    assert "stopped unexpectedly" in app.session_view()["next"]
+    app.start_next()  # the new controller runs the redo
+    _finish(app)
+    assert list(app.store.trials()["status"]) == ["aborted", "complete"]
+
+
+def test_closing_the_console_mid_trial_makes_the_robot_safe(app):
+    app.register("P04")
+    app.start_next()
+    app.console_lost()
+    assert app.made[-1].status()["state"] == "safe"
+    assert list(app.store.trials()["status"]) == ["aborted"]
+    with pytest.raises(InputError, match="re-enable"):
+        app.start_next()
+    app.reenable()
+    app.start_next()
+    _finish(app)
+
+
+def test_stopping_serve_mid_trial_stores_it_marked(app):
+    app.register("P05")
+    app.start_next()
+    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.shutdown("serve stopped (Ctrl-C)")
+    trials = app.store.trials()
+    assert list(trials["status"]) == ["aborted"]
+    assert len(app.store.samples(int(trials["trial_id"][0]))) > 50
+    assert "stop" in app.made[-1].calls
+
+
+def test_questionnaire_is_due_after_the_block_and_stored_once(app):
+    app.register("P06")
+    while app.session.state in ("familiarisation", "recorded"):
+        app.start_next()
+        _finish(app)
+    assert app.session.state == "questionnaire"
+    strategy, items = app.due_questionnaire()
+    assert strategy == "lqrl" and len(items) == 8
+    app.submit_answers({it.id: 5 for it in items})
+    answers = app.store.answers()
+    assert len(answers) == 8 and set(answers["value"]) == {5}
+    assert app.due_questionnaire() is None
+    with pytest.raises(InputError):
+        app.submit_answers({it.id: 5 for it in items})
