@@ -74,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--protocol", default=None, help="(study) protocol TOML file")
     m.add_argument("--recorded-only", action="store_true",
                    help="(study) skip the familiarisation trials (simulated people do not learn)")
+    m.add_argument("--robot", dest="sim_robot", choices=("twin", "linear"), default="twin",
+                   help="(study) the OpenWrist twin, or its linearised joints (faster)")
 
     b = sub.add_parser("bench", help="measure strategy steps, or the 1 kHz loop with --loop")
     b.add_argument("--loop", action="store_true", help="the controller loop at 1 kHz")

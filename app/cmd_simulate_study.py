@@ -16,6 +16,7 @@ def run(args) -> int:
         args.data, participants=args.participants, seed=args.seed, workers=args.workers,
         protocol=protocol, progress=not as_json and sys.stderr.isatty(),
         practice=not getattr(args, "recorded_only", False),
+        robot=getattr(args, "sim_robot", "twin"),
     )
     if as_json:
         print(json.dumps(summary))
@@ -24,6 +25,7 @@ def run(args) -> int:
             f"{summary['path']}: {summary['participants']} simulated participants, "
             f"{summary['trials']} trials ({summary['simulated_s']:.0f} s at 1 kHz) in "
             f"{summary['wall_s']:.1f} s on {summary['workers']} workers "
-            f"({summary['realtime_factor']:.0f}x real time); all data marked synthetic"
+            f"({summary['realtime_factor']:.0f}x real time, {summary['robot']}); "
+            "all data marked synthetic"
         )
     return 0

@@ -1,11 +1,12 @@
 """Simulated user studies: the whole protocol, headless, for N simulated participants.
 
-Each participant is a seeded simulated person on the simulated robot; every trial of their plan
-(familiarisation and recorded, at the protocol's 1 kHz) runs through the one controller tick
-(``hardware.controller.run_trial``, via ``study.session.InProcessRunner``) in a pool of worker
-processes; the parent alone writes the study file, through the same ``SessionManager`` as a real
-session, so the file is a study like any other — with every participant, trial and answer
-marked synthetic. The file is written under a temporary name and appears whole at the end.
+Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin; every trial of
+their plan (familiarisation and recorded, at the protocol's 1 kHz) runs through the one
+controller tick (``hardware.controller.run_trial``, via ``study.session.InProcessRunner``) in a
+pool of worker processes; the parent alone writes the study file, through the same
+``SessionManager`` as a real session, so the file is a study like any other — with every
+participant, trial and answer marked synthetic. The file is written under a temporary name
+and appears whole at the end.
 
 Simulated questionnaire answers (``synthetic_answers``) come from a stated model of what the
 participant experienced in the block's recorded trials:
@@ -34,8 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hardware.participants import RealisticParticipant
 from hardware.samples import INTERACTING, RAMP
 from hardware.sim import LinearJoints
+from hardware.twin import OpenWristTwin
 from lqrl.errors import InputError
 from study.counterbalance import make_plan
 from study.protocol import Protocol, load_protocol
@@ -61,25 +64,30 @@ def trial_seed(p_seed: int, step: int) -> int:
 # --- the simulated person and robot (in the worker processes) -------------------------------
 
 
-def make_participant(p_seed: int):
-    """The simulated person of one participant (individual differences from the seed)."""
-    from hardware.participants import ActualParticipant
-
-    rng = np.random.default_rng(p_seed)
-    return ActualParticipant(kp=rng.uniform(0.6, 1.6, 3), kv=rng.uniform(0.0, 0.05, 3))
+ROBOTS = ("twin", "linear")
 
 
-def make_robot(protocol_plant: tuple, seed: int):
-    inertia, damping, dt = protocol_plant
+def make_participant(p_seed: int, dt: float):
+    """The simulated person of one participant: ``RealisticParticipant``, whose individual
+    differences (delay, stiffness, strength, when they let go, noise) come from the seed."""
+    return RealisticParticipant(p_seed, dt=dt)
+
+
+def make_robot(robot: str, plant: tuple, seed: int):
+    """The simulated robot of one trial: the OpenWrist twin (default, with its own seeded
+    sensor noise), or the protocol's linearised plant ("linear", ~3x faster)."""
+    inertia, damping, dt = plant
+    if robot == "twin":
+        return OpenWristTwin(seed=seed, dt=dt)
     return LinearJoints(inertia, damping, dt=dt)
 
 
 def _run_job(job) -> tuple[tuple[int, int], np.ndarray, float]:
-    """Worker: one trial of one participant -> (key, samples, seconds of CPU)."""
-    key, spec, p_seed, t_seed, plant = job
+    """Worker: one trial of one participant -> (key, samples, seconds it took)."""
+    key, spec, p_seed, t_seed, robot, plant = job
     start = time.perf_counter()
-    runner = InProcessRunner(lambda: make_robot(plant, t_seed), make_participant(p_seed),
-                             seed_for=lambda _spec: t_seed)
+    runner = InProcessRunner(lambda: make_robot(robot, plant, t_seed),
+                             make_participant(p_seed, spec.dt), seed_for=lambda _spec: t_seed)
     runner.start_trial(spec)
     return key, runner.drain(), time.perf_counter() - start
 
@@ -164,7 +172,7 @@ def recorded_only(protocol: Protocol) -> Protocol:
 
 def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: int = 0,
                    workers: int = 2, protocol: Protocol | None = None,
-                   progress: bool = True, practice: bool = True) -> dict:
+                   progress: bool = True, practice: bool = True, robot: str = "twin") -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
 
     ``practice=False`` runs ``recorded_only(protocol)``. Returns a summary: path, trials,
@@ -175,6 +183,8 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
         protocol = recorded_only(protocol)
     if participants < 1 or workers < 1:
         raise InputError("participants and workers must be >= 1")
+    if robot not in ROBOTS:
+        raise InputError(f"simulated robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
     target = study_path(data_dir, seed)
     _replace_target(target)
     partial = target.with_name(target.name + ".partial")
@@ -198,7 +208,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
                     continue
                 spec = protocol.trial_spec(step.strategy, step.task)
                 jobs.append(((number, step.index), spec, p_seed,
-                             trial_seed(p_seed, step.index), plant))
+                             trial_seed(p_seed, step.index), robot, plant))
                 queues[number].append(step.index)
         results: dict[tuple[int, int], np.ndarray] = {}
         cpu = 0.0
@@ -235,7 +245,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     return {"path": str(target), "participants": participants, "trials": n_trials,
             "simulated_s": sim_seconds, "wall_s": wall, "worker_cpu_s": cpu,
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
-            "workers": workers, "seed": seed, "protocol": protocol.name}
+            "workers": workers, "seed": seed, "protocol": protocol.name, "robot": robot}
 
 
 def _advance(sm: SessionManager, protocol: Protocol, results: dict, extra: dict) -> int:
