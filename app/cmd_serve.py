@@ -131,7 +131,12 @@ def run(args) -> int:
             pass
         print("stopping: robot to its safe state, storing data…", file=sys.stderr, flush=True)
     finally:
+        stats = served.publisher.stats() if served.publisher is not None else {}
         served.close()
+    if stats.get("updates"):
+        print(f"participant display: {stats['updates']} updates, {stats['rate_hz']:.1f} Hz, "
+              f"tick→sent p50 {stats['delay_p50_ms']:.1f} ms, p99 {stats['delay_p99_ms']:.1f} ms, "
+              f"max {stats['delay_max_ms']:.1f} ms", file=sys.stderr, flush=True)
     print(f"stopped: robot safe, data stored in {served.store.path}", file=sys.stderr,
           flush=True)
     return 0

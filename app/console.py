@@ -41,7 +41,8 @@ def theta_table(theta, theta_star, rate_index: int | None = 6) -> str:
     return "\n".join(rows)
 
 
-def status_text(status: dict, frame: Frame | None, duration: float | None) -> str:
+def status_text(status: dict, frame: Frame | None, duration: float | None,
+                display: dict | None = None) -> str:
     """The live status block in plain words."""
     state = status.get("state", "?")
     words = {
@@ -67,6 +68,9 @@ def status_text(status: dict, frame: Frame | None, duration: float | None) -> st
             f"p99 {status.get('late_p99_us', 0):.0f} µs · max {status.get('late_max_us', 0):.0f}"
             f" µs · missed {status.get('missed', 0)}"
         )
+    if display and display.get("updates") and state in ("ramp", "running"):
+        lines.append(f"**Participant display:** {display['rate_hz']:4.0f} Hz · tick→sent "
+                     f"p50 {display['delay_p50_ms']:.1f} ms · p99 {display['delay_p99_ms']:.1f} ms")
     return "  \n".join(lines)
 
 
@@ -236,7 +240,8 @@ class Console:
         if not h:
             return
         trial = self.app.trial_info()
-        h["status"].content = status_text(status, frame, trial.get("duration"))
+        h["status"].content = status_text(status, frame, trial.get("duration"),
+                                          self.app.display_stats())
         safe = status.get("state") in ("safe", "fault") and status.get("alive", True)
         h["reenable"].visible = bool(safe and not status.get("trial_running"))
         if frame is not None and trial.get("theta_star") is not None:

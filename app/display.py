@@ -293,3 +293,4 @@ class ParticipantDisplay:
             if self.handle is not None and not self.dragging:
                 self.handle.position = robot
                 self.ps_handle.position = gauge(frame.q[0])
+        self.server.flush()  # send now rather than at the next 1/60 s window

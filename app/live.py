@@ -24,24 +24,27 @@ class Publisher:
     """Calls ``pump()`` (new samples, possibly empty) at ``rate_hz``; fans frames out to sinks.
 
     ``status()`` is the controller's status dict. ``display(frame)`` runs every round that has a
-    sample; ``console(frame, status)`` about ``console_hz`` times a second (frame may be None).
-    ``age(sample)`` (optional) says how old a sample is now (s), for the latency statistics.
+    sample (and should hand its messages to the network before it returns);
+    ``console(frame, status)`` about ``console_hz`` times a second (frame may be None).
+
+    The delay of a round is the newest sample's age when the display update has left: the
+    controller's clock at the pull (status ``t``, its latest tick) minus the sample's time, plus
+    the time from the pull to the end of ``display``.
     """
 
     def __init__(self, pump: Callable[[], np.ndarray], status: Callable[[], dict], *,
                  display: Callable[[Frame], None] | None = None,
                  console: Callable[[Frame | None, dict], None] | None = None,
-                 age: Callable[[np.void], float] | None = None,
                  rate_hz: float = 60.0, console_hz: float = 8.0, trail_points: int = 120):
         self.pump, self.status = pump, status
-        self.display, self.console, self.age = display, console, age
+        self.display, self.console = display, console
         self.period = 1.0 / rate_hz
         self.console_every = max(1, round(rate_hz / console_hz))
         self.trail: collections.deque = collections.deque(maxlen=trail_points)
         self.last: np.void | None = None
         self.frame: Frame | None = None
         self.publish_times: collections.deque = collections.deque(maxlen=600)
-        self.ages: collections.deque = collections.deque(maxlen=600)
+        self.delays: collections.deque = collections.deque(maxlen=3000)
         self.errors = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="publisher", daemon=True)
@@ -55,11 +58,19 @@ class Publisher:
             self._thread.join(timeout=2.0)
 
     def rate(self) -> float:
-        """Display updates per second over the last few seconds."""
-        times = list(self.publish_times)
-        if len(times) < 2 or times[-1] <= times[0]:
-            return 0.0
-        return (len(times) - 1) / (times[-1] - times[0])
+        """Display updates per second while samples flow (pauses between trials left out)."""
+        gaps = np.diff(np.array(self.publish_times))
+        gaps = gaps[gaps < 0.5]
+        return float(len(gaps) / gaps.sum()) if len(gaps) and gaps.sum() > 0 else 0.0
+
+    def stats(self) -> dict:
+        """Display rate (Hz) and tick-to-send delay percentiles (ms) over the recent rounds."""
+        d = np.array(self.delays) * 1e3
+        out = {"rate_hz": self.rate(), "updates": len(d)}
+        if len(d):
+            out |= {"delay_p50_ms": float(np.percentile(d, 50)),
+                    "delay_p99_ms": float(np.percentile(d, 99)), "delay_max_ms": float(d.max())}
+        return out
 
     def _frame(self, samples: np.ndarray, state: str) -> Frame | None:
         if len(samples):
@@ -81,14 +92,17 @@ class Publisher:
         if samples is None:
             samples = ()
         status = self.status()
+        pulled = time.monotonic()
         frame = self._frame(samples, status.get("state", "idle"))
         self.frame = frame
         if frame is not None and len(samples) and self.display is not None:
             self.display(frame)
             now = time.monotonic()
             self.publish_times.append(now)
-            if self.age is not None:
-                self.ages.append(self.age(samples[-1]))
+            behind = max(0.0, float(status.get("t", frame.t)) - frame.t)
+            if behind > 1.0:  # the status clock is another trial's: not a delay
+                behind = 0.0
+            self.delays.append(behind + (now - pulled))
         if self.console is not None and k % self.console_every == 0:
             self.console(frame, status)
 

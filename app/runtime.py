@@ -127,6 +127,7 @@ class StudyApp:
         self._stop = threading.Event()
         self._recorder = threading.Thread(target=self._record_loop, name="recorder", daemon=True)
         self.restarts = 0
+        self.publisher = None  # app.live.Publisher, set by serve
 
     # -- life cycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -335,6 +336,10 @@ class StudyApp:
     def show_learned(self, on: bool) -> None:
         if self.display is not None:
             self.display.show_learned(on)
+
+    def display_stats(self) -> dict:
+        publisher = getattr(self, "publisher", None)
+        return publisher.stats() if publisher is not None else {}
 
     def trial_info(self) -> dict:
         return dict(self._trial)
