@@ -101,6 +101,16 @@ class PlanarArm(SimulatedRobot):
         y = self.l1 * np.sin(q1) + self.l2 * np.sin(q12)
         return np.stack([x, y], axis=-1)
 
+    def ik(self, p, elbow: int = 1) -> np.ndarray:
+        """Joint angles (rad) that put the end effector at p (m); ``elbow`` ±1 picks the branch."""
+        x, y = float(p[0]), float(p[1])
+        c2 = (x * x + y * y - self.l1**2 - self.l2**2) / (2 * self.l1 * self.l2)
+        if not -1.0 <= c2 <= 1.0:
+            raise InputError(f"PlanarArm: point ({x:.3f}, {y:.3f}) m is out of reach")
+        q2 = elbow * math.acos(c2)
+        q1 = math.atan2(y, x) - math.atan2(self.l2 * math.sin(q2), self.l1 + self.l2 * math.cos(q2))
+        return np.array([q1, q2])
+
     def jacobian(self, q) -> np.ndarray:
         """∂fk/∂q at q, 2 × 2."""
         s1, c1 = math.sin(q[0]), math.cos(q[0])

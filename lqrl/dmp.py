@@ -158,12 +158,18 @@ class DMP(Trajectory):
         return J0 + a * (self._jac[i + 1] - J0)
 
     def weights_for(self, path, times) -> np.ndarray:
-        """Least-squares weights θ whose positions best match ``path`` (len(times) × n) at
-        ``times``: how a demonstrated or designed path becomes a DMP."""
+        """Weights θ that make the DMP follow ``path`` (len(times) × n positions at ``times``,
+        starting at y0): the standard imitation fit. The forcing the path needs,
+        f = τ²ÿ − α_z(β_z(g − y) − τẏ) (derivatives by finite differences), is regressed on the
+        basis in the least-squares sense, which is well conditioned (a partition of unity)."""
         times = np.asarray(times, dtype=float)
-        path = np.asarray(path, dtype=float)
-        rows = np.array([self.jacobian(None, t)[: self.n_joints] for t in times])
-        base = np.array([self.state(np.zeros(self.n_params), t)[: self.n_joints] for t in times])
-        A = rows.reshape(-1, self.n_params)
-        b = (path - base).reshape(-1)
-        return np.linalg.lstsq(A, b, rcond=None)[0]
+        y = np.asarray(path, dtype=float)
+        if y.shape != (times.size, self.n_joints):
+            raise InputError(f"DMP: path must be {times.size} x {self.n_joints}")
+        yd = np.gradient(y, times, axis=0)
+        ydd = np.gradient(yd, times, axis=0)
+        tau = self.duration
+        f = tau**2 * ydd - self.alpha_z * (self.beta_z * (self.goal - y) - tau * yd)
+        b = self.basis(self.phase(times))  # (T, n_basis)
+        A = np.einsum("jd,ti->tjdi", self.directions, b).reshape(-1, self.n_params)
+        return np.linalg.lstsq(A, f.reshape(-1), rcond=None)[0]

@@ -104,16 +104,17 @@ class LearningRule:
 
 
 def normalised_rates(family: Trajectory, theta, times, gain: float = 1.0) -> np.ndarray:
-    """Per-parameter rates α_i = gain / mean_t ‖∂q/∂θ_i(t)‖² over ``times`` for Eq. 9.
+    """Per-parameter rates α_i = gain / max_t ‖∂q/∂θ_i(t)‖² over ``times`` for Eq. 9.
 
-    A diagonal Gauss-Newton scaling: parameters whose Jacobian is small (DMP weights) or large
-    get a rate that makes one unit of position error correct about ``gain`` of itself per second
-    per N·m/rad of the person's stiffness, whatever the family's units.
+    A diagonal scaling for families whose parameters have very different Jacobians (DMP
+    weights, the spurious t term): with a person of stiffness k_p (N·m/rad) pushing by the
+    position error, each parameter's error decays no faster than e^(−gain·k_p·t), and one
+    tick of Eq. 9 is stable while dt·gain·k_p < 2.
     """
     n = family.n_joints
     theta = np.asarray(theta, dtype=float)
-    energy = np.mean(
+    peak = np.max(
         [np.sum(family.jacobian(theta, float(t))[:n] ** 2, axis=0) for t in np.asarray(times)],
         axis=0,
     )
-    return gain / np.maximum(energy, 1e-12)
+    return gain / np.maximum(peak, 1e-12)

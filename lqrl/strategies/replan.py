@@ -22,8 +22,8 @@ since the previous solve, θ̂ ← θ̂ − α ⊙ (Φ(ξ_H) − Φ(ξ_R)) = θ�
 re-plans the rest of the task (knots already in use stay fixed) and, once the new plan is in
 use, drops the deformation the plan absorbed. The update is bounded by the deformation, not by
 how long the person pushed. α defaults to a diagonal Gauss-Newton scaling,
-α_i = ``learn_gain`` / (window · mean_t ‖φ_i(t)‖²) (``normalised_rates``): a deformation that
-is exactly a change of θ over one window is then learned by about ``learn_gain`` of it.
+α_i = ``learn_gain`` / (window · max_t ‖φ_i(t)‖²) (``normalised_rates``): a deformation that is
+a change of θ over one window is then learned by at most about ``learn_gain`` of it.
 
 Replanning runs whenever there is new deformation and the last solve is done. A solve takes
 time: with a ``timer`` (e.g. time.perf_counter) its measured duration is also the simulated time
@@ -104,8 +104,8 @@ class Replan(Strategy):
         ticks = t0 + self.dt * np.arange(self._ticks + self.N)
         self._F = np.array([fam.jacobian(self.theta0, t)[:n] for t in ticks])  # (T, n, m)
         if self.alpha is None:
-            knots = self.knot_times
-            self._alpha = normalised_rates(fam, self.theta0, knots, self.learn_gain) / self.window
+            ticks_ = self.knot_times
+            self._alpha = normalised_rates(fam, self.theta0, ticks_, self.learn_gain) / self.window
         else:
             self._alpha = np.broadcast_to(np.asarray(self.alpha, dtype=float), (m,)).copy()
         if np.any(self._alpha < 0):

@@ -91,9 +91,10 @@ def test_dmp_learning_rule_moves_the_path_towards_the_push():
 def test_dmp_weights_for_reproduce_a_path():
     dmp = DMP([0.0, 0.0], [1.0, 0.5], duration=3.0, n_basis=15)
     target = np.linspace(-20, 40, dmp.n_params)
-    times = np.linspace(0, 3, 61)
+    times = np.linspace(0, 3, 601)
     path = dmp.sample(target, times)[:, :2]
-    np.testing.assert_allclose(dmp.weights_for(path, times), target, rtol=1e-4, atol=1e-3)
+    fitted = dmp.weights_for(path, times)
+    np.testing.assert_allclose(dmp.sample(fitted, times)[:, :2], path, atol=1e-2)
 
 
 def test_dmp_bad_shapes_are_input_errors():

@@ -1,0 +1,20 @@
+"""Section 6.3, wrong hypothesis space (Fig. 5): the kitchen task (``kitchen``) where the person
+also wants the pot kept away from their body, a feature the robot's DMP lacks. The hidden
+feature's true weight w_u is swept; at each weight every condition of Section 6.2 runs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from study.scenarios.common import Run
+from study.scenarios.kitchen import CONDITIONS, W_STOVE, Kitchen
+
+#: hidden weights (rad of bump) swept: 0 to 4 × the stove feature's weight
+HIDDEN_WEIGHTS = tuple(float(v) for v in np.round(W_STOVE * np.array([0, 0.5, 1, 1.5, 2, 3, 4]), 4))
+
+
+def run(seed: int = 0, weights=HIDDEN_WEIGHTS, conditions=CONDITIONS,
+        kitchen: Kitchen | None = None) -> list[dict[str, Run]]:
+    """For each hidden weight, one run per condition; ``Run.extras["hidden_weight"]`` holds it."""
+    kitchen = Kitchen() if kitchen is None else kitchen
+    return [{c: kitchen.run(c, hidden=w, seed=seed) for c in conditions} for w in weights]
