@@ -1,8 +1,9 @@
 """THE controller tick: one piece of code for the OpenWrist, its twin, the Section 6 simulations
 and the simulated studies (DESIGN.md §3).
 
-Every tick:  read robot → human torque u_h (robot's measurement, through the estimator if any)
-→ strategy.step → gravity compensation → safety → write torque → advance (simulations) → record.
+Every tick:  (simulations: advance the world over the dt since the last tick) → read robot →
+human torque u_h (the robot's measurement, through the estimator if any) → strategy.step →
+gravity compensation → safety → write torque → record.
 
 ``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.realtime`` paces the
 same ``tick`` at 1 kHz in its own process.
@@ -114,9 +115,13 @@ class Controller:
             self.supervisor.restart()
         s = self.strategy
         self.xi = s.family.state(s.theta, s.tau)  # what the participant sees before tick 0
+        #: True until the first tick: that tick reads the robot as it is, later ones first let a
+        #: simulated world move over their dt (set False to continue another controller's run)
+        self.fresh = True
 
     def tick(self, t: float, dt: float | None = None, out=None):
-        """One control tick at trial time t (s) over the period dt (default: the nominal one).
+        """One control tick at trial time t (s); dt (default: the nominal period) is the time
+        since the previous tick, over which a simulated robot moves before it is read.
 
         Writes the tick's record as a flat row (``hardware.samples.row_slices``) into ``out``
         or ``self.row`` and returns it; ``sample`` gives it as a structured record.
@@ -124,6 +129,10 @@ class Controller:
         dt = self.dt if dt is None else dt
         robot, sup, n = self.robot, self.supervisor, self.n
         row = self.row if out is None else out
+        if self.fresh:
+            self.fresh = False
+        else:
+            robot.advance(dt)
         r = self.reading = robot.read()
         x = self._x
         x[:n] = r.q
@@ -173,7 +182,6 @@ class Controller:
             flags |= SAFE
 
         robot.write(tau)
-        robot.advance(dt)
 
         s_q, s_qd, s_uh, s_ur, s_xi, s_xs, s_th = self._sl
         row[0] = t

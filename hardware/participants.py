@@ -212,7 +212,8 @@ class VirtualSpringParticipant(Participant):
     """A hand on a spring to a handle set from outside (the browser drag on the twin).
 
     u_h = clip(k (q_handle − q) − b q̇, ±max_torque) while a handle is set; 0 once released
-    (``set_handle(None)``). ``set_handle`` may be called from another thread between ticks.
+    (``set_handle(None)``). ``set_handle`` may be called from another thread between ticks;
+    ``reset`` keeps the handle.
     """
 
     def __init__(self, k=8.0, b=0.1, max_torque=3.0, n_joints: int = 3):
@@ -237,7 +238,7 @@ class VirtualSpringParticipant(Participant):
         return None if self._handle is None else self._handle.copy()
 
     def reset(self, seed: int | None = None) -> None:
-        self._handle = None
+        """A new trial does not move the person's hand: the handle stays where it is."""
 
     def torque(self, t, x, xi, xi_star):
         h = self._handle
