@@ -11,14 +11,16 @@ and appears whole at the end.
 Simulated questionnaire answers (``synthetic_answers``) come from a stated model of what the
 participant experienced in the block's recorded trials:
 
-- learning  z_L = clip(1 − e_end / e_start, 0, 1), e the distance ‖ξ(θ*) − ξ(θ)‖ of the desired
-  positions averaged over the first 2 s after the ramp (e_start) and the last 5 s (e_end);
-- speed     z_S = 1 − t½ / T, t½ the time after the ramp until e first halves (0 if never);
+- learning  z_L = clip(1 − ē / ē0, 0, 1) over the last 5 s: ē the mean distance ‖ξ(θ*) − ξ(θ)‖
+  of the desired positions, ē0 the same for the initial trajectory ξ(θ0) (had nothing changed);
+- speed     z_S = 1 − t½ / T, t½ the time after the ramp until the ratio of the two distances
+  (0.5 s moving means) first halves, T the trial after the ramp (z_S = 0 if it never does);
 - predictability  z_P = ½ z_L + ½ (1 − f), f the fraction of post-ramp time spent interacting
   (a robot that keeps what it was shown needs fewer corrections);
 - effort    z_E = 1 − clip(½ f + ½ ū_h / u_ref, 0, 1), ū_h the mean ‖u_h‖ after the ramp and
   u_ref = 1 N·m (low z_E = much effort).
 
+All at 100 Hz (every 10th sample), averaged over the block's recorded trials.
 A positive item is answered round(1 + 6 z + b + ε), a reverse-worded one round(7 − 6 z + b + ε),
 clipped to the scale; b ~ N(0, 0.4²) is the participant's acquiescence bias and ε ~ N(0, 0.6²)
 is per answer, both from the participant's seed. Items whose topic is not one of the four
@@ -38,6 +40,7 @@ import numpy as np
 from hardware.participants import RealisticParticipant
 from hardware.samples import INTERACTING, RAMP
 from hardware.sim import LinearJoints
+from hardware.trial import FAMILIES
 from hardware.twin import OpenWristTwin
 from lqrl.errors import InputError
 from study.counterbalance import make_plan
@@ -105,20 +108,24 @@ class Experience:
     push: float
 
 
-def experience(samples: np.ndarray) -> Experience:
-    after = (samples["flags"] & RAMP) == 0
-    s = samples[after]
+def experience(samples: np.ndarray, family) -> Experience:
+    """The model's view of one trial, at 100 Hz after the ramp (see the module docstring)."""
+    s = samples[(samples["flags"] & RAMP) == 0][::10]
     if len(s) < 2:
         return Experience(0.0, 0.0, 0.0, 0.0)
     n = s["q"].shape[1]
     t = s["t"] - s["t"][0]
-    e = np.linalg.norm(s["xi_star"][:, :n] - s["xi"][:, :n], axis=1)
     T = float(t[-1]) if t[-1] > 0 else 1.0
-    e_start = float(e[t <= min(2.0, T / 4)].mean())
-    e_end = float(e[t >= T - min(5.0, T / 4)].mean())
-    learned = 0.0 if e_start <= 0 else float(np.clip(1 - e_end / e_start, 0, 1))
-    below = np.flatnonzero(e <= e_start / 2)
-    speed = 0.0 if below.size == 0 or e_start <= 0 else float(1 - t[below[0]] / T)
+    e = np.linalg.norm(s["xi_star"][:, :n] - s["xi"][:, :n], axis=1)
+    initial = family.sample(samples["theta"][0], s["t"])[:, :n]  # ξ(θ0): had nothing changed
+    e0 = np.linalg.norm(s["xi_star"][:, :n] - initial, axis=1)
+    last = t >= T - min(5.0, T / 4)
+    learned = float(np.clip(1 - e[last].mean() / max(e0[last].mean(), 1e-9), 0, 1))
+    k = max(1, int(round(0.5 / float(np.median(np.diff(t))))))  # 0.5 s moving means
+    ratio = np.convolve(e, np.ones(k), "same") / np.maximum(np.convolve(e0, np.ones(k), "same"),
+                                                            1e-9)
+    below = np.flatnonzero(ratio <= 0.5)
+    speed = 0.0 if below.size == 0 else float(1 - t[below[0]] / T)
     f = float(np.mean((s["flags"] & INTERACTING) != 0))
     push = float(np.linalg.norm(s["u_h"], axis=1).mean())
     return Experience(learned, speed, f, push)
@@ -201,7 +208,8 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
             sm.register(f"S{number:02d}", number=number, seed=p_seed)
             managers[number] = sm
             rng = np.random.default_rng([p_seed, 1])
-            extra[number] = {"rng": rng, "bias": float(rng.normal(0, 0.4)), "block": []}
+            extra[number] = {"rng": rng, "bias": float(rng.normal(0, 0.4)), "block": [],
+                             "family": FAMILIES[protocol.family]()}
             queues[number] = []
             for step in make_plan(protocol, number):
                 if step.kind != "trial":
@@ -260,7 +268,7 @@ def _advance(sm: SessionManager, protocol: Protocol, results: dict, extra: dict)
             sm.feed(samples, batch_size=SAMPLE_BATCH)
             sm.finish_trial({"paced": False})
             if step.trial_kind == "recorded":
-                extra["block"].append(experience(samples))
+                extra["block"].append(experience(samples, extra["family"]))
         elif sm.state == "questionnaire":
             sm.submit_answers(synthetic_answers(protocol, extra["block"], extra["rng"],
                                                 extra["bias"]))

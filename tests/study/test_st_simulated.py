@@ -8,6 +8,7 @@ from st_helpers import tiny_dict, to_toml
 
 from app.cli import main
 from hardware.samples import INTERACTING, RAMP, sample_dtype
+from lqrl.trajectories import WristFamily
 from study.protocol import load_protocol
 from study.simulated import Experience, experience, synthetic_answers
 from study.store import Store, find_studies
@@ -85,20 +86,22 @@ def test_bad_folders_are_one_line_errors_and_nothing_is_written(tmp_path, capsys
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
-def _samples(error_start, error_end, interacting=0.5):
+def _samples(reached, interacting=0.5):
+    """Correct FE position 0.3 rad; the desired one moves from 0 to ``reached`` (θ stays 0)."""
     n = 10_000
     s = np.zeros(n, sample_dtype(3, 7))
     s["t"] = np.arange(n) * 1e-3
     s["flags"][:1000] = RAMP
-    e = np.linspace(error_start, error_end, n)
-    s["xi_star"][:, 1] = e
+    s["xi_star"][:, 1] = 0.3
+    s["xi"][:, 1] = np.linspace(0.0, reached, n)
     s["flags"][1000:1000 + int(interacting * 9000)] |= INTERACTING
     return s
 
 
 def test_the_answer_model_follows_what_the_participant_experienced():
-    learned = experience(_samples(0.3, 0.0, interacting=0.2))
-    stuck = experience(_samples(0.3, 0.3, interacting=0.9))
+    family = WristFamily()
+    learned = experience(_samples(0.3, interacting=0.2), family)
+    stuck = experience(_samples(0.0, interacting=0.9), family)
     assert learned.learned > 0.8 and stuck.learned == 0.0
     assert learned.speed > stuck.speed and learned.interacting < stuck.interacting
     p = load_protocol()
