@@ -239,13 +239,13 @@ class _Loop:
             late = start - next_t
             dt = start - prev
             prev = start
-            # -- inputs that never block
-            while conn.poll():
-                self._command(conn.recv(), start)
+            # -- inputs that never block (the heartbeat first: a re-enable may follow it)
             hb = v[PARENT_HB]
             if hb != self.hb_seen:
                 self.hb_seen = hb
                 self.sup.heartbeat(hb)
+            while conn.poll():
+                self._command(conn.recv(), start)
             if self.participant is not None and v[HANDLE_SEQ] != self.handle_seq:
                 self.handle_seq = v[HANDLE_SEQ]
                 handle = v[HANDLE:HANDLE + 3].copy() if v[HANDLE_VALID] else None
@@ -473,10 +473,11 @@ class ControllerProcess:
         if abs(spec.dt - self.cfg.period) > 1e-12:
             raise InputError(f"trial dt {spec.dt} s differs from the loop's period "
                              f"{self.cfg.period} s")
+        strategy = build_strategy(spec)
         state = self.status()["state"]
         if state in ("safe", "fault"):
             raise InputError(f"the robot is in its {state} state: re-enable it first")
-        self._send("start", spec, build_strategy(spec))
+        self._send("start", spec, strategy)
 
     def abort_trial(self) -> None:
         self._send("abort")

@@ -1,0 +1,108 @@
+"""The controller in its own process: trials run at 1 kHz and come out of the ring; e-stop,
+lost heartbeat and re-enable work across the process boundary; stop leaves it safe.
+
+Each test runs the loop for about a second. Timing is only reported, never asserted.
+"""
+
+import time
+
+import numpy as np
+import pytest
+
+from hardware.realtime import ControllerProcess
+from hardware.samples import RAMP, sample_dtype
+from hardware.trial import TrialSpec
+from lqrl.errors import InputError
+
+GAIN = ((6.25, 0, 0, 0.29, 0, 0), (0, 5.0, 0, 0, 0.25, 0), (0, 0, 5.0, 0, 0, 0.0625))
+
+
+def _spec(duration=0.6, ramp=0.2):
+    return TrialSpec("lqrl", (0.2, 0.2, 0, 0, 0, 0, 1), (0.4, 0.3, 0.1, 0, 0, 0, 1), GAIN,
+                     duration=duration, ramp=ramp)
+
+
+def _wait(proc, pred, timeout=3.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        st = proc.status()
+        if pred(st):
+            return st
+        time.sleep(0.01)
+    raise AssertionError(f"timed out; last status {st}")
+
+
+@pytest.fixture(scope="module")
+def proc():
+    p = ControllerProcess("twin", participant="realistic", seed=1)
+    p.start()
+    yield p
+    p.stop()
+
+
+def test_a_trial_runs_and_every_tick_comes_out_of_the_ring(proc):
+    proc.drain()
+    proc.start_trial(_spec())
+    _wait(proc, lambda s: s["trial_running"])
+    st = _wait(proc, lambda s: s["state"] == "done")
+    s = proc.drain()
+    assert s.dtype == sample_dtype(3, 7)
+    # 0.6 s at 1 kHz; a loaded machine may skip deadlines (counted), the ring loses nothing
+    assert 600 - st["missed"] <= len(s) <= 600
+    assert np.all(np.diff(s["t"]) > 0) and s["t"][0] == 0.0 and s["t"][-1] > 0.59
+    assert np.all(s["flags"][s["t"] < 0.2] & RAMP)
+    assert st["alive"] and st["rate_hz"] > 0 and not st["trial_running"]
+    assert proc.lost == 0
+    print(f"\nrealtime: {st['rate_hz']:.2f} Hz, p99 {st['late_p99_us']:.0f} µs, "
+          f"missed {st['missed']}, priority {st['priority']}")
+
+
+def test_estop_then_reenable(proc):
+    proc.start_trial(_spec(duration=5.0))
+    _wait(proc, lambda s: s["trial_running"])
+    proc.estop()
+    st = _wait(proc, lambda s: s["state"] == "safe")
+    assert "e-stop" in st["fault"] and not st["trial_running"]
+    with pytest.raises(InputError, match="re-enable"):
+        proc.start_trial(_spec())
+    proc.reenable()
+    st = _wait(proc, lambda s: s["state"] == "idle")
+    assert st["fault"] is None
+
+
+def test_lost_heartbeat_trips_the_safe_state(proc):
+    for _ in range(5):
+        proc.heartbeat()
+        time.sleep(0.05)
+    assert proc.status()["state"] != "safe"
+    st = _wait(proc, lambda s: s["state"] == "safe")  # no more heartbeats
+    assert "heartbeat" in st["fault"]
+    proc.heartbeat()
+    proc.reenable()
+    _wait(proc, lambda s: s["state"] == "idle")
+
+
+def test_bad_specs_fail_in_the_caller(proc):
+    with pytest.raises(InputError, match="dt"):
+        proc.start_trial(TrialSpec("lqrl", (0.2,) * 7, (0.2,) * 7, GAIN, dt=2e-3))
+    with pytest.raises(InputError, match="strategy"):
+        proc.start_trial(TrialSpec("nonsense", (0.2,) * 7, (0.2,) * 7, GAIN))
+
+
+def test_spring_handle_pulls_the_twin_and_stop_leaves_it_disabled():
+    with ControllerProcess("twin", participant="spring", end="hold") as p:
+        p.set_handle([0.0, 0.4, 0.0])
+        st = _wait(p, lambda s: s["q"][1] > 0.1)
+        p.set_handle(None)
+        assert st["alive"]
+    st = p.status()
+    assert not st["alive"]
+    with pytest.raises(InputError, match="not running"):
+        p.estop()
+
+
+def test_unknown_options_are_refused():
+    with pytest.raises(InputError, match="robot"):
+        ControllerProcess("robotron")
+    with pytest.raises(InputError, match="person"):
+        ControllerProcess("openwrist", participant="spring")
