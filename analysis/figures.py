@@ -158,26 +158,43 @@ def fmt_mean_sd(m, sd) -> str:
 
 
 def table1(rows: list[dict], strategies: list[str], synthetic: bool = False) -> Figure:
-    """Table 1 as a figure (the report also has it as an HTML table)."""
-    head = ["Questionnaire item", "α", *[labels.strategy(s) for s in strategies], "Post hoc"]
+    """Table 1 as a figure, booktabs style (the report also has it as an HTML table).
+
+    Cells are placed as plain text in columns sized by their longest entry: matplotlib's
+    Table measures every cell on every draw and costs seconds.
+    """
+    head = ["Questionnaire item", "Reliability", *[labels.strategy(s) for s in strategies],
+            "Post hoc"]
     body = []
     for r in rows:
-        text = r["text"] if len(r["text"]) <= 70 else r["text"][:67] + "..."
+        text = r["text"] if len(r["text"]) <= 78 else r["text"][:75] + "..."
         alpha = "" if r["alpha"] is None else labels.apa(r["alpha"])
         body.append([("– " + text), alpha,
                      *[fmt_mean_sd(*r["cells"][s]) for s in strategies], r["posthoc"] or ""])
-    fig = plt.figure(figsize=(11, 0.25 * (len(body) + 1) + 0.45))
-    ax = fig.add_axes((0.01, 0.01, 0.98, 0.25 * (len(body) + 1) / (0.25 * (len(body) + 1) + 0.45)))
-    ax.axis("off")
-    if body:
-        tab = ax.table(cellText=body, colLabels=head, bbox=(0, 0, 1, 1), cellLoc="left",
-                       colLoc="left")
-        tab.auto_set_font_size(False)
-        tab.set_fontsize(7)
-        tab.auto_set_column_width(list(range(len(head))))
+    widths = [max(len(str(c)) for c in col) + 3 for col in zip(head, *body, strict=True)]
+    total = float(sum(widths))
+    line_h = 0.24  # inches per row
+    height = line_h * (len(body) + 1) + 0.6
+    fig = plt.figure(figsize=(11, height))
+    ax = fig.add_axes((0.01, 0.02, 0.98, (height - 0.45) / height))
+    ax.set_axis_off()
+    ax.set_xlim(0, 1)
+    ax.set_ylim(len(body) + 0.9, -0.6)
+    xs = np.concatenate([[0.0], np.cumsum(widths)[:-1]]) / total
+    for k, (x, h) in enumerate(zip(xs, head, strict=True)):
+        ax.text(x, 0, h, fontsize=7.5, fontweight="bold", va="center",
+                ha="left" if k in (0, len(head) - 1) else "left")
+    for i, row in enumerate(body, start=1):
+        for x, c in zip(xs, row, strict=True):
+            ax.text(x, i, c, fontsize=7, va="center", ha="left")
+    for y, lw in ((-0.5, 1.2), (0.5, 0.6), (len(body) + 0.5, 1.2)):
+        ax.axhline(y, color="black", lw=lw)
+    for i, r in enumerate(rows, start=1):  # a thin rule between scales
+        if i > 1 and r["alpha"] is not None:
+            ax.axhline(i - 0.5, color="#bbbbbb", lw=0.4)
     title = "Table 1: 7-point questionnaire (mean ± SD of the raw answers; α per item pair)"
     fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9,
-                 y=0.99, va="top")
+                 y=1 - 0.08 / height, va="top")
     return fig
 
 

@@ -9,7 +9,10 @@ analysis: listwise, and listed with the reason (never silently).
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +26,10 @@ from lqrl.trajectories import Trajectory
 from study.protocol import Protocol
 from study.store import Store, find_studies
 
+#: trials per worker task, and the study size from which the measures run in parallel
+CHUNK = 6
+PARALLEL_FROM = 40
+MAX_WORKERS = 2
 MIN_PARTICIPANTS = 3  # Mauchly's test needs n - 1 >= 2
 
 
@@ -145,42 +152,13 @@ def load_study(
                                      "reason": reason})
                     continue
                 for row in mine.itertuples(index=False):
-                    chosen.append((store, row))
+                    chosen.append({"path": store.path, "trial_id": int(row.trial_id),
+                                   "participant": row.participant, "strategy": row.strategy,
+                                   "task": row.task, "attempt": int(row.attempt)})
             answers = store.answers()
             synthetic |= bool(answers["synthetic"].any()) if len(answers) else False
             answers["file"] = store.path.name
             all_answers.append(answers)
-
-        rows = []
-        for k, (store, row) in enumerate(chosen):
-            samples = store.samples(row.trial_id)
-            task = protocol.tasks[row.task]
-            try:
-                m = metrics.trial_measures(
-                    samples, Q=protocol.Q, R=protocol.R,
-                    threshold=protocol.interaction_threshold, theta_star=task.theta_star)
-            except ValueError as exc:
-                raise InputError(f"{store.path.name}: trial {row.trial_id} "
-                                 f"({row.participant} {row.strategy}/{row.task}): {exc}") from None
-            rows.append({"participant": row.participant, "strategy": row.strategy,
-                         "task": row.task, **m,
-                         "theta_final": tuple(metrics.final_theta(samples).tolist()),
-                         "file": store.path.name, "trial_id": int(row.trial_id),
-                         "attempt": int(row.attempt)})
-            if progress is not None:
-                progress(k + 1, len(chosen))
-        columns = ["participant", "strategy", "task", *metrics.MEASURES, "theta_final", "file",
-                   "trial_id", "attempt"]
-        trials_df = pd.DataFrame(rows, columns=columns)
-        nonfinite = trials_df[~np.isfinite(trials_df[list(metrics.MEASURES)]).all(axis=1)]
-        for code in pd.unique(nonfinite["participant"]):
-            bad = nonfinite[nonfinite["participant"] == code]
-            excluded.append({"participant": code, "analysis": "objective",
-                             "reason": "a measure is undefined (robot did not move) in "
-                                       + ", ".join(f"{s}/{t}" for s, t in
-                                                   zip(bad["strategy"], bad["task"],
-                                                       strict=True))})
-            trials_df = trials_df[trials_df["participant"] != code]
 
         codes = [c for people in parts for c in people["participant"]]
         answers_df = _questionnaire_answers(protocol, all_answers, codes, excluded)
@@ -188,19 +166,88 @@ def load_study(
         for s in stores:
             s.close()
 
-    n = trials_df["participant"].nunique()
-    if n < MIN_PARTICIPANTS:
-        who = f" ({', '.join(pd.unique(trials_df['participant']))})" if n else ""
-        why = "; ".join(f"{e['participant']}: {e['reason']}" for e in excluded
-                        if e["analysis"] == "objective")
-        raise InputError(
-            f"{data_dir}: {n} participant{'s' if n != 1 else ''} with complete recorded "
-            f"trials{who}; the repeated-measures analysis needs at least {MIN_PARTICIPANTS}"
-            + (f" (excluded: {why})" if why else "")
-        )
+    _check_enough(data_dir, list(dict.fromkeys(j["participant"] for j in chosen)), excluded)
+    columns = ["participant", "strategy", "task", *metrics.MEASURES, "theta_final", "file",
+               "trial_id", "attempt"]
+    trials_df = pd.DataFrame(_measure_all(chosen, protocol, progress), columns=columns)
+    nonfinite = trials_df[~np.isfinite(trials_df[list(metrics.MEASURES)]).all(axis=1)]
+    for code in pd.unique(nonfinite["participant"]):
+        bad = nonfinite[nonfinite["participant"] == code]
+        excluded.append({"participant": code, "analysis": "objective",
+                         "reason": "a measure is undefined (the robot did not move) in "
+                                   + ", ".join(f"{s}/{t}" for s, t in
+                                               zip(bad["strategy"], bad["task"], strict=True))})
+        trials_df = trials_df[trials_df["participant"] != code]
+    _check_enough(data_dir, list(pd.unique(trials_df["participant"])), excluded)
     return StudyData(files=files, protocol=protocol, family=family, strategies=strategies,
                      tasks=tasks, trials=trials_df.reset_index(drop=True), answers=answers_df,
                      excluded=excluded, synthetic=synthetic, notes=notes)
+
+
+def _check_enough(data_dir, included: list[str], excluded: list[dict]) -> None:
+    n = len(included)
+    if n >= MIN_PARTICIPANTS:
+        return
+    who = f" ({', '.join(included)})" if n else ""
+    why = "; ".join(f"{e['participant']}: {e['reason']}" for e in excluded
+                    if e["analysis"] == "objective")
+    raise InputError(
+        f"{data_dir}: {n} participant{'s' if n != 1 else ''} with complete recorded "
+        f"trials{who}; the repeated-measures analysis needs at least {MIN_PARTICIPANTS}"
+        + (f" (excluded: {why})" if why else "")
+    )
+
+
+def _measure_chunk(jobs: list[dict], protocol: Protocol) -> list[dict]:
+    """The measures of some trials (all from one study file), as rows of the trials table."""
+    rows = []
+    with Store(jobs[0]["path"]) as store:
+        for job in jobs:
+            samples = store.samples(job["trial_id"])
+            task = protocol.tasks[job["task"]]
+            try:
+                m = metrics.trial_measures(
+                    samples, Q=protocol.Q, R=protocol.R,
+                    threshold=protocol.interaction_threshold, theta_star=task.theta_star)
+            except ValueError as exc:
+                raise InputError(
+                    f"{store.path.name}: trial {job['trial_id']} ({job['participant']} "
+                    f"{job['strategy']}/{job['task']}): {exc}") from None
+            rows.append({"participant": job["participant"], "strategy": job["strategy"],
+                         "task": job["task"], **m,
+                         "theta_final": tuple(metrics.final_theta(samples).tolist()),
+                         "file": store.path.name, "trial_id": job["trial_id"],
+                         "attempt": job["attempt"]})
+    return rows
+
+
+def _measure_all(jobs: list[dict], protocol: Protocol,
+                 progress: Callable[[int, int], None] | None) -> list[dict]:
+    """Every trial's measures; over worker processes (forked, one per core) for big studies.
+
+    Each worker opens the study file itself and reads its own trials: SQLite in WAL mode
+    serves concurrent readers, and no connection crosses a fork.
+    """
+    chunks: list[list[dict]] = []
+    for job in jobs:  # chunks of <= CHUNK trials of one file each, in order
+        if chunks and chunks[-1][0]["path"] == job["path"] and len(chunks[-1]) < CHUNK:
+            chunks[-1].append(job)
+        else:
+            chunks.append([job])
+    workers = min(os.cpu_count() or 1, MAX_WORKERS, len(chunks))
+    rows: list[dict] = []
+    if len(jobs) < PARALLEL_FROM or workers < 2 or "fork" not in mp.get_all_start_methods():
+        for chunk in chunks:
+            rows += _measure_chunk(chunk, protocol)
+            if progress is not None:
+                progress(len(rows), len(jobs))
+        return rows
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+        for part in pool.map(_measure_chunk, chunks, [protocol] * len(chunks)):
+            rows += part
+            if progress is not None:
+                progress(len(rows), len(jobs))
+    return rows
 
 
 def _questionnaire_answers(protocol: Protocol, tables: list[pd.DataFrame], codes: list[str],

@@ -60,7 +60,7 @@ def write_study(path, n=4, seed=0, duration=3.0, fs=200.0, synthetic=True, skip=
     protocol = load_protocol()
     rng = np.random.default_rng(seed)
     codes = codes or [f"P{k + 1:02d}" for k in range(n)]
-    with Store(path, create=True, protocol=protocol) as store:
+    with Store(path, create=True, protocol=protocol, durable=False) as store:
         for code in codes:
             pid = store.add_participant(code, synthetic=synthetic, seed=seed)
             sid = store.add_session(pid, protocol.strategies, protocol.recorded_tasks, 9)

@@ -1,5 +1,7 @@
 """From a study folder to the report: what the analyst gets, and how bad folders are refused."""
 
+import contextlib
+import io
 import json
 import sqlite3
 
@@ -112,9 +114,18 @@ def _run(argv, capsys):
     return rc, out.out, out.err
 
 
-def test_analyze_writes_the_report_folder_and_json(study_dir, tmp_path, capsys):
-    out = tmp_path / "rep"
-    rc, stdout, _ = _run(["analyze", str(study_dir), "--out", str(out), "--json"], capsys)
+@pytest.fixture(scope="module")
+def analyzed(study_dir, tmp_path_factory):
+    """One `analyze --json` run over the shared synthetic study: (rc, stdout, stderr, out)."""
+    out = tmp_path_factory.mktemp("rep") / "report"
+    so, se = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
+        rc = main(["analyze", str(study_dir), "--out", str(out), "--json"])
+    return rc, so.getvalue(), se.getvalue(), out
+
+
+def test_analyze_writes_the_report_folder_and_json(analyzed):
+    rc, stdout, _, out = analyzed
     assert rc == 0
     res = json.loads(stdout)
     assert set(res) == {"n_participants", "excluded", "measures", "questionnaire"}
@@ -143,11 +154,9 @@ def test_analyze_writes_the_report_folder_and_json(study_dir, tmp_path, capsys):
     assert (flipped["scored"] == 8 - flipped["value"]).all()
 
 
-def test_the_report_is_self_contained_and_says_the_data_are_synthetic(study_dir, tmp_path,
-                                                                        capsys):
-    out = tmp_path / "rep"
-    rc, stdout, _ = _run(["analyze", str(study_dir), "--out", str(out)], capsys)
-    assert rc == 0 and "SYNTHETIC DATA" in stdout and "report.html" in stdout
+def test_the_report_is_self_contained_and_says_the_data_are_synthetic(analyzed):
+    _, _, stderr, out = analyzed
+    assert "SYNTHETIC DATA" in stderr and "report.html" in stderr
     html = (out / "report.html").read_text()
     assert "SYNTHETIC DATA" in html
     assert html.count("<svg") >= 3  # the figures are inline
@@ -161,6 +170,7 @@ def test_real_participants_data_are_not_called_synthetic(tmp_path, capsys):
     write_study(tmp_path / "s.sqlite", n=3, synthetic=False, **SMALL)
     rc, stdout, _ = _run(["analyze", str(tmp_path)], capsys)
     assert rc == 0 and "SYNTHETIC" not in stdout
+    assert "Total cost: two-way RM-ANOVA" in stdout and "Questionnaire" in stdout
     assert "SYNTHETIC" not in (tmp_path / "report" / "report.html").read_text()
 
 
