@@ -1,0 +1,75 @@
+"""``lqrl-study simulate`` for the Section 6 scenarios: outputs, JSON keys, bad input."""
+
+import functools
+import json
+import subprocess
+import sys
+
+import pytest
+
+from app import cli, cmd_simulate
+from study.scenarios import best_case, hypothesis_space
+
+
+def run_cli(*argv):
+    return subprocess.run([sys.executable, "-m", "app.cli", *argv], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_observation_model_writes_figure_table_and_prints_exact_json(tmp_path, capsys):
+    assert cli.main(["simulate", "observation-model", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"strategies"}
+    assert set(out["strategies"]) == {"share", "lqrl_ideal", "lqrl_actual"}
+    for v in out["strategies"].values():
+        assert set(v) == {"total_cost", "corrections"}
+        assert v["total_cost"] > 0 and isinstance(v["corrections"], int)
+    assert (tmp_path / "observation_model.png").read_bytes()[:4] == b"\x89PNG"
+    table = (tmp_path / "observation_model.csv").read_text().splitlines()
+    assert table[0].startswith("condition,total_cost") and len(table) == 4
+
+
+def test_best_case_and_hypothesis_space_json_keys(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(best_case, "run", functools.partial(best_case.run, duration=2.0,
+                                                            timing_calls=20))
+    monkeypatch.setattr(hypothesis_space, "run", functools.partial(hypothesis_space.run,
+                                                                   weights=(0.0, 0.5)))
+    assert cli.main(["simulate", "best-case", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["strategies"]) == {"lqrl", "deform", "replan"}
+    for v in out["strategies"].values():
+        assert set(v) == {"final_trajectory_error", "final_parameter_error", "human_effort",
+                          "update_us_median"}
+    assert (tmp_path / "best_case.png").exists() and (tmp_path / "best_case.csv").exists()
+    assert cli.main(["simulate", "hypothesis-space", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "Section 6: hypothesis-space" in printed and "0.5" in printed  # the rich table
+    sweep = json.loads((tmp_path / "hypothesis_space.json").read_text())["sweep"]
+    assert [e["hidden_weight"] for e in sweep] == [0.0, 0.5]
+    assert set(sweep[0]) == {"hidden_weight", "share", "lqrl_ideal", "lqrl_actual"}
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "worst-case"],
+    ["simulate", "best-case", "--seed", "minus-one"],
+    ["simulate", "best-case", "--seed", "-3"],
+])
+def test_bad_scenario_or_seed_is_one_line_and_exit_2(argv):
+    r = run_cli(*argv)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "error" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_unwritable_out_is_one_line_and_exit_2(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    r = run_cli("simulate", "observation-model", "--out", str(blocker / "sub"))
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "--out" in r.stderr
+    assert not (blocker.parent / "observation_model.csv").exists()
+
+
+def test_unknown_scenario_from_python_is_an_input_error():
+    with pytest.raises(cmd_simulate.InputError, match="unknown scenario"):
+        cmd_simulate.simulate("nope")
