@@ -3,7 +3,9 @@
 The samples of one trial are computed up front by the one controller tick (unpaced) and handed
 out by ``Replay`` as a real-time ring would: every sample becomes available at its wall-clock
 time. The session polls every 50 ms, as the app's recorder does, until the parent kills it.
-Usage: python st_crash_child.py STUDY.sqlite PROTOCOL.toml
+With ``--realtime LOG`` the trial runs on ``hardware.realtime.ControllerProcess`` (the twin at
+1 kHz in its own process, a simulated person) and each poll appends "attempt t wall" to LOG.
+Usage: python st_crash_child.py STUDY.sqlite PROTOCOL.toml [--realtime LOG]
 """
 
 import sys
@@ -14,6 +16,7 @@ import numpy as np
 from hardware.controller import run_trial
 from hardware.participants import ActualParticipant
 from hardware.sim import LinearJoints
+from lqrl.errors import InputError
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store
@@ -63,5 +66,43 @@ def main(path, protocol_path):
     print("finished before the kill", flush=True)
 
 
+def main_realtime(path, protocol_path, log_path):
+    """As an experimenter would: a trial that the safety layer stops (a stalled tick on a busy
+    machine) is aborted; re-enable and redo it as a new attempt."""
+    from hardware.realtime import ControllerProcess
+
+    protocol = load_protocol(protocol_path)
+    store = Store(path, create=True, protocol=protocol)
+    cp = ControllerProcess("twin", participant="realistic", seed=1, priority=False)
+    cp.start()
+    try:
+        sm = SessionManager(store, cp)
+        sm.register("P01")
+        with open(log_path, "a") as log:
+            for _ in range(2000):
+                cp.heartbeat()
+                if sm.state != "running":
+                    if cp.status()["state"] in ("safe", "fault"):
+                        cp.reenable()
+                    else:
+                        try:
+                            sm.start_trial()
+                        except InputError:  # tripped again before it took the start
+                            pass
+                else:
+                    status = sm.poll()
+                    if sm.state == "running" and status["state"] in ("ramp", "running"):
+                        attempt = sm.progress()["attempt"]
+                        log.write(f"{attempt} {status['t']!r} {time.time()!r}\n")
+                        log.flush()
+                time.sleep(0.05)
+        print("finished before the kill", flush=True)
+    finally:
+        cp.stop()
+
+
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    if len(sys.argv) > 4 and sys.argv[3] == "--realtime":
+        main_realtime(sys.argv[1], sys.argv[2], sys.argv[4])
+    else:
+        main(sys.argv[1], sys.argv[2])

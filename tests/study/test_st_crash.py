@@ -55,3 +55,45 @@ def test_kill_9_mid_trial_loses_at_most_the_last_batch(tmp_path):
         assert sm.open("P01").index == 0 and sm.state == "familiarisation"
         sm.start_trial()
         assert store.trials()["attempt"].tolist() == [1, 2]
+
+
+def test_kill_9_of_a_serve_like_process_with_the_realtime_controller(tmp_path):
+    """The same with ``ControllerProcess``: the twin at 1 kHz in its own process, drained by the
+    session every 50 ms; the whole process group (recorder and controller) is killed."""
+    proto = tmp_path / "crash.toml"
+    proto.write_text(to_toml(tiny_dict(duration=10.0, ramp=0.5)))
+    path, log = tmp_path / "study.sqlite", tmp_path / "poll.log"
+    child = subprocess.Popen([sys.executable, str(HERE / "st_crash_child.py"), str(path),
+                              str(proto), "--realtime", str(log)], start_new_session=True,
+                             stdout=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and child.poll() is None:
+            lines = log.read_text().splitlines() if log.exists() else []
+            if lines and len(lines[-1].split()) == 3 and float(lines[-1].split()[1]) > 1.0:
+                break
+            time.sleep(0.05)
+        assert child.poll() is None and time.time() < deadline, (
+            "the 1 kHz loop never ran 1 s of a trial without a safety stop on this machine")
+        time.sleep(random.uniform(0.2, 0.6))
+        killed_at = time.time()
+        os.killpg(child.pid, signal.SIGKILL)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+        child.wait(timeout=10)
+
+    last = [line.split() for line in log.read_text().splitlines() if len(line.split()) == 3][-1]
+    attempt = int(last[0])
+    produced_t = float(last[1]) + (killed_at - float(last[2]))  # controller's t at the kill
+    with Store(path) as store:
+        assert store.integrity_check() == "ok"
+        trials = store.trials()
+        trial = trials.iloc[-1]
+        assert trial["attempt"] == attempt and trial["status"] == "incomplete"
+        assert set(trials["status"].iloc[:-1]) <= {"aborted"}  # safety stops, redone
+        samples = store.samples(int(trial["trial_id"]))
+        lost_ms = (produced_t - samples["t"][-1]) * 1000
+        print(f"lost {lost_ms:.0f} ms of {produced_t * 1000:.0f} ms (real-time controller)")
+        assert lost_ms <= 150
+        assert len(samples) == trial["n_samples"] > 900
