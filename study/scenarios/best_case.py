@@ -40,6 +40,8 @@ def build(name: str, duration: float, family=None, gain=None):
         gain = arm_gain(PlanarArm(dt=DT), THETA0[2:])
     if name == "lqrl":
         return make_strategy("lqrl", family, THETA0, gain, rule=LearningRule(alpha=1.0))
+    if name == "share":  # not in Section 6.1; built alike for the benchmark
+        return make_strategy("share", family, THETA0, gain)
     if name == "deform":
         return make_strategy("deform", family, THETA0, gain, window=1.0, mu=1e-3, dt=DT)
     if name == "replan":

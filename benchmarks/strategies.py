@@ -1,0 +1,107 @@
+"""Per-step compute time of the interaction strategies on the best-case task (Section 6.1).
+
+What ``lqrl-study bench`` measures, all in one run on one machine: one ``step`` of LQR+L
+(learning by Eq. 9 + the control law Eq. 12), Share and Deform with a push on every step, and
+Replan's update after a correction (learning from the deformation + a full SLSQP re-solve of the
+task with fixed start and goal). Same strategies, gains and task as ``study.scenarios.best_case``.
+Garbage collection is paused while timing (as ``timeit`` does); the first steps are a warm-up.
+
+``python -m benchmarks.strategies --record`` also writes benchmarks/results/strategies.md with
+the machine's description.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from study.scenarios import best_case
+from study.scenarios.common import time_update
+
+PUSH = (0.3, -0.2)  # N·m, on every step
+FAST = ("lqrl", "share", "deform")
+DURATION = 20.0  # s, the best case's task (Replan plans all of it)
+
+
+def measure(calls: int = 20000, replan_calls: int = 15, warmup: int = 500) -> dict:
+    """{"lqrl"|"share"|"deform"|"replan": {"median_us", "p99_us"}} for this machine, now."""
+    out = {}
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for name in FAST:
+            t = time_update(best_case.build(name, DURATION), PUSH, calls=calls + warmup)
+            out[name] = _stats(t[warmup:])
+        # Replan: every call starts a new solve (steps 10 s apart leave no solve running)
+        replan = best_case.build("replan", DURATION)
+        t = time_update(replan, PUSH, calls=replan_calls, spacing=10.0)
+        out["replan"] = _stats(t)
+    finally:
+        if enabled:
+            gc.enable()
+    return out
+
+
+def _stats(seconds: np.ndarray) -> dict:
+    us = np.asarray(seconds) * 1e6
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
+
+
+def machine() -> str:
+    """nproc, the head of lscpu and the Python version, as text."""
+    def run(cmd):
+        try:
+            return subprocess.run(cmd, capture_output=True, text=True, timeout=10).stdout.strip()
+        except OSError:
+            return "(unavailable)"
+
+    lscpu = "\n".join(run(["lscpu"]).splitlines()[:10])
+    return (f"nproc: {run(['nproc'])}\n{lscpu}\npython: {sys.version.split()[0]} "
+            f"({platform.python_implementation()}), numpy {np.__version__}")
+
+
+def record(results: dict, path: Path) -> None:
+    ratio = results["replan"]["median_us"] / results["lqrl"]["median_us"]
+    rows = "\n".join(
+        f"| {name} | {v['median_us']:.1f} | {v['p99_us']:.1f} |" for name, v in results.items()
+    )
+    path.write_text(f"""# Strategy step times (`lqrl-study bench`)
+
+One run of `python -m benchmarks.strategies --record` (same code as `lqrl-study bench`): the
+best-case task of Section 6.1 (Eq. 13 stirring family, 2-DoF arm gains), a push on every step.
+Replan's figure is one update after a correction: learning plus a full re-solve of the 20 s task
+(SLSQP over 199 knots × 2 joints with velocity limits, fixed start and goal).
+
+| strategy | median (µs) | p99 (µs) |
+| --- | --- | --- |
+{rows}
+
+Replan / LQR+L (medians): {ratio:,.0f}×. The paper (MATLAB): 0.022 ms per LQR+L update,
+86.3 ms per Replan update.
+
+The machine is shared (2 cores, five engineers working at once): absolute times are noisy,
+compare ratios within a run.
+
+```
+{machine()}
+```
+
+Raw JSON:
+
+```json
+{json.dumps(results, indent=2)}
+```
+""")
+
+
+if __name__ == "__main__":
+    res = measure()
+    print(json.dumps(res))
+    if "--record" in sys.argv:
+        record(res, Path(__file__).resolve().parent / "results" / "strategies.md")
