@@ -46,48 +46,39 @@ def _anova_table(title: str, rows: list[dict]) -> Table:
     return t
 
 
-def _follow_up_table(title: str, res: dict, tasks: list[str]) -> Table:
-    pairs = []
-    for r in res["posthoc"]:
-        if (r["A"], r["B"]) not in pairs:
-            pairs.append((r["A"], r["B"]))
+def _simple_effects_table(title: str, rows: list[dict]) -> Table:
     t = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
-    t.add_column("task")
-    if res["simple_effects"]:
-        t.add_column("strategy F (df), p GG", justify="right")
-        t.add_column("η²_G", justify="right")
-    for a, b in pairs:
-        t.add_column(f"{labels.strategy(a)}–{labels.strategy(b)} p Holm", justify="right")
-    by_task = {se["task"]: se for se in res["simple_effects"]}
-    for task in ([*tasks] if res["simple_effects"] else ["all"]):
-        row = [task]
-        if res["simple_effects"]:
-            se = by_task[task]
-            row += [f"{_f(se['F'])} ({_f(se['df1'], 0)}, {_f(se['df2'], 0)}), "
-                    f"{_sig(se['p_gg'])}", _f(se["effect_size"], 3)]
-        for a, b in pairs:
-            r = next((r for r in res["posthoc"] if r["task"] == task and (r["A"], r["B"])
-                      == (a, b)), None)
-            row.append("–" if r is None else _sig(r["p_holm"]))
-        t.add_row(*row)
+    for col in ("task", "F", "df", "p", "ε GG", "p GG", "η²_G"):
+        t.add_column(col, justify="left" if col == "task" else "right")
+    for se in rows:
+        t.add_row(se["task"], _f(se["F"]), f"{_f(se['df1'], 0)}, {_f(se['df2'], 0)}",
+                  _p(se["p"]).rstrip("*"), _f(se["eps"], 3), _sig(se["p_gg"]),
+                  _f(se["effect_size"], 3))
+    return t
+
+
+def _posthoc_table(title: str, rows: list[dict], by: str) -> Table:
+    t = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
+    for col in (by, "comparison", "mean A", "mean B", "t", "df", "p", "p Holm", "d_av"):
+        t.add_column(col, justify="left" if col in (by, "comparison") else "right")
+    for r in rows:
+        t.add_row(str(r.get(by, "")), f"{labels.strategy(r['A'])} vs {labels.strategy(r['B'])}",
+                  _f(r["mean_A"], 3), _f(r["mean_B"], 3), _f(r["T"]), _f(r["dof"], 0),
+                  _p(r["p"]).rstrip("*"), _sig(r["p_holm"]), _f(r["effect_size"]))
     return t
 
 
 def _questionnaire_table(q: dict) -> Table:
-    t = Table(title="Questionnaire: one-way RM-ANOVA of each scale by strategy",
-              title_justify="left", show_edge=False, pad_edge=False)
-    for col in ("scale", "α [95% CI]", "F", "df", "p GG", "η²_G"):
+    t = Table(title="Questionnaire: Cronbach's α per item pair, one-way RM-ANOVA of each scale "
+              "by strategy", title_justify="left", show_edge=False, pad_edge=False)
+    for col in ("scale", "α [95% CI]", "F", "df", "p", "ε GG", "p GG", "η²_G"):
         t.add_column(col, justify="left" if col == "scale" else "right")
-    pairs = [(r["A"], r["B"]) for r in next(iter(q.values()))["posthoc"]]
-    for a, b in pairs:
-        t.add_column(f"{labels.strategy(a)}–{labels.strategy(b)} p Holm", justify="right")
     for scale, r in q.items():
         a = r["anova"]
         lo, hi = r["alpha_ci"]
         t.add_row(scale, f"{_f(r['alpha'])} [{_f(lo)}, {_f(hi)}]", _f(a["F"]),
-                  f"{_f(a['df1'], 0)}, {_f(a['df2'], 0)}", _sig(a["p_gg"]),
-                  _f(a["effect_size"], 3),
-                  *[_sig(ph["p_holm"]) for ph in r["posthoc"]])
+                  f"{_f(a['df1'], 0)}, {_f(a['df2'], 0)}", _p(a["p"]).rstrip("*"),
+                  _f(a["eps"], 3), _sig(a["p_gg"]), _f(a["effect_size"], 3))
     return t
 
 
@@ -114,12 +105,21 @@ def summary(console: Console, study, res: dict, written: dict[str, Path],
         name = labels.MEASURE[m]
         console.print()
         console.print(_anova_table(f"{name}: two-way RM-ANOVA (strategy × task)", r["anova"]))
-        title = ("simple effects and paired t-tests per task" if r["simple_effects"]
-                 else "no significant interaction: paired t-tests over all tasks")
-        console.print(_follow_up_table(f"{name}: {title}", r, study.tasks))
+        if r["simple_effects"]:
+            console.print(_simple_effects_table(f"{name}: simple main effects of strategy",
+                                                r["simple_effects"]))
+            title = f"{name}: paired t-tests within each task, Holm-corrected per task"
+        else:
+            title = (f"{name}: no significant interaction — paired t-tests of the strategies "
+                     "over all tasks, Holm-corrected")
+        console.print(_posthoc_table(title, r["posthoc"], "task"))
     if res["questionnaire"]:
         console.print()
-        console.print(_questionnaire_table(res["questionnaire"]))
+        q = res["questionnaire"]
+        console.print(_questionnaire_table(q))
+        rows = [{"scale": scale, **ph} for scale, v in q.items() for ph in v["posthoc"]]
+        console.print(_posthoc_table("Questionnaire post hoc: paired t-tests, Holm-corrected "
+                                     "within each scale", rows, "scale"))
     console.print()
     console.print(f"report: {written['report.html']}  (figures, trials.csv, answers.csv, "
                   "results.json beside it)")
