@@ -67,7 +67,7 @@ class LearningRule:
         """Eq. 9: θ̇ = α Jᵀ [λ1 I; λ2 I] u_h, for a Jacobian J of shape (2n, m)."""
         n = u_h.shape[0]
         m = J.shape[1]
-        grad = u_h @ J[:n]
+        grad = u_h.dot(J[:n])  # (ndarray.dot: the BLAS call of @ with less overhead)
         if self.lambda1 != 1.0:  # (1.0 * v is v: skipping it changes no bit)
             grad = self.lambda1 * grad
         if self.lambda2:

@@ -32,10 +32,10 @@ class LQRLearning(Strategy):
             J = family.jacobian(self.theta, tau)
             self.theta, self.tau = self.rule.update(family, self.theta, tau, u_h, dt, J=J)
             if family.linear and self.tau == tau:
-                xi = J @ self.theta
+                xi = J.dot(self.theta)
             else:
                 xi = family.state(self.theta, self.tau)
         else:
             xi = family.state(self.theta, tau)
         self.tau += dt
-        return self.gain @ (xi - x), xi
+        return self.gain.dot(xi - x), xi  # ndarray.dot: same BLAS call as @, less overhead
