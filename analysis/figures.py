@@ -115,8 +115,9 @@ def fig7(panels: list[dict], family: str, tasks: list[str], synthetic: bool = Fa
             ax.set_ylabel(f"{labels.joint(family, q)} (deg)")
         ax.set_title(labels.task(p["task"], tasks))
     axes[0][0].legend(frameon=False, fontsize=7)
-    fig.suptitle("Correct vs learned trajectories (mean over participants; Share keeps the "
-                 "initial one)" + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9)
+    title = ("Correct vs learned trajectories (mean over participants; a strategy that does "
+             "not learn θ keeps the initial one)")
+    fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9)
     return fig
 
 
