@@ -1,0 +1,70 @@
+"""The study file: what it refuses to open, what it records, and that opening writes nothing."""
+
+import sqlite3
+
+import pytest
+from st_helpers import tiny_dict, to_toml
+
+from app.cli import main
+from lqrl.errors import InputError
+from study.store import SCHEMA_VERSION, Store, find_studies
+
+
+def test_a_new_study_is_wal_with_a_schema_version_and_its_protocol(study, tiny_protocol):
+    con = sqlite3.connect(study.path)
+    assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert con.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+    con.close()
+    assert study.schema_version == SCHEMA_VERSION
+    assert study.protocol().fingerprint == tiny_protocol.fingerprint
+    assert find_studies(study.path.parent) == [study.path]
+
+
+def test_other_files_are_not_studies_and_are_left_alone(tmp_path):
+    other = tmp_path / "other.sqlite"
+    con = sqlite3.connect(other)
+    con.execute("CREATE TABLE t (x)")
+    con.commit()
+    con.close()
+    junk = tmp_path / "junk.sqlite"
+    junk.write_bytes(b"\x00" * 100)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    for path, match in [(other, "not an lqrl-study"), (junk, "not a study file"),
+                        (tmp_path / "none.sqlite", "no study file"), (tmp_path, "folder")]:
+        with pytest.raises(InputError, match=match):
+            Store(path)
+    with pytest.raises(InputError, match="not a study folder"):
+        find_studies(tmp_path)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_a_study_of_another_schema_version_is_refused(study):
+    study._write([("UPDATE meta SET value = '2' WHERE key = 'schema_version'", ())])
+    path = study.path
+    study.close()
+    with pytest.raises(InputError, match="schema version 2"):
+        Store(path)
+
+
+def test_simulate_with_a_bad_protocol_is_exit_2_and_writes_nothing(tmp_path, capsys):
+    raw = tiny_dict()
+    raw["tasks"]["global"]["theta0"] = [0.1]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(to_toml(raw))
+    data = tmp_path / "data"
+    assert main(["simulate", "study", "--participants", "1", "--protocol", str(bad),
+                 "--data", str(data)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "bad.toml" in err and "tasks.global.theta0" in err and "\n" not in err
+    assert not data.exists()
+
+
+def test_a_trial_started_twice_adds_no_attempt(study):
+    from study.session import SessionManager
+
+    sm = SessionManager(study)
+    sm.register("P20")
+    sm.start_trial()
+    with pytest.raises(InputError, match="already running"):
+        sm.start_trial()
+    assert len(study.trials()) == 1
