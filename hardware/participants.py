@@ -62,7 +62,7 @@ class Intermittent(Participant):
 
     def __init__(self, model: Participant, start: float, stop: float):
         if not 0 <= stop < start:
-            raise ValueError("Intermittent: need 0 <= stop < start (N·m)")
+            raise InputError(f"Intermittent: need 0 <= stop < start (N·m), got {stop}, {start}")
         self.model, self.start, self.stop = model, float(start), float(stop)
         self.pushing = False
 
