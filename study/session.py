@@ -149,6 +149,12 @@ class SessionManager:
         self._active: _Active | None = None
 
     # --- participants ---------------------------------------------------------------------
+    @staticmethod
+    def unfinished(store: Store) -> list[str]:
+        """Codes of the participants whose sessions are not done (to resume after a crash)."""
+        sessions = store.sessions()
+        return sessions.loc[sessions["status"] != "done", "participant"].tolist()
+
     def register(self, code: str, *, number: int | None = None, seed: int | None = None) -> str:
         """Register a new participant (pseudonymous code), create their session, open it."""
         with self._lock:

@@ -90,6 +90,7 @@ def test_resume_after_a_closed_app_continues_at_the_first_incomplete_step(tmp_pa
     store.close()
 
     store = Store(path)
+    assert SessionManager.unfinished(store) == ["P03"]
     sm3 = SessionManager(store, runner)
     step = sm3.open("P03")
     assert step.index == 9 and sm3.state == "familiarisation"
@@ -98,6 +99,7 @@ def test_resume_after_a_closed_app_continues_at_the_first_incomplete_step(tmp_pa
     stale = t[t["status"] == "incomplete"]
     assert len(stale) == 1 and int(stale["step"].iloc[0]) == 9
     assert (t[t["step"] == 9]["attempt"].tolist()) == [1, 2]
+    assert SessionManager.unfinished(store) == []
     store.close()
 
 
