@@ -76,6 +76,8 @@ def _make_robot(cfg: _Config):
 
         robot = OpenWrist(**cfg.robot_options)
         robot.open()
+        if not robot.calibrated:  # no offsets given: find them at the hard stops
+            robot.calibrate()
         return robot
     raise InputError(f"unknown robot {cfg.robot!r}; choose 'twin' or 'openwrist'")
 
@@ -135,6 +137,8 @@ class _Loop:
         self.hb_seen = 0.0
         self.handle_seq = -1.0
         self.stop = False
+        gc.collect()
+        gc.freeze()  # what exists now is never scanned again: short collections in the loop
         self.robot.enable()
         self.ctrl = None
         self.ctrl = self._hold(self._pose(), 0.0)
@@ -218,8 +222,6 @@ class _Loop:
         v = self.status.v
         conn, ring, stats = self.conn, self.ring, self.stats
         mono, sleep = time.monotonic, time.sleep
-        gc.collect()
-        gc.freeze()  # what exists now is never scanned again: short collections in the loop
         parent = os.getppid()
         next_t = mono() + period
         prev = next_t - period
