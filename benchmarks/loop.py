@@ -1,0 +1,190 @@
+"""What ``lqrl-study bench --loop`` measures: the 1 kHz controller with the twin, in its own
+process, (a) bare and (b) while a viser server in this process streams the state at 50 Hz to
+a connected client — in the same run — and the twin's speed unpaced.
+
+Both phases run the same trial (LQR+L, the realistic simulated participant pushing) and this
+process drains the ring at the same rate; only the viser streaming differs. The numbers come
+from the recorded samples (their measured times and lateness) and the loop's miss counter.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import threading
+import time
+
+import numpy as np
+
+from hardware.controller import run_trial
+from hardware.motion import HOLD_GAIN
+from hardware.participants import RealisticParticipant
+from hardware.realtime import ControllerProcess
+from hardware.samples import LATE
+from hardware.trial import TrialSpec
+from hardware.twin import OpenWristTwin
+
+TRAINING = ((0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0), (0.4, 0.3, 0.1, 0.0, 0.0, 0.0, 1.0))
+
+
+def _spec(duration: float, ramp: float = 1.0) -> TrialSpec:
+    return TrialSpec("lqrl", TRAINING[0], TRAINING[1], tuple(map(tuple, HOLD_GAIN)),
+                     duration=duration, ramp=ramp)
+
+
+def twin_speed(seconds: float = 35.0) -> dict:
+    """Unpaced: the twin alone (read, write, advance at 1 kHz) and a whole trial on it
+    (controller, LQR+L, realistic participant), as × real time — by the wall clock, and for
+    the twin also per CPU second (what a busy shared machine cannot take away)."""
+    tw = OpenWristTwin(q0=[0.1, 0.2, -0.1])
+    tw.enable()
+    steps = int(seconds / tw.dt)
+    tau = np.zeros(3)
+    start, cpu = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        r = tw.read()
+        tw.write(tau)
+        tw.advance()
+    twin_s, twin_cpu = time.perf_counter() - start, time.process_time() - cpu
+    spec = _spec(seconds, ramp=5.0)
+    start = time.perf_counter()
+    run_trial(OpenWristTwin(), spec, RealisticParticipant(seed=0))
+    trial_s = time.perf_counter() - start
+    del r
+    return {"twin_realtime_factor": seconds / twin_s,
+            "twin_realtime_factor_cpu": seconds / twin_cpu,
+            "trial_realtime_factor": seconds / trial_s,
+            "twin_us_per_step": 1e6 * twin_s / steps, "trial_us_per_tick": 1e6 * trial_s / steps}
+
+
+class _Streamer(threading.Thread):
+    """Drains the controller at ``hz``; with a viser server, also streams to it."""
+
+    def __init__(self, proc: ControllerProcess, hz: float, server=None):
+        super().__init__(daemon=True)
+        self.proc, self.period, self.server = proc, 1.0 / hz, server
+        self.chunks: list[np.ndarray] = []
+        self.frames = 0
+        self.running = threading.Event()
+        self.running.set()
+        self.collect = False
+        if server is not None:
+            self.trail = server.scene.add_point_cloud(
+                "/trail", points=np.zeros((500, 3), np.float32),
+                colors=np.full((500, 3), 200, np.uint8), point_size=0.01, precision="float32")
+            self.pose = server.scene.add_frame("/pose", axes_length=0.1)
+            self.text = server.gui.add_text("state", initial_value="")
+
+    def run(self) -> None:
+        trail = np.zeros((500, 3), np.float32)
+        next_t = time.monotonic()
+        while self.running.is_set():
+            s = self.proc.drain()
+            if self.collect and len(s):
+                self.chunks.append(s)
+            if self.server is not None and len(s):
+                q = s["q"][-500:]
+                trail = np.roll(trail, -len(q), axis=0)
+                trail[-len(q):] = q
+                with self.server.atomic():
+                    self.trail.points = trail
+                    self.pose.position = tuple(float(v) for v in q[-1])
+                    self.text.value = f"t = {s['t'][-1]:.3f} s"
+                self.frames += 1
+            next_t += self.period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+
+
+def _client(port: int, stop: threading.Event) -> threading.Thread:
+    """A websocket client like a browser tab's, reading (and dropping) what viser sends."""
+    import viser
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    def run():
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
+                     max_size=None) as ws:
+            while not stop.is_set():
+                try:
+                    ws.recv(timeout=0.1)
+                except TimeoutError:
+                    continue
+                except ConnectionClosed:
+                    return
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict:
+    before = proc.status()["missed"]
+    streamer.chunks.clear()
+    streamer.collect = True
+    time.sleep(seconds)
+    streamer.collect = False
+    after = proc.status()
+    s = np.concatenate(streamer.chunks) if streamer.chunks else np.zeros(0)
+    t, late = s["t"], s["late"].astype(float) * 1e6
+    rate = (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else 0.0
+    return {
+        "rate_hz": float(rate), "rate_error_pct": float(100 * abs(rate - 1000.0) / 1000.0),
+        "late_p50_us": float(np.percentile(late, 50)),
+        "late_p99_us": float(np.percentile(late, 99)),
+        "late_max_us": float(late.max()), "missed": int(after["missed"] - before),
+        "late_ticks": int(np.count_nonzero(s["flags"] & LATE)), "ticks": int(len(t)),
+        "seconds": float(t[-1] - t[0]) if len(t) > 1 else 0.0,
+    }
+
+
+def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
+    """The loop's rate, lateness and misses, bare and with the viser server streaming."""
+    import viser
+
+    proc = ControllerProcess("twin", participant="realistic", seed=0)
+    proc.start()
+    server = stop_client = None
+    try:
+        proc.start_trial(_spec(duration=2 * seconds + 30.0))
+        drainer = _Streamer(proc, stream_hz)
+        drainer.start()
+        time.sleep(1.5)  # past the ramp, the participant at work
+        bare = _phase(proc, drainer, seconds)
+        drainer.running.clear()
+        drainer.join()
+
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        stop_client = threading.Event()
+        _client(server.get_port(), stop_client)
+        streamer = _Streamer(proc, stream_hz, server)
+        streamer.start()
+        time.sleep(0.5)
+        with_ui = _phase(proc, streamer, seconds)
+        with_ui["frames_per_s"] = streamer.frames / (seconds + 0.5)
+        streamer.running.clear()
+        streamer.join()
+        priority = proc.status().get("priority")
+    finally:
+        if stop_client is not None:
+            stop_client.set()
+        if server is not None:
+            server.stop()
+        proc.stop()
+    p99_ratio = with_ui["late_p99_us"] / max(bare["late_p99_us"], 1e-3)
+    return {"loop": {"bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
+                     "priority": priority, "stream_hz": stream_hz}}
+
+
+def machine() -> dict:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {"cpus": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "processor": platform.processor() or "?",
+            "load_avg_1min": float(load[0])}
+
+
+def measure(seconds: float = 5.0) -> dict:
+    """Everything ``bench --loop`` reports, in one run."""
+    out = {"machine": machine()}
+    out.update(measure_loop(seconds))
+    out.update(twin_speed())
+    return out
