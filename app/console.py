@@ -7,7 +7,8 @@ plan and progress, start / abort / redo, questionnaire progress, end of session)
 
 Only one console at a time: a second tab is told so and gets no controls (it takes over when the
 first one closes). While a console is open it sends the controller's heartbeat; when the last
-console tab closes the heartbeat stops and the app puts the robot in its safe state.
+console tab closes (and none comes back within ``GRACE_S``, e.g. a reload) the heartbeat stops
+and the app aborts any trial and puts the robot in its safe state.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from app.display import Frame
 from lqrl.errors import InputError
 
 HEARTBEAT_HZ = 20.0
+#: a console that reconnects within this time (a reload, a network blip) keeps the robot going
+GRACE_S = 1.0
 THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
 
 
@@ -88,6 +91,7 @@ class Console:
         self.active = None  # the client that has the controls
         self.waiting: list = []
         self.h: dict = {}  # the active client's handles
+        self._lost_at: float | None = None  # when the last console tab went away
         self._last_plan = None
         self._stop = threading.Event()
         self._heartbeat = threading.Thread(target=self._beat, name="heartbeat", daemon=True)
@@ -101,6 +105,7 @@ class Console:
         with self._lock:
             if self.active is None:
                 self.active = client
+                self._lost_at = None
                 self._build(client)
                 return
             self.waiting.append(client)
@@ -121,11 +126,11 @@ class Console:
             promoted = self.waiting.pop(0) if self.waiting else None
             if promoted is not None:
                 self.active = promoted
-        if promoted is None:
-            self.app.console_lost()
-            return
-        promoted.gui.reset()
-        self._build(promoted)
+            else:
+                self._lost_at = time.monotonic()
+        if promoted is not None:
+            promoted.gui.reset()
+            self._build(promoted)
 
     @property
     def connected(self) -> bool:
@@ -133,9 +138,18 @@ class Console:
             return self.active is not None
 
     def _beat(self) -> None:
+        """The controller's heartbeat while a console is open (or within the grace time)."""
         while not self._stop.wait(1.0 / HEARTBEAT_HZ):
-            if self.connected:
+            with self._lock:
+                lost = self._lost_at
+                gone = lost is not None and time.monotonic() - lost > GRACE_S
+                if gone:
+                    self._lost_at = None
+                beat = self.active is not None or (lost is not None and not gone)
+            if beat:
                 self.app.heartbeat()
+            elif gone:
+                self.app.console_lost()
 
     def stop(self) -> None:
         self._stop.set()

@@ -25,6 +25,7 @@ import viser
 UNIT = 0.01
 RAD = 180.0 / math.pi * UNIT  # scene units per radian
 PS_ROW = -0.62  # y of the PS gauge (below the RU lower limit, -42° → -0.42)
+PS_SCALE = 0.7  # the PS gauge's ±86° drawn as wide as the FE axis
 
 GREEN = (22, 163, 74)
 BLUE = (37, 99, 235)
@@ -73,7 +74,7 @@ def plane(q: np.ndarray) -> np.ndarray:
 
 def gauge(ps: float) -> np.ndarray:
     """A PS angle (rad) → its point on the PS gauge."""
-    return np.array([ps * RAD, PS_ROW, 0.0])
+    return np.array([ps * RAD * PS_SCALE, PS_ROW, 0.0])
 
 
 def polyline(points: np.ndarray, closed: bool = False) -> np.ndarray:
@@ -108,7 +109,6 @@ class ParticipantDisplay:
         self._lock = threading.Lock()
         self._on_handle = on_handle
         self._dragging: set[int] = set()
-        self._ps_drag = 0.0
         self._show_learned = False
         self._family = None
         self._trail_points = trail_points
@@ -166,12 +166,12 @@ class ParticipantDisplay:
         scene.add_label("/ticks/ru", "RU: radial / ulnar deviation (°)",
                         position=(fe0 - 0.02, ru1 + 0.04, 0), anchor="bottom-left")
         # the PS gauge
-        ps0, ps1 = q_min[0] * RAD, q_max[0] * RAD
+        ps0, ps1 = gauge(q_min[0])[0], gauge(q_max[0])[0]
         scene.add_line_segments("/ps/bar", np.array([[[ps0, PS_ROW, 0], [ps1, PS_ROW, 0]]],
                                                     np.float32), GREY, thickness=3.0,
                                 thickness_units="screen")
         for deg in range(-80, 81, 40):
-            x = deg * UNIT
+            x = deg * UNIT * PS_SCALE
             scene.add_line_segments(f"/ps/tick{deg}",
                                     np.array([[[x, PS_ROW - 0.015, 0], [x, PS_ROW + 0.015, 0]]],
                                              np.float32), GREY, thickness=1.5,
@@ -223,7 +223,7 @@ class ParticipantDisplay:
             return
         x, y, _ = self.handle.position
         ps = self.ps_handle.position[0]
-        self._on_handle(np.array([ps / RAD, x / RAD, y / RAD]))
+        self._on_handle(np.array([ps / (RAD * PS_SCALE), x / RAD, y / RAD]))
 
     @property
     def dragging(self) -> bool:

@@ -46,6 +46,7 @@ class Publisher:
         self.publish_times: collections.deque = collections.deque(maxlen=600)
         self.delays: collections.deque = collections.deque(maxlen=3000)
         self.errors = 0
+        self._idle_q = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="publisher", daemon=True)
 
@@ -86,6 +87,18 @@ class Publisher:
                      theta=np.array(s["theta"]), trail=np.array(self.trail), state=state,
                      interacting=bool(int(s["flags"]) & INTERACTING))
 
+    def _idle_frame(self, status: dict) -> Frame | None:
+        if status.get("trial_running"):
+            return None  # a trial's samples are on their way
+        q = np.asarray(status["q"], dtype=float)
+        if self._idle_q is not None and np.allclose(q, self._idle_q, atol=1e-5):
+            return None  # nothing moved: nothing to send
+        self._idle_q = q
+        theta = np.array(self.last["theta"]) if self.last is not None else np.zeros(0)
+        return Frame(t=float(status.get("t", 0.0)), q=q, xi_star=np.zeros(2 * len(q)),
+                     theta=theta, trail=np.zeros((0, len(q))), state=status.get("state", "idle"),
+                     interacting=False)
+
     def round(self, k: int = 0) -> None:
         """One publishing round (public for tests)."""
         samples = self.pump()
@@ -103,6 +116,11 @@ class Publisher:
             if behind > 1.0:  # the status clock is another trial's: not a delay
                 behind = 0.0
             self.delays.append(behind + (now - pulled))
+        elif not len(samples) and status.get("q") is not None and self.display is not None:
+            idle = self._idle_frame(status)  # between trials: the live pose from the status
+            if idle is not None:
+                frame = self.frame = idle
+                self.display(idle)
         if self.console is not None and k % self.console_every == 0:
             self.console(frame, status)
 

@@ -24,9 +24,13 @@ from hardware.trial import build_family, build_strategy
 from study.protocol import PAPER
 
 
-def short_protocol(folder: Path, *, strategies=("lqrl",), duration=1.0, ramp=0.2) -> Path:
-    """The paper's protocol with short trials, fewer strategies, no familiarisation repeats."""
+def short_protocol(folder: Path, *, strategies=("lqrl",), duration=1.0, ramp=0.2,
+                   drop_tasks=()) -> Path:
+    """The paper's protocol with short trials, fewer strategies and tasks, no familiarisation
+    repeats."""
     text = PAPER.read_text()
+    for task in drop_tasks:
+        text = re.sub(rf"(?ms)^\[tasks\.{task}\].*?(?=^\[)", "", text)
     text = re.sub(r"(?m)^strategies = .*$",
                   "strategies = [" + ", ".join(f'"{s}"' for s in strategies) + "]", text)
     text = re.sub(r"(?m)^duration = .*$", f"duration = {duration}", text)

@@ -54,8 +54,9 @@ def browser():
         with sync_playwright() as pw:
             context = pw.chromium.launch_persistent_context(
                 profile, executable_path=CHROMIUM, headless=True, args=FLAGS,
-                viewport={"width": 1100, "height": 760},
+                viewport={"width": 960, "height": 640},
             )
+            context.set_default_timeout(60000)  # a shared 2-core machine can be very slow
             try:
                 yield context
             finally:
@@ -84,6 +85,17 @@ def wait_http(url: str, timeout: float, proc: subprocess.Popen | None = None) ->
         if time.monotonic() > deadline:
             raise TimeoutError(f"{url} did not answer within {timeout} s")
         time.sleep(0.1)
+
+
+def short_protocol(folder: Path, **kw) -> Path:
+    """tests/app/conftest.py's short protocol (short trials, LQR+L only)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("app_test_helpers",
+                                                  ROOT / "tests" / "app" / "conftest.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.short_protocol(folder, **kw)
 
 
 class Served:
@@ -128,9 +140,102 @@ class Served:
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    """``lqrl-study serve`` on free ports with a fresh data folder; stopped afterwards."""
-    s = Served(tmp_path_factory.mktemp("serve"))
+    """``lqrl-study serve`` on free ports, a fresh data folder and the short protocol (LQR+L,
+    3 s trials, plan: training, recorded global, questionnaire); stopped afterwards."""
+    data = tmp_path_factory.mktemp("serve")
+    protocol = short_protocol(data, duration=3.0, ramp=0.3, drop_tasks=("local", "timing"))
+    s = Served(data, ["--protocol", str(protocol)])
     try:
         yield s
     finally:
         s.stop()
+
+
+# -- driving the pages ------------------------------------------------------------------------
+def field(page, label: str):
+    """The input next to a viser GUI label."""
+    return page.locator(f"xpath=//label[text()='{label}']/ancestor::div"
+                        "[contains(@class,'mantine-Flex-root')][1]//input")
+
+
+def open_page(browser, url: str, timeout: float = 30.0):
+    page = browser.new_page()
+    page.goto(url)
+    page.locator("canvas").first.wait_for(timeout=timeout * 1000)
+    return page
+
+
+def register(console, code: str) -> None:
+    field(console, "New code").fill(code)
+    console.get_by_role("button", name="Register new participant").click()
+    console.get_by_text(f"Participant: {code}").wait_for(timeout=15000)
+
+
+def blue_centroid(png: bytes):
+    """Centre (x, y) of the robot marker's blue pixels in a screenshot, or None."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    mask = (b > 150) & (r < 90) & (g < 140) & (b - r > 100)
+    if mask.sum() < 20:
+        return None
+    ys, xs = np.nonzero(mask)
+    return float(xs.mean()), float(ys.mean())
+
+
+def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return bool(predicate())
+
+
+def scene_point(page, x: float, y: float) -> tuple[float, float]:
+    """Screen pixel of a point of the display's FE-RU plane (scene units), from the camera the
+    display sets (app.display: top-down, looking at (0, -0.08), 1.9 away, 50° field of view)."""
+    import math
+
+    box = page.locator("canvas").first.bounding_box()
+    f = (box["height"] / 2) / math.tan(math.radians(25.0))
+    return (box["x"] + box["width"] / 2 + f * x / 1.9,
+            box["y"] + box["height"] / 2 - f * (y + 0.08) / 1.9)
+
+
+def trials(served):
+    from study.store import Store
+
+    with Store(served.data / "lqrl-study.sqlite") as store:
+        return store.trials()
+
+
+def make_ready(console) -> None:
+    """Re-enable the robot if it is in its safe state (a loaded 2-core machine can stall the
+    loop past the supervisor's 10 ms at start-up)."""
+    button = console.get_by_role("button", name="Re-enable the robot")
+    if button.count() and button.is_visible():
+        button.click()
+        wait_until(lambda: not button.is_visible(), 5)
+
+
+def run_trial(console, served, start_label: str, during=None, attempts: int = 3):
+    """Start the next trial from the console and wait for it to end; a trial the supervisor
+    aborted (loop stall under load) is redone. ``during()`` runs once it has started.
+    Returns the stored trial row of the complete attempt."""
+    for _ in range(attempts):
+        before = len(trials(served))
+        make_ready(console)
+        console.get_by_role("button", name=start_label).click()
+        assert wait_until(lambda n=before: len(trials(served)) > n, 15), "the trial did not start"
+        if during is not None:
+            during()
+        assert wait_until(lambda: trials(served)["status"].iloc[-1] != "incomplete", 30)
+        last = trials(served).iloc[-1]
+        if last["status"] == "complete":
+            return last
+    raise AssertionError(f"no complete trial in {attempts} attempts")

@@ -1,0 +1,63 @@
+"""In a real browser: the participant's view, a trial started from the console, one console only."""
+
+import time
+
+from conftest import blue_centroid, open_page, register, run_trial
+
+
+def test_participant_page_renders_the_scene(browser, served):
+    page = open_page(browser, served.participant)
+    page.get_by_text("Please wait").first.wait_for(timeout=20000)
+    time.sleep(1.0)
+    png = page.locator("canvas").first.screenshot()
+    (served.data / "participant_idle.png").write_bytes(png)
+    from io import BytesIO
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(BytesIO(png)).convert("RGB"))
+    colours = len(np.unique(img.reshape(-1, 3), axis=0))
+    assert colours > 30, f"the scene looks blank ({colours} colours)"
+    assert blue_centroid(png) is not None, "the robot marker is not drawn"
+    page.close()
+
+
+def test_console_is_not_served_on_the_participant_port(browser, served):
+    page = open_page(browser, served.participant)
+    page.get_by_text("Please wait").first.wait_for(timeout=20000)
+    text = page.locator("body").inner_text()
+    for console_only in ("EMERGENCY STOP", "Register new participant", "Start next trial",
+                         "Abort trial", "experimenter console"):
+        assert console_only not in text
+    assert page.get_by_role("button", name="Share").count() == 0
+    page.close()
+
+
+def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(browser, served):
+    participant = open_page(browser, served.participant)
+    console = open_page(browser, served.console)
+    register(console, "P01")
+    moved = []
+
+    def watch():
+        participant.get_by_text("Follow the green point").wait_for(timeout=15000)
+        canvas = participant.locator("canvas").first
+        first = canvas.screenshot()
+        time.sleep(0.3)
+        second = canvas.screenshot()
+        (served.data / "participant_trial.png").write_bytes(second)
+        a, b = blue_centroid(first), blue_centroid(second)
+        assert a is not None and b is not None
+        moved.append(abs(a[0] - b[0]) + abs(a[1] - b[1]))
+
+    run_trial(console, served, "Start familiarisation trial", during=watch)
+    assert max(moved) > 2.0, f"the robot did not move on the display ({moved} px)"
+    console.get_by_text("Next: step 2/3").wait_for(timeout=10000)
+    # a second console tab gets no controls
+    second_console = open_page(browser, served.console)
+    second_console.get_by_text("Console already open").wait_for(timeout=10000)
+    assert second_console.get_by_role("button", name="EMERGENCY STOP").count() == 0
+    second_console.close()
+    participant.close()
+    console.close()
