@@ -120,7 +120,7 @@ def _print_table(title: str, head, rows) -> None:
 
 # -- figures (the paper's style: one panel per quantity, strategies by colour) -----------------
 def figure_best_case(runs):
-    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.9))
     first = next(iter(runs.values()))
     ax = axes[0]
     ax.plot(first.extras["correct"][:, 0], first.extras["correct"][:, 1], color="black", lw=2,
@@ -130,9 +130,9 @@ def figure_best_case(runs):
     for name, r in runs.items():
         ax.plot(r.extras["learned"][:, 0], r.extras["learned"][:, 1], lw=1.2,
                 color=labels.COLORS[name], label=f"{labels.strategy(name)}, learned")
-    ax.set(xlabel="q1 (rad)", ylabel="q2 (rad)", title="Trajectory in joint space")
+    ax.set(xlabel="q1 (rad)", ylabel="q2 (rad)", title="Learned trajectory (joint space)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7, frameon=False)
+    ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
     for name, r in runs.items():
         s = r.samples
         c = labels.COLORS[name]
@@ -150,7 +150,7 @@ def figure_best_case(runs):
     axes[3].set(ylabel="update time (ms, median)", title="Trajectory update time")
     for i, v in enumerate(med):
         axes[3].text(i, v, f"{v:.3g} ms", ha="center", va="bottom", fontsize=7)
-    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.16, top=0.88, wspace=0.38)
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.32, top=0.9, wspace=0.38)
     return fig
 
 

@@ -62,8 +62,13 @@ def machine() -> str:
             return "(unavailable)"
 
     lscpu = "\n".join(run(["lscpu"]).splitlines()[:10])
+    try:
+        load = Path("/proc/loadavg").read_text().split()[:3]
+    except OSError:
+        load = ["?"]
     return (f"nproc: {run(['nproc'])}\n{lscpu}\npython: {sys.version.split()[0]} "
-            f"({platform.python_implementation()}), numpy {np.__version__}")
+            f"({platform.python_implementation()}), numpy {np.__version__}\n"
+            f"load average during the run: {' '.join(load)}")
 
 
 def record(results: dict, path: Path) -> None:
