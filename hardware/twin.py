@@ -300,12 +300,28 @@ class OpenWristTwin(SimulatedRobot):
 
     def advance(self, dt: float | None = None) -> None:
         dt = self.dt if dt is None else float(dt)
-        tm = self.motor_torque(self.tau_cmd, dt)
-        self._tau_m = tm
+        # motors: peak, then i²t limits (``motor_torque``, inlined: this is the hot path)
+        u0, u1, u2 = self.tau_cmd.tolist()
+        i2t, (p0, p1, p2), (c0, c1, c2) = self._i2t, self._peak, self._cont
+        if i2t[0] >= 1.0:
+            p0 = c0
+        if i2t[1] >= 1.0:
+            p1 = c1
+        if i2t[2] >= 1.0:
+            p2 = c2
+        u0 = p0 if u0 > p0 else (-p0 if u0 < -p0 else u0)
+        u1 = p1 if u1 > p1 else (-p1 if u1 < -p1 else u1)
+        u2 = p2 if u2 > p2 else (-p2 if u2 < -p2 else u2)
+        k = dt / self.i2t_time_constant
+        r0, r1, r2 = u0 / c0, u1 / c1, u2 / c2
+        i2t[0] += k * (r0 * r0 - i2t[0])
+        i2t[1] += k * (r1 * r1 - i2t[1])
+        i2t[2] += k * (r2 * r2 - i2t[2])
+        self._tau_m = (u0, u1, u2)
         e0, e1, e2 = ext = self.tau_ext.tolist()
         q0, q1, q2, v0, v1, v2 = self._s
         (m11, m22, m33, m12, m13, m23), (k0, k1, k2) = dynamics(q0, q1, q2, v0, v1, v2)
-        d0, d1, d2 = tm[0] + e0 + k0, tm[1] + e1 + k1, tm[2] + e2 + k2
+        d0, d1, d2 = u0 + e0 + k0, u1 + e1 + k1, u2 + e2 + k2
         h = dt / self.substeps
         (b0, b1, b2), (f0, f1, f2) = self._b, self._fk
         (lo0, lo1, lo2), (hi0, hi1, hi2) = self._qmin, self._qmax
@@ -333,9 +349,13 @@ class OpenWristTwin(SimulatedRobot):
                 lim = lo2 if q2 < lo2 else hi2
                 F2 += ks * (lim - q2 - h * v2) - bs * v2
                 D2 += bs + hks
-            # (M + h D) Δv = h F
-            a0, a1, a2 = _solve3((m11 + h * D0, m22 + h * D1, m33 + h * D2, m12, m13, m23),
-                                 F0, F1, F2)
+            # (M + h D) a = F, solved by the adjugate (``_solve3``, inlined)
+            a, e, i = m11 + h * D0, m22 + h * D1, m33 + h * D2
+            A, B, C = e * i - m23 * m23, m13 * m23 - m12 * i, m12 * m23 - m13 * e
+            inv = 1.0 / (a * A + m12 * B + m13 * C)
+            a0 = (A * F0 + B * F1 + C * F2) * inv
+            a1 = (B * F0 + (a * i - m13 * m13) * F1 + (m12 * m13 - a * m23) * F2) * inv
+            a2 = (C * F0 + (m12 * m13 - a * m23) * F1 + (a * e - m12 * m12) * F2) * inv
             # position by the trapezoid of the old and new velocity
             q0 += h * (v0 + 0.5 * h * a0)
             q1 += h * (v1 + 0.5 * h * a1)
