@@ -32,10 +32,10 @@ def state(samples: np.ndarray) -> np.ndarray:
 def loss(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Eq. 3 per sample: ‖x − ξ(θ*)‖²_Q + ‖u_r‖²_R, shape (N,)."""
     e = state(samples) - samples["xi_star"]
-    u = samples["u_r"]
+    u = np.ascontiguousarray(samples["u_r"])
     Q = np.asarray(Q, dtype=float)
     R = np.asarray(R, dtype=float)
-    return np.einsum("ni,ij,nj->n", e, Q, e) + np.einsum("ni,ij,nj->n", u, R, u)
+    return ((e @ Q) * e).sum(axis=1) + ((u @ R) * u).sum(axis=1)
 
 
 def total_cost(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:

@@ -123,7 +123,7 @@ h3{font-size:1.02em}table{border-collapse:collapse;margin:.6em 0 1.2em;font-size
 th,td{border-bottom:1px solid #ddd;padding:.25em .6em;text-align:right}
 th{background:#f4f4f4}td.l,th.l{text-align:left}.sig{font-weight:600}
 .banner{background:#fff3cd;border:2px solid #c99a00;padding:.8em 1em;font-weight:600;
-margin:1em 0}.note{color:#555;font-size:.9em}figure{margin:1em 0}figure svg{max-width:100%;
+margin:1em 0}.note{color:#555;font-size:.9em}figure{margin:1em 0}figure svg{width:100%;
 height:auto}figcaption{font-size:.88em;color:#444}
 """
 
