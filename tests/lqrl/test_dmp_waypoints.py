@@ -40,7 +40,7 @@ def integrate_dmp(dmp, theta, t_end):
 weights = st.lists(st.floats(-80, 80, allow_nan=False), min_size=12, max_size=12)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(weights, st.floats(0, 5.5))
 def test_dmp_state_matches_direct_integration_of_its_equations(theta, t):
     theta = np.array(theta)

@@ -31,7 +31,7 @@ def test_without_corrections_replan_follows_the_initial_trajectory():
 
 def test_corrections_by_the_observation_model_teach_theta_with_start_and_goal_fixed():
     family = stirring()
-    s = Replan(family, THETA0, GAIN, duration=6.0, latency=0.1)
+    s = Replan(family, THETA0, GAIN, duration=6.0, latency=0.1, knot_rate=5.0)
     x = np.zeros(4)
     xi = family.state(THETA0, 0.0)
     solves = 0

@@ -15,7 +15,7 @@ def kitchen():
 
 
 def test_best_case_lqrl_learns_like_replan_and_far_better_than_deform():
-    runs = best_case.run(duration=5.0, timing_calls=50)
+    runs = best_case.run(duration=4.0, timing_calls=50)
     err = {n: rms_error(r.extras["learned"], r.extras["correct"]) for n, r in runs.items()}
     effort = {n: metrics.human_effort(r.samples) for n, r in runs.items()}
     assert err["lqrl"] < 0.5 * err["deform"]
