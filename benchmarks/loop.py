@@ -9,8 +9,10 @@ from the recorded samples (their measured times and lateness) and the loop's mis
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
+import sys
 import threading
 import time
 
@@ -117,14 +119,32 @@ def _client(port: int, stop: threading.Event) -> threading.Thread:
     return t
 
 
+def _ensure_trial(proc: ControllerProcess, seconds: float) -> None:
+    """A trial past its ramp is running (re-enabled and restarted if a fault ended it)."""
+    st = proc.status()
+    if st["trial_running"] and st["state"] == "running":
+        return
+    if st["state"] in ("safe", "fault"):
+        proc.heartbeat()
+        proc.reenable()
+        time.sleep(0.1)
+    proc.start_trial(_spec(duration=seconds + 30.0))
+    time.sleep(1.5)  # past the ramp, the participant at work
+
+
 def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict:
+    _ensure_trial(proc, seconds)
     before = proc.status()["missed"]
     streamer.chunks.clear()
     streamer.collect = True
     time.sleep(seconds)
     streamer.collect = False
     after = proc.status()
-    s = np.concatenate(streamer.chunks) if streamer.chunks else np.zeros(0)
+    s = np.concatenate(streamer.chunks) if streamer.chunks else None
+    if s is None or len(s) < 2:
+        return {"rate_hz": 0.0, "late_p50_us": float("nan"), "late_p99_us": float("nan"),
+                "late_max_us": float("nan"), "missed": int(after["missed"] - before),
+                "ticks": 0, "fault": after.get("fault") or "no samples came out"}
     t, late = s["t"], s["late"].astype(float) * 1e6
     rate = (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else 0.0
     return {
@@ -133,7 +153,8 @@ def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict
         "late_p99_us": float(np.percentile(late, 99)),
         "late_max_us": float(late.max()), "missed": int(after["missed"] - before),
         "late_ticks": int(np.count_nonzero(s["flags"] & LATE)), "ticks": int(len(t)),
-        "seconds": float(t[-1] - t[0]) if len(t) > 1 else 0.0,
+        "seconds": float(t[-1] - t[0]),
+        "fault": after.get("fault") if after["state"] in ("safe", "fault") else None,
     }
 
 
@@ -145,15 +166,14 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
     proc.start()
     server = stop_client = None
     try:
-        proc.start_trial(_spec(duration=2 * seconds + 30.0))
         drainer = _Streamer(proc, stream_hz)
         drainer.start()
-        time.sleep(1.5)  # past the ramp, the participant at work
         bare = _phase(proc, drainer, seconds)
         drainer.running.clear()
         drainer.join()
 
-        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for --json
+            server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         stop_client = threading.Event()
         _client(server.get_port(), stop_client)
         streamer = _Streamer(proc, stream_hz, server)
@@ -168,7 +188,8 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
         if stop_client is not None:
             stop_client.set()
         if server is not None:
-            server.stop()
+            with contextlib.redirect_stdout(sys.stderr):
+                server.stop()
         proc.stop()
     p99_ratio = with_ui["late_p99_us"] / max(bare["late_p99_us"], 1e-3)
     return {"loop": {"bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,

@@ -229,6 +229,7 @@ class _Loop:
         fault_shown = None
         k = 0
         stat = np.zeros(2)
+        v[LOOP_BEAT] = mono()
         v[STARTED] = 1.0
         while not self.stop:
             # -- hybrid wait: sleep most of the period, spin the rest
@@ -433,10 +434,12 @@ class ControllerProcess:
         self._finalizer = weakref.finalize(self, _cleanup, self._proc, self._conn,
                                            [self._ring, self._stats], self._status, self._shm)
         deadline = time.monotonic() + timeout
-        while self._status.v[STARTED] == 0 and time.monotonic() < deadline:
+        while (self._status.v[STARTED] == 0 or (self._status.v[STARTED] == 1.0
+                                                 and self._status.v[TICKS] < 1)) \
+                and time.monotonic() < deadline:
             if not self._proc.is_alive():
                 break
-            time.sleep(0.01)
+            time.sleep(0.005)
         if self._status.v[STARTED] != 1.0:
             reason = self._status.fault() or "the controller process did not start in time"
             self.stop()
