@@ -196,11 +196,22 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
                      "priority": priority, "stream_hz": stream_hz}}
 
 
+def python_speed(n: int = 20000) -> float:
+    """µs of CPU for 100 Python float multiply-adds: how fast this machine runs Python now
+    (the twin's step is a few hundred such operations)."""
+    start = time.process_time()
+    x = 0.0
+    for _ in range(n):
+        for _ in range(100):
+            x = x * 0.5 + 1.0
+    return 1e6 * (time.process_time() - start) / n
+
+
 def machine() -> dict:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "platform": platform.platform(), "processor": platform.processor() or "?",
-            "load_avg_1min": float(load[0])}
+            "load_avg_1min": float(load[0]), "python_100_flops_us": python_speed()}
 
 
 def measure(seconds: float = 5.0) -> dict:
