@@ -47,6 +47,7 @@ class LearningRule:
     upper: np.ndarray | None = None
     timing: TimingRule | None = None
     _alpha: np.ndarray = field(init=False, repr=False, default=None)
+    _unit: bool = field(init=False, repr=False, default=False)
 
     def __post_init__(self):
         if self.lambda1 < 0 or self.lambda2 < 0:
@@ -61,6 +62,7 @@ class LearningRule:
             if np.any(alpha < 0):
                 raise InputError("learning rule: alpha must be >= 0 for every parameter")
             self._alpha = alpha
+            self._unit = bool(np.all(alpha == 1.0))  # 1.0 * v is v: the product can be skipped
         return self._alpha
 
     def theta_dot(self, J: np.ndarray, u_h: np.ndarray) -> np.ndarray:
@@ -75,7 +77,8 @@ class LearningRule:
         if self.sparse is not None and self.sparse < m:
             drop = np.argsort(np.abs(grad))[: m - self.sparse]
             grad[drop] = 0.0
-        return self.rates(m) * grad
+        alpha = self.rates(m)
+        return grad if self._unit else alpha * grad
 
     def update(
         self, family: Trajectory, theta: np.ndarray, tau: float, u_h: np.ndarray, dt: float,
