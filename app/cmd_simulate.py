@@ -154,6 +154,45 @@ def figure_best_case(runs):
     return fig
 
 
+def figure_learning(runs):
+    """Fig. 2: the arm's hand path (top view) with the person's pushes, and the errors of the
+    trajectory and the parameters over time (Deform does not learn θ)."""
+    arm = _arm()
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+    ax = axes[0]
+    first = next(iter(runs.values()))
+    ax.plot(*arm.fk(first.extras["correct"]).T, color="black", lw=2, label="correct")
+    ax.plot(*arm.fk(first.extras["initial"]).T, color="black", lw=1, ls=":", label="initial")
+    lq = runs.get("lqrl", first)
+    s = lq.samples
+    ax.plot(*arm.fk(s["q"]).T, color=labels.COLORS["lqrl"], lw=1, label="LQR+L, robot")
+    q0 = s["q"][0]
+    elbow = arm.fk(np.array([q0[0], 0.0])) * arm.l1 / (arm.l1 + arm.l2)
+    ax.plot([0, elbow[0], arm.fk(q0)[0]], [0, elbow[1], arm.fk(q0)[1]], "o-", color="#444444",
+            lw=3, ms=4, label="arm at start")
+    for k in range(0, len(s), max(1, len(s) // 40)):
+        u = s["u_h"][k]
+        if np.dot(u, u) > 1e-4:  # the push as a hand force, F = J⁻ᵀ u_h
+            f = np.linalg.solve(arm.jacobian(s["q"][k]).T, u)
+            p = arm.fk(s["q"][k])
+            ax.annotate("", p + 0.05 * f, p, arrowprops={"arrowstyle": "->", "color": "#c44e52",
+                                                         "lw": 0.8})
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="Hand path and pushes (LQR+L)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    for name, r in runs.items():
+        rs = r.samples
+        c = labels.COLORS[name]
+        axes[1].plot(rs["t"], np.linalg.norm((rs["xi_star"] - rs["xi"])[:, :2], axis=1), color=c,
+                     label=labels.strategy(name))
+        axes[2].plot(rs["t"], np.linalg.norm(rs["theta"] - r.theta_star, axis=1), color=c)
+    axes[1].set(xlabel="time (s)", ylabel="‖ξ(θ*) − ξ‖ (rad)", title="Trajectory error")
+    axes[1].legend(fontsize=7, frameon=False)
+    axes[2].set(xlabel="time (s)", ylabel="‖θ − θ*‖", title="Parameter error")
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.3, top=0.9, wspace=0.32)
+    return fig
+
+
 def figure_observation_model(runs, result):
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
     from study.scenarios.kitchen import PICK, PLACE, USER
@@ -228,7 +267,8 @@ def simulate(scenario: str, seed: int = 0, **small) -> tuple[dict, dict]:
     if scenario == "best-case":
         runs = best_case.run(seed=seed, **small)
         result = summarise_best_case(runs)
-        return result, {"best_case": figure_best_case(runs)}
+        return result, {"best_case": figure_best_case(runs),
+                        "best_case_learning": figure_learning(runs)}
     if scenario == "observation-model":
         from study.scenarios.kitchen import Kitchen
 
