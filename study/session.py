@@ -161,12 +161,8 @@ class SessionManager:
             self._refuse_while_running()
             pid = self.store.add_participant(code, number, synthetic=self.synthetic, seed=seed)
             info = self.store.participant_info(code)
-            s_order, t_order = orders(self.protocol.strategies, self.protocol.recorded_tasks,
-                                      info["number"])
-            steps = make_plan(self.protocol, info["number"])
-            self.store.add_session(pid, s_order, t_order, len(steps))
             self.store.add_event("registered", f"number {info['number']}", participant_id=pid)
-            self.open(code)
+            self.open(code)  # creates the session with the participant's plan
             return code
 
     def open(self, code: str) -> Step | None:
@@ -174,12 +170,13 @@ class SessionManager:
         with self._lock:
             self._refuse_while_running()
             info = self.store.participant_info(code)
-            session = self.store.session_of(info["participant_id"])
-            if session is None:
-                raise InputError(f"participant {code!r} has no session in {self.store.path}")
             steps = make_plan(self.protocol, info["number"])
             s_order, t_order = orders(self.protocol.strategies, self.protocol.recorded_tasks,
                                       info["number"])
+            session = self.store.session_of(info["participant_id"])
+            if session is None:  # registered, then a crash before the session was stored
+                self.store.add_session(info["participant_id"], s_order, t_order, len(steps))
+                session = self.store.session_of(info["participant_id"])
             if (session["strategy_order"] != s_order or session["task_order"] != t_order
                     or session["n_steps"] != len(steps)):
                 raise InputError(
