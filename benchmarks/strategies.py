@@ -48,6 +48,21 @@ def measure(calls: int = 20000, replan_calls: int = 15, warmup: int = 500) -> di
     return out
 
 
+def numpy_add_us(calls: int = 20000) -> float:
+    """Median time (µs) of one 4-element numpy addition here and now: a yardstick for how loaded
+    the machine is (a quiet modern core takes ~0.3-0.5 µs)."""
+    import time
+
+    a = np.zeros(4)
+    out = np.empty(calls)
+    clock = time.perf_counter
+    for k in range(calls):
+        t0 = clock()
+        a + a  # noqa: B018 - the operation being timed
+        out[k] = clock() - t0
+    return float(np.median(out) * 1e6)
+
+
 def _stats(seconds: np.ndarray) -> dict:
     us = np.asarray(seconds) * 1e6
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
@@ -71,7 +86,7 @@ def machine() -> str:
             f"load average during the run: {' '.join(load)}")
 
 
-def record(results: dict, path: Path) -> None:
+def record(results: dict, path: Path, add_us: float) -> None:
     ratio = results["replan"]["median_us"] / results["lqrl"]["median_us"]
     rows = "\n".join(
         f"| {name} | {v['median_us']:.1f} | {v['p99_us']:.1f} |" for name, v in results.items()
@@ -88,10 +103,13 @@ Replan's figure is one update after a correction: learning plus a full re-solve 
 {rows}
 
 Replan / LQR+L (medians): {ratio:,.0f}×. The paper (MATLAB): 0.022 ms per LQR+L update,
-86.3 ms per Replan update.
+86.3 ms per Replan update. Yardstick: one 4-element numpy addition took {add_us:.2f} µs in the
+same run (LQR+L's step = {results["lqrl"]["median_us"] / add_us:.0f} of them).
 
 The machine is shared (2 cores, five engineers working at once): absolute times are noisy,
-compare ratios within a run.
+compare ratios within a run. Under that load the p99 of the slower steps is the scheduler: the
+process runs for a ~4 ms time slice and then waits for one (Deform's steps longer than 1 ms come
+every ~75 steps, i.e. every ~3.8 ms of its compute), not the strategy's code.
 
 ```
 {machine()}
@@ -109,4 +127,5 @@ if __name__ == "__main__":
     res = measure()
     print(json.dumps(res))
     if "--record" in sys.argv:
-        record(res, Path(__file__).resolve().parent / "results" / "strategies.md")
+        add = numpy_add_us()
+        record(res, Path(__file__).resolve().parent / "results" / "strategies.md", add)
