@@ -86,13 +86,13 @@ def make_robot(robot: str, plant: tuple, seed: int):
 
 
 def _run_job(job) -> tuple[tuple[int, int], np.ndarray, float]:
-    """Worker: one trial of one participant -> (key, samples, seconds it took)."""
+    """Worker: one trial of one participant -> (key, samples, CPU seconds it took)."""
     key, spec, p_seed, t_seed, robot, plant = job
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time: what the trial costs, whatever else the machine runs
     runner = InProcessRunner(lambda: make_robot(robot, plant, t_seed),
                              make_participant(p_seed, spec.dt), seed_for=lambda _spec: t_seed)
     runner.start_trial(spec)
-    return key, runner.drain(), time.perf_counter() - start
+    return key, runner.drain(), time.process_time() - start
 
 
 # --- the answer model (in the parent) --------------------------------------------------------
@@ -198,6 +198,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     for p in (partial, Path(f"{partial}-wal"), Path(f"{partial}-shm")):
         p.unlink(missing_ok=True)
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     store = Store(partial, create=True, protocol=protocol, durable=False)
     plant = (protocol.inertia, protocol.damping, protocol.dt)
     try:
@@ -252,6 +253,8 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     wall = time.perf_counter() - wall0
     return {"path": str(target), "participants": participants, "trials": n_trials,
             "simulated_s": sim_seconds, "wall_s": wall, "worker_cpu_s": cpu,
+            "parent_cpu_s": time.process_time() - cpu0,
+            "us_per_tick": 1e6 * cpu / max(sim_seconds / protocol.dt, 1),
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
             "workers": workers, "seed": seed, "protocol": protocol.name, "robot": robot}
 
