@@ -109,8 +109,19 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def _clean(obj):
+    """NaN and ±inf -> None (JSON has no NaN), recursively."""
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
 def dumps(obj) -> str:
-    return json.dumps(obj, indent=2, default=_json_default, allow_nan=False)
+    return json.dumps(_clean(obj), indent=2, default=_json_default, allow_nan=False)
 
 
 # --- HTML -------------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 """The statistics reproduce DESIGN.md §4's reference values and agree with statsmodels."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -186,3 +187,15 @@ def test_alpha_agrees_with_its_textbook_formula():
     alpha, (lo, hi) = stats.cronbach_alpha(wide)
     assert alpha == pytest.approx(expected, rel=1e-9)
     assert lo < alpha < hi
+
+
+def test_undefined_values_are_null_in_results_json_not_nan():
+    from analysis.report import dumps
+
+    text = dumps({"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": np.float64("nan")}})
+    assert json.loads(text) == {"a": None, "b": [1.0, None], "c": {"d": None}}
+
+
+def test_alpha_is_undefined_when_nobody_varies():
+    wide = pd.DataFrame({"a": [4, 4, 4, 4], "b": [4, 4, 4, 4]})
+    assert stats.cronbach_alpha(wide) == (None, [None, None])
