@@ -9,6 +9,8 @@ left in its safe state, the study file is closed.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import signal
 import sys
 import threading
@@ -31,20 +33,14 @@ def _process_factory(robot: str):
     participant = "spring" if robot == "twin" else "none"
 
     def make():
-        process = ControllerProcess(robot, participant=participant)
-        process.start()
-        return process
+        return ControllerProcess(robot, participant=participant)
 
     return make
 
 
-def _open_store(data: Path, protocol_path: str | None):
-    from study.protocol import load_protocol
+def _open_store(data: Path, protocol):
     from study.store import Store
 
-    if data.exists() and not data.is_dir():
-        raise InputError(f"--data {data}: is a file, not a folder")
-    protocol = load_protocol(protocol_path) if protocol_path else None
     path = data / STUDY_FILE
     return Store(path, create=not path.exists(), protocol=protocol)
 
@@ -60,33 +56,44 @@ class Served:
             raise InputError("--console-port and --participant-port must differ")
         check_free(console_host, args.console_port, "--console-port")
         check_free(args.participant_host, args.participant_port, "--participant-port")
-        self.store = _open_store(Path(args.data), args.protocol)
-        self.app = self.publisher = self.console = None
+        from study.protocol import load_protocol
+
+        data = Path(args.data)
+        if data.exists() and not data.is_dir():
+            raise InputError(f"--data {data}: is a file, not a folder")
+        protocol = load_protocol(args.protocol) if args.protocol else None
+        self.store = self.app = self.publisher = self.console = None
+        self.process = None
         self.servers = []
         self.urls = (f"http://{console_host}:{args.console_port}",
                      f"http://{args.participant_host}:{args.participant_port}")
         try:
-            self._build(args, make_process, console_host, SessionManager)
+            self._build(args, make_process, console_host, SessionManager, data, protocol)
         except BaseException:
             self.close()
             raise
 
-    def _build(self, args, make_process, console_host, session_cls):
-        app = self.app = StudyApp(self.store, make_process, session_cls,
-                                  log=lambda m: print(m, file=sys.stderr, flush=True))
-        limits = getattr(app.tee.process, "limits", None)
+    def _build(self, args, make_process, console_host, session_cls, data, protocol):
+        # servers first, then the controller (the servers' start-up does not compete with the
+        # loop's first ticks), then the study file (not created when the robot cannot start)
         console_server = bind(console_host, args.console_port, "--console-port",
                               label="lqrl-study console")
         self.servers.append(console_server)
         participant_server = bind(args.participant_host, args.participant_port,
                                   "--participant-port", label="lqrl-study")
         self.servers.append(participant_server)
+        self.process = make_process()
+        self.process.start()
+        self.store = _open_store(data, protocol)
+        app = self.app = StudyApp(self.store, make_process, session_cls, process=self.process,
+                                  log=lambda m: print(m, file=sys.stderr, flush=True))
+        limits = getattr(self.process, "limits", None)
         twin = args.robot == "twin"
         display = self.display = ParticipantDisplay(
             participant_server, limits=limits, on_handle=app.set_handle if twin else None)
         mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
         app.display = display
-        console = self.console = Console(console_server, app)
+        console = self.console = Console(console_server, app, twin=twin)
         app.console = console
         app.questionnaires = QuestionnaireDesk(participant_server, app.due_questionnaire,
                                                app.submit_answers)
@@ -111,9 +118,13 @@ class Served:
             self.console.stop()
         if self.app is not None:
             self.app.shutdown(reason)
+        elif self.process is not None:
+            self.process.stop()
         for server in self.servers:
-            server.stop()
-        self.store.close()
+            with contextlib.redirect_stdout(io.StringIO()):  # viser's "Server stopped"
+                server.stop()
+        if self.store is not None:
+            self.store.close()
 
 
 def run(args) -> int:

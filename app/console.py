@@ -13,6 +13,7 @@ and the app aborts any trial and puts the robot in its safe state.
 
 from __future__ import annotations
 
+import html
 import math
 import threading
 import time
@@ -44,37 +45,46 @@ def theta_table(theta, theta_star, rate_index: int | None = 6) -> str:
     return "\n".join(rows)
 
 
+def _box(lines: list[str], height_em: float) -> str:
+    """A fixed-height block: text that changes never moves the buttons under it."""
+    body = "<br>".join(lines)
+    return (f"<div style='height:{height_em}em;overflow:hidden;font-size:0.875em;"
+            f"line-height:1.4em;padding:0 0.2em'>{body}</div>")
+
+
 def status_text(status: dict, frame: Frame | None, duration: float | None,
                 display: dict | None = None) -> str:
-    """The live status block in plain words."""
+    """The live status block in plain words (HTML, always five lines high)."""
     state = status.get("state", "?")
     words = {
         "idle": "idle — no trial running", "ramp": "trial starting (gains ramping up)",
-        "running": "trial running", "done": "trial finished", "safe": "ROBOT IN SAFE STATE",
-        "fault": "FAULT — robot stopped",
+        "running": "trial running", "done": "trial finished, robot returning to rest",
+        "safe": "ROBOT IN SAFE STATE", "fault": "FAULT — robot stopped",
     }.get(state, state)
     if not status.get("alive", True):
         words = "CONTROLLER PROCESS NOT RUNNING"
-    lines = [f"**Robot:** {words}"]
+    alarm = state in ("safe", "fault") or not status.get("alive", True)
+    colour = "#b91c1c" if alarm else "#15803d" if state in ("ramp", "running") else "#111"
+    lines = [f"<b>Robot:</b> <b style='color:{colour}'>{words}</b>"]
     fault = status.get("fault")
-    if fault:
-        lines.append(f"<span style='color:#b91c1c'>**Fault:** {fault}</span>")
+    lines.append(f"<span style='color:#b91c1c'><b>Fault:</b> {html.escape(fault)}</span>"
+                 if fault else "&nbsp;")
     if frame is not None and state in ("ramp", "running"):
         dur = f" / {duration:.0f}" if duration else ""
-        push = ("<span style='color:#16a34a'>● participant pushing</span>" if frame.interacting
+        push = ("<b style='color:#16a34a'>● participant pushing</b>" if frame.interacting
                 else "○ no interaction")
-        lines.append(f"**Trial time:** {frame.t:5.1f}{dur} s &nbsp; {push}")
+        lines.append(f"<b>Trial time:</b> {frame.t:5.1f}{dur} s &nbsp; {push}")
+    else:
+        lines.append("&nbsp;")
     rate = status.get("rate_hz")
-    if rate is not None:
-        lines.append(
-            f"**Loop:** {rate:6.0f} Hz · late p50 {status.get('late_p50_us', 0):.0f} µs · "
-            f"p99 {status.get('late_p99_us', 0):.0f} µs · max {status.get('late_max_us', 0):.0f}"
-            f" µs · missed {status.get('missed', 0)}"
-        )
-    if display and display.get("updates") and state in ("ramp", "running"):
-        lines.append(f"**Participant display:** {display['rate_hz']:4.0f} Hz · tick→sent "
+    lines.append(
+        f"<b>Loop:</b> {rate or 0:.0f} Hz · late p50 {status.get('late_p50_us', 0):.0f} µs · "
+        f"p99 {status.get('late_p99_us', 0):.0f} µs · max {status.get('late_max_us', 0):.0f}"
+        f" µs · missed {status.get('missed', 0)}")
+    if display and display.get("updates"):
+        lines.append(f"<b>Participant display:</b> {display['rate_hz']:.0f} Hz · tick→sent "
                      f"p50 {display['delay_p50_ms']:.1f} ms · p99 {display['delay_p99_ms']:.1f} ms")
-    return "  \n".join(lines)
+    return _box(lines, 8.6)
 
 
 class Console:
@@ -84,9 +94,10 @@ class Console:
     process and the session manager; the console only calls it.
     """
 
-    def __init__(self, server, app):
+    def __init__(self, server, app, *, twin: bool = True):
         self.server = server
         self.app = app
+        self.twin = twin
         self._lock = threading.RLock()
         self.active = None  # the client that has the controls
         self.waiting: list = []
@@ -164,10 +175,16 @@ class Console:
         # make the e-stop large: viser buttons have one size, so style this one by its id
         gui.add_html(f"<style>[id='{h['estop']._impl.uuid}']{{height:4.2em !important;"
                      "font-size:1.35em !important;font-weight:700 !important}</style>")
-        h["reenable"] = gui.add_button("Re-enable the robot", color="orange", visible=False)
+        h["reenable"] = gui.add_button("Re-enable the robot", color="orange", disabled=True,
+                                       hint="leave the safe state (when its cause is gone)")
         h["reenable"].on_click(lambda _e: self._act(self.app.reenable))
-        h["status"] = gui.add_markdown("**Robot:** starting…")
-        h["message"] = gui.add_markdown("")
+        if self.twin:
+            h["restart"] = gui.add_button(
+                "Restart the simulated robot", disabled=True,
+                hint="when the twin cannot be re-enabled (it fell outside its soft limits)")
+            h["restart"].on_click(lambda _e: self._act(self.app.restart_robot))
+        h["status"] = gui.add_html(_box(["<b>Robot:</b> starting…"], 8.6))
+        h["message"] = gui.add_html(_box([], 4.3))
         tabs = gui.add_tab_group()
         with tabs.add_tab("Session"):
             h["who"] = gui.add_markdown("**Participant:** none selected")
@@ -214,13 +231,14 @@ class Console:
             fn(*args)
             self.say("")
         except InputError as exc:
-            self.say(f"<span style='color:#b91c1c'>**Cannot do that:** {exc}</span>")
+            self.say(f"<span style='color:#b91c1c'><b>Cannot do that:</b> "
+                     f"{html.escape(str(exc))}</span>")
         self.refresh_session()
 
     def say(self, text: str) -> None:
         h = self.h
         if "message" in h:
-            h["message"].content = text
+            h["message"].content = _box([text], 4.3)
 
     # -- updates ------------------------------------------------------------------------------
     def refresh_session(self) -> None:
@@ -257,7 +275,10 @@ class Console:
         h["status"].content = status_text(status, frame, trial.get("duration"),
                                           self.app.display_stats())
         safe = status.get("state") in ("safe", "fault") and status.get("alive", True)
-        h["reenable"].visible = bool(safe and not status.get("trial_running"))
+        h["reenable"].disabled = not (safe and not status.get("trial_running"))
+        if "restart" in h:
+            h["restart"].disabled = status.get("state") not in ("safe", "fault") or bool(
+                status.get("trial_running"))
         if frame is not None and trial.get("theta_star") is not None:
             h["theta"].content = (f"**{trial.get('label', '')}**\n\n"
                                   + theta_table(frame.theta, np.asarray(trial["theta_star"])))

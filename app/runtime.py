@@ -103,15 +103,17 @@ class Tee:
 class StudyApp:
     """The running study behind the console and the display.
 
-    ``make_process()`` builds and returns a started ControllerProcess; it is called again to
-    restart the controller if its process dies (the trial is marked aborted, the study goes on).
+    ``make_process()`` returns a new (not yet started) ControllerProcess; ``start()`` starts it
+    (after the servers are up, so their start-up does not compete with the loop's first ticks).
+    It is called again to replace a controller whose process died (the trial is marked aborted,
+    the study goes on) or, on the twin, when the experimenter restarts the simulated robot.
     """
 
-    def __init__(self, store, make_process, session_cls, *, log=print):
+    def __init__(self, store, make_process, session_cls, *, process=None, log=print):
         self.store = store
         self.protocol = store.protocol()
         self.make_process = make_process
-        self.tee = Tee(make_process())
+        self.tee = Tee(process if process is not None else make_process())
         self.session = session_cls(store, self.tee)
         self.log = log
         self.display = None  # the participant display (app.display.ParticipantDisplay)
@@ -131,6 +133,8 @@ class StudyApp:
 
     # -- life cycle ---------------------------------------------------------------------------
     def start(self) -> None:
+        """Start the controller process (InputError if it cannot) and the recorder."""
+        self.tee.process.start()
         self._recorder.start()
 
     def shutdown(self, reason: str) -> None:
@@ -174,15 +178,7 @@ class StudyApp:
         was_running = self.session.state == "running"
         if was_running:
             self.session.abort_trial("the controller process stopped unexpectedly")
-        self.tee.stop_recording()
-        with self.tee._lock:
-            old = self.tee.process
-        try:
-            old.stop()
-        except Exception:
-            pass
-        self.tee.process = self.make_process()
-        self.restarts += 1
+        self._replace_process()
         self._notice = ("The controller process stopped unexpectedly"
                         + (" during the trial; that attempt is kept and marked aborted" if
                            was_running else "")
@@ -193,6 +189,34 @@ class StudyApp:
         self.log(f"lqrl-study: {self._notice}")
         self._changed = True
         self._follow_session()
+
+    def _replace_process(self) -> None:
+        self.tee.stop_recording()
+        with self.tee._lock:
+            old = self.tee.process
+        try:
+            old.stop()
+        except Exception:
+            pass
+        process = self.make_process()
+        process.start()
+        self.tee.process = process
+        self.restarts += 1
+
+    def restart_robot(self) -> None:
+        """The console's "restart the twin": a fresh simulated robot at rest (between trials).
+
+        For when the twin cannot be re-enabled: in its safe state nobody holds the simulated
+        wrist, gravity takes it to a stop outside the soft limits, and re-enabling is refused.
+        """
+        with self._lock:
+            if self.session.state == "running":
+                raise InputError("a trial is running: abort it first")
+            self._replace_process()
+            self.store.add_event("controller_restart", "the experimenter restarted the twin",
+                                 participant_id=self.session.participant_id)
+            self._notice = "The simulated robot was restarted at rest."
+            self._changed = True
 
     def _follow_session(self) -> None:
         """Keep the display in step with the session (trial drawn, questionnaire shown)."""

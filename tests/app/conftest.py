@@ -55,8 +55,9 @@ class _Spring(Participant):
 class ThreadProcess:
     limits = None
 
-    def __init__(self, speed: float = 4.0):
+    def __init__(self, speed: float = 4.0, fail_start: str | None = None):
         self.speed = speed
+        self.fail_start = fail_start
         self._lock = threading.Lock()
         self._rows: list[np.ndarray] = []
         self.state = "idle"
@@ -71,6 +72,10 @@ class ThreadProcess:
 
     def start(self):
         self.calls.append("start")
+        if self.fail_start:
+            from lqrl.errors import InputError
+
+            raise InputError(self.fail_start)
 
     def stop(self):
         self.calls.append("stop")

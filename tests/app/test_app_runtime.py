@@ -117,3 +117,18 @@ def test_questionnaire_is_due_after_the_block_and_stored_once(app):
     assert app.due_questionnaire() is None
     with pytest.raises(InputError):
         app.submit_answers({it.id: 5 for it in items})
+
+
+def test_the_twin_can_be_restarted_between_trials_but_not_during_one(app):
+    app.register("P07")
+    app.start_next()
+    with pytest.raises(InputError, match="abort it first"):
+        app.restart_robot()
+    app.abort()
+    app.made[-1].estop()
+    app.restart_robot()
+    assert len(app.made) == 2 and app.made[-1].status()["state"] == "idle"
+    assert "stop" in app.made[0].calls and "start" in app.made[-1].calls
+    app.start_next()
+    _finish(app)
+    assert list(app.store.trials()["status"]) == ["aborted", "complete"]

@@ -54,7 +54,7 @@ def browser():
         with sync_playwright() as pw:
             context = pw.chromium.launch_persistent_context(
                 profile, executable_path=CHROMIUM, headless=True, args=FLAGS,
-                viewport={"width": 960, "height": 640},
+                viewport={"width": 1280, "height": 800},
             )
             context.set_default_timeout(60000)  # a shared 2-core machine can be very slow
             try:
@@ -158,6 +158,18 @@ def field(page, label: str):
                         "[contains(@class,'mantine-Flex-root')][1]//input")
 
 
+def press(button, timeout: float = 60.0) -> None:
+    """Click a GUI button once it is visible and enabled.
+
+    Playwright's own wait for a "stable" element needs two animation frames with the same box,
+    which a software-rendered WebGL page on a busy 2-core machine can take tens of seconds to
+    produce; the panel's layout does not move (fixed-height status), so click directly.
+    """
+    button.wait_for(state="visible", timeout=timeout * 1000)
+    assert wait_until(button.is_enabled, timeout), "the button stayed disabled"
+    button.click(force=True)
+
+
 def open_page(browser, url: str, timeout: float = 30.0):
     page = browser.new_page()
     page.goto(url)
@@ -167,7 +179,7 @@ def open_page(browser, url: str, timeout: float = 30.0):
 
 def register(console, code: str) -> None:
     field(console, "New code").fill(code)
-    console.get_by_role("button", name="Register new participant").click()
+    press(console.get_by_role("button", name="Register new participant"))
     console.get_by_text(f"Participant: {code}").wait_for(timeout=15000)
 
 
@@ -218,9 +230,9 @@ def make_ready(console) -> None:
     """Re-enable the robot if it is in its safe state (a loaded 2-core machine can stall the
     loop past the supervisor's 10 ms at start-up)."""
     button = console.get_by_role("button", name="Re-enable the robot")
-    if button.count() and button.is_visible():
-        button.click()
-        wait_until(lambda: not button.is_visible(), 5)
+    if button.is_enabled():
+        button.click(force=True)
+        wait_until(lambda: not button.is_enabled(), 5)
 
 
 def run_trial(console, served, start_label: str, during=None, attempts: int = 3):
@@ -230,7 +242,7 @@ def run_trial(console, served, start_label: str, during=None, attempts: int = 3)
     for _ in range(attempts):
         before = len(trials(served))
         make_ready(console)
-        console.get_by_role("button", name=start_label).click()
+        press(console.get_by_role("button", name=start_label))
         assert wait_until(lambda n=before: len(trials(served)) > n, 15), "the trial did not start"
         if during is not None:
             during()

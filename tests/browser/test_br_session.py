@@ -4,7 +4,7 @@ the questionnaire, which survives a reload and lands in the store."""
 import time
 
 import numpy as np
-from conftest import open_page, register, run_trial, scene_point
+from conftest import open_page, press, register, run_trial, scene_point
 
 from hardware.samples import INTERACTING
 from study.store import Store
@@ -58,13 +58,13 @@ def test_the_questionnaire_survives_a_reload_and_is_stored_once(browser, served)
     run_trial(console, served, "Start recorded trial")
     participant = open_page(browser, served.participant)
     participant.get_by_text("About the robot you just worked with").wait_for(timeout=15000)
-    participant.get_by_role("button", name="Send answers").click()  # nothing moved yet
+    press(participant.get_by_role("button", name="Send answers"))  # nothing moved yet
     participant.get_by_text("Please move the slider of every statement").wait_for(timeout=5000)
     participant.reload()
     participant.get_by_text("About the robot you just worked with").wait_for(timeout=15000)
     _move_every_slider(participant)
     time.sleep(0.5)
-    participant.get_by_role("button", name="Send answers").click()
+    press(participant.get_by_role("button", name="Send answers"))
     participant.get_by_text("The session is complete").wait_for(timeout=15000)
     with Store(served.data / "lqrl-study.sqlite") as store:
         answers = store.answers()

@@ -1,0 +1,78 @@
+"""``lqrl-study serve`` as a person meets it: bad ports and a missing SDK are one-line errors,
+and stopping mid-trial keeps the trial (marked) with the robot safe. Uses the real controller
+process on the twin."""
+
+import argparse
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import short_protocol
+
+from app.cmd_serve import Served, _process_factory
+from app.runtime import wait_for
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _serve(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "app.cli", "serve", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_port_in_use_is_one_line_exit_2_and_nothing_written(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        taken = s.getsockname()[1]
+        r = _serve("--data", str(tmp_path / "d"), "--console-port", str(taken),
+                   "--participant-port", str(_port()))
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert f"port {taken}" in r.stderr and "--console-port" in r.stderr
+    assert not (tmp_path / "d").exists()
+
+
+def test_openwrist_without_the_quanser_sdk_is_one_line_exit_2(tmp_path):
+    try:
+        import quanser  # noqa: F401
+        pytest.skip("the Quanser SDK is installed here")
+    except ImportError:
+        pass
+    r = _serve("--robot", "openwrist", "--data", str(tmp_path), "--console-port", str(_port()),
+               "--participant-port", str(_port()))
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("lqrl-study")]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "quanser" in lines[0].lower() or "sdk" in lines[0].lower()
+    assert r.stdout == "" and not (tmp_path / "lqrl-study.sqlite").exists()
+
+
+def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_safe(tmp_path):
+    args = argparse.Namespace(
+        robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path, duration=5.0)),
+        console_port=_port(), participant_port=_port(), participant_host="127.0.0.1")
+    served = Served(args, _process_factory("twin"))
+    process = served.app.tee.process
+    try:
+        served.app.register("P01")
+        served.app.start_next()
+        assert wait_for(lambda: served.app.session.progress()["samples"] > 300, 20)
+    finally:
+        served.close("serve stopped (Ctrl-C)")
+    assert not process.status()["alive"]  # the loop is gone: the robot was disabled on exit
+    from study.store import Store
+
+    with Store(tmp_path / "lqrl-study.sqlite") as store:
+        trials = store.trials()
+        assert list(trials["status"]) == ["aborted"]
+        assert len(store.samples(int(trials["trial_id"][0]))) > 300
+        assert "serve stopped (Ctrl-C)" in set(store.events()["detail"])
