@@ -48,6 +48,26 @@ def measure(calls: int = 20000, replan_calls: int = 15, warmup: int = 500) -> di
     return out
 
 
+def measure_wrist(calls: int = 20000, warmup: int = 500) -> dict:
+    """LQR+L on the OpenWrist study's task (WristFamily, 3 joints, 7 parameters, the authors'
+    effective PD gains), timing rule on: the step the 1 kHz loop runs in the user study."""
+    from lqrl.learning import LearningRule, TimingRule
+    from lqrl.strategies import make_strategy
+    from lqrl.trajectories import WristFamily
+
+    gain = np.hstack([np.diag([6.25, 5.0, 5.0]), np.diag([0.29, 0.25, 0.0625])])
+    s = make_strategy("lqrl", WristFamily(), [0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0], gain,
+                      rule=LearningRule(alpha=1.0, timing=TimingRule()))
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        t = time_update(s, (0.1, 0.3, -0.2), calls=calls + warmup)
+    finally:
+        if enabled:
+            gc.enable()
+    return _stats(t[warmup:])
+
+
 def numpy_add_us(calls: int = 20000) -> float:
     """Median time (µs) of one 4-element numpy addition here and now: a yardstick for how loaded
     the machine is (a quiet modern core takes ~0.3-0.5 µs)."""
@@ -86,11 +106,13 @@ def machine() -> str:
             f"load average during the run: {' '.join(load)}")
 
 
-def record(results: dict, path: Path, add_us: float) -> None:
+def record(results: dict, path: Path, add_us: float, wrist: dict) -> None:
     ratio = results["replan"]["median_us"] / results["lqrl"]["median_us"]
     rows = "\n".join(
         f"| {name} | {v['median_us']:.1f} | {v['p99_us']:.1f} |" for name, v in results.items()
     )
+    rows += (f"\n| lqrl, OpenWrist study task (WristFamily + timing rule; not in the JSON) | "
+             f"{wrist['median_us']:.1f} | {wrist['p99_us']:.1f} |")
     path.write_text(f"""# Strategy step times (`lqrl-study bench`)
 
 One run of `python -m benchmarks.strategies --record` (same code as `lqrl-study bench`): the
@@ -128,4 +150,5 @@ if __name__ == "__main__":
     print(json.dumps(res))
     if "--record" in sys.argv:
         add = numpy_add_us()
-        record(res, Path(__file__).resolve().parent / "results" / "strategies.md", add)
+        wrist = measure_wrist()
+        record(res, Path(__file__).resolve().parent / "results" / "strategies.md", add, wrist)

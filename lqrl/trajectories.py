@@ -101,7 +101,8 @@ class WristFamily(Trajectory):
     rate_index = 6
 
     def state(self, theta, t):
-        a, b, c, d, e, f, g = theta
+        # Python floats (tolist) instead of numpy scalars: the same IEEE operations, 2× faster
+        a, b, c, d, e, f, g = theta.tolist() if isinstance(theta, np.ndarray) else theta
         cf, sf = math.cos(f), math.sin(f)
         cg, sg = math.cos(g * t), math.sin(g * t)
         px, py = a * cg, b * sg
@@ -112,7 +113,7 @@ class WristFamily(Trajectory):
         )
 
     def jacobian(self, theta, t):
-        a, b, _c, _d, _e, f, g = theta
+        a, b, _c, _d, _e, f, g = theta.tolist() if isinstance(theta, np.ndarray) else theta
         cf, sf = math.cos(f), math.sin(f)
         cg, sg = math.cos(g * t), math.sin(g * t)
         px, py = a * cg, b * sg
@@ -120,18 +121,12 @@ class WristFamily(Trajectory):
         # d/dg of the unrotated position and velocity
         pgx, pgy = -a * t * sg, b * t * cg
         vgx, vgy = -a * sg - a * g * t * cg, b * cg - b * g * t * sg
-        J = np.zeros((6, 7))
-        J[0, 2] = 1.0
-        # position rows (FE, RU)
-        J[1, 0], J[2, 0] = cf * cg, sf * cg
-        J[1, 1], J[2, 1] = -sf * sg, cf * sg
-        J[1, 3] = 1.0
-        J[2, 4] = 1.0
-        J[1, 5], J[2, 5] = -sf * px - cf * py, cf * px - sf * py
-        J[1, 6], J[2, 6] = cf * pgx - sf * pgy, sf * pgx + cf * pgy
-        # velocity rows (FE, RU)
-        J[4, 0], J[5, 0] = -cf * g * sg, -sf * g * sg
-        J[4, 1], J[5, 1] = -sf * g * cg, cf * g * cg
-        J[4, 5], J[5, 5] = -sf * vx - cf * vy, cf * vx - sf * vy
-        J[4, 6], J[5, 6] = cf * vgx - sf * vgy, sf * vgx + cf * vgy
-        return J
+        # rows: q_PS, q_FE, q_RU, then their velocities; columns: a, b, c, d, e, f, g
+        return np.array([
+            0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+            cf * cg, -sf * sg, 0.0, 1.0, 0.0, -sf * px - cf * py, cf * pgx - sf * pgy,
+            sf * cg, cf * sg, 0.0, 0.0, 1.0, cf * px - sf * py, sf * pgx + cf * pgy,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            -cf * g * sg, -sf * g * cg, 0.0, 0.0, 0.0, -sf * vx - cf * vy, cf * vgx - sf * vgy,
+            -sf * g * sg, cf * g * cg, 0.0, 0.0, 0.0, cf * vx - sf * vy, sf * vgx + cf * vgy,
+        ]).reshape(6, 7)
