@@ -7,6 +7,7 @@ the DMP family returns as its Jacobian, so this one rule covers every family.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,8 +94,8 @@ class LearningRule:
         dtheta = dt * self.theta_dot(J, u_h)
         r = family.rate_index if self.timing is not None else None
         if r is not None:
-            g = theta[r]
-            dg = 0.0 if dtheta[r] == 0.0 else float(np.copysign(self.timing.step, dtheta[r]))
+            g, d = float(theta[r]), float(dtheta[r])  # Python floats: same values, faster
+            dg = 0.0 if d == 0.0 else math.copysign(self.timing.step, d)
             lo, hi = self.timing.bounds
             g_new = min(max(g + dg, lo), hi)
             dtheta[r] = g_new - g
