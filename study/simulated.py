@@ -20,7 +20,7 @@ participant experienced in the block's recorded trials:
 - effort    z_E = 1 − clip(½ f + ½ ū_h / u_ref, 0, 1), ū_h the mean ‖u_h‖ after the ramp and
   u_ref = 1 N·m (low z_E = much effort).
 
-All at 100 Hz (every 10th sample), averaged over the block's recorded trials.
+All at 20 Hz (every 50th sample), averaged over the block's recorded trials.
 A positive item is answered round(1 + 6 z + b + ε), a reverse-worded one round(7 − 6 z + b + ε),
 clipped to the scale; b ~ N(0, 0.4²) is the participant's acquiescence bias and ε ~ N(0, 0.6²)
 is per answer, both from the participant's seed. Items whose topic is not one of the four
@@ -109,8 +109,8 @@ class Experience:
 
 
 def experience(samples: np.ndarray, family) -> Experience:
-    """The model's view of one trial, at 100 Hz after the ramp (see the module docstring)."""
-    s = samples[(samples["flags"] & RAMP) == 0][::10]
+    """The model's view of one trial, at 20 Hz after the ramp (see the module docstring)."""
+    s = samples[(samples["flags"] & RAMP) == 0][::50]
     if len(s) < 2:
         return Experience(0.0, 0.0, 0.0, 0.0)
     n = s["q"].shape[1]
