@@ -72,7 +72,7 @@ class Replan(Strategy):
         if not duration > 0 or not knot_rate > 0 or not dt > 0 or not window > 0:
             raise InputError("replan: duration, knot_rate, window and dt must be > 0")
         if smoothness < 0 or not v_max > 0 or latency < 0 or mu < 0 or learn_gain < 0:
-            raise InputError("replan: need smoothness, mu, gain >= 0, v_max > 0, latency >= 0")
+            raise InputError("replan: need smoothness, mu, learn_gain, latency >= 0 and v_max > 0")
         self.duration = float(duration)
         self.alpha = alpha
         self.learn_gain = float(learn_gain)
@@ -104,8 +104,8 @@ class Replan(Strategy):
         ticks = t0 + self.dt * np.arange(self._ticks + self.N)
         self._F = np.array([fam.jacobian(self.theta0, t)[:n] for t in ticks])  # (T, n, m)
         if self.alpha is None:
-            ticks_ = self.knot_times
-            self._alpha = normalised_rates(fam, self.theta0, ticks_, self.learn_gain) / self.window
+            rates = normalised_rates(fam, self.theta0, self.knot_times, self.learn_gain)
+            self._alpha = rates / self.window
         else:
             self._alpha = np.broadcast_to(np.asarray(self.alpha, dtype=float), (m,)).copy()
         if np.any(self._alpha < 0):
