@@ -24,6 +24,7 @@ from lqrl.lqr import joint_space_model, lqr
 from lqrl.strategies import STRATEGIES
 
 PAPER = Path(__file__).with_name("protocols") / "paper.toml"
+GAIN_KEYS = {"kp", "kd"}  # [strategies.<name>] kp, kd: a PD gain instead of the LQR gain
 
 
 @dataclass(frozen=True)
@@ -108,13 +109,18 @@ class Protocol:
         if task not in self.tasks:
             raise InputError(f"task {task!r} is not in protocol {self.name!r}: {list(self.tasks)}")
         t = self.tasks[task]
+        options = json.loads(json.dumps(self.strategy_options.get(strategy, {})))
+        if "kp" in options:  # this strategy's own PD gain: u_r = Kp (q_d − q) + Kd (q̇_d − q̇)
+            gain = np.hstack([np.diag(options.pop("kp")), np.diag(options.pop("kd"))])
+        else:
+            gain = self.gain()
         return TrialSpec(
             strategy=strategy,
             theta0=t.theta0,
             theta_star=t.theta_star,
-            gain=tuple(tuple(float(v) for v in row) for row in self.gain()),
+            gain=tuple(tuple(float(v) for v in row) for row in gain),
             family=self.family,
-            strategy_options=json.loads(json.dumps(self.strategy_options.get(strategy, {}))),
+            strategy_options=options,
             duration=self.duration,
             ramp=self.ramp,
             interaction_threshold=self.interaction_threshold,
@@ -266,18 +272,28 @@ def _strategy_keys(name: str) -> set[str]:
     """The options a strategy takes: its constructor's keywords (LearningRule's for LQR+L)."""
     if name == "lqrl":
         params = inspect.signature(LearningRule).parameters
-        return {p for p in params if not p.startswith("_")}
+        return {p for p in params if not p.startswith("_")} | GAIN_KEYS
     params = list(inspect.signature(STRATEGIES[name].__init__).parameters)
-    return set(params[4:]) - {"dt"}  # self, family, theta0, gain; dt comes from the study
+    # self, family, theta0, gain; dt comes from the study; kp/kd replace the LQR gain
+    return (set(params[4:]) - {"dt"}) | GAIN_KEYS
 
 
-def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int) -> dict:
+def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int,
+                           n_joints: int) -> dict:
     key = f"strategies.{name}"
     opts = dict(r.table(raw, key, allowed=_strategy_keys(name), required=False))
+    if ("kp" in opts) != ("kd" in opts):
+        r.fail(f"{key}.{'kd' if 'kp' in opts else 'kp'}",
+               "give both kp and kd (a PD gain for this strategy), or neither (the LQR gain)")
     out: dict = {}
     for k, v in opts.items():
         sub = f"{key}.{k}"
-        if name == "lqrl" and k in ("alpha", "lower", "upper"):
+        if k in GAIN_KEYS:
+            vec = r.vector(opts, sub, n_joints)
+            if min(vec) < 0:
+                r.fail(sub, "gains must be >= 0")
+            out[k] = list(vec)
+        elif name == "lqrl" and k in ("alpha", "lower", "upper"):
             if isinstance(v, list):
                 vec = r.vector(opts, sub, n_params)
                 if k == "alpha" and min(vec) < 0:
@@ -362,7 +378,7 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
         r.fail("tasks", "no task is recorded; set recorded = true on at least one")
 
     strat_raw = r.table(raw, "strategies", allowed=set(STRATEGIES), required=False)
-    options = {s: _read_strategy_options(r, strat_raw, s, m) for s in strategies}
+    options = {s: _read_strategy_options(r, strat_raw, s, m, n) for s in strategies}
 
     items_raw = _get(raw, "questionnaire", [])
     if not isinstance(items_raw, list):

@@ -90,6 +90,8 @@ GOOD = (load_protocol().to_dict())
      "true or false"),
     (lambda r: r["study"].update(ramp=40.0), "study.ramp", "shorter"),
     (lambda r: r.update(extra={}), "extra", "unknown section"),
+    (lambda r: r["strategies"]["share"].update(kp=[1.0, 1.0, 1.0]), "strategies.share.kd",
+     "give both"),
 ])
 def test_bad_protocol_names_the_file_the_key_and_the_problem(tmp_path, edit, key, what):
     import copy
@@ -127,8 +129,15 @@ theta0 = [0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0]
 theta_star = [0.4, 0.3, 0.1, 0.0, 0.0, 0.0, 1.0]
 [strategies.lqrl]
 alpha = 0.5
+[strategies.share]
+kp = [6.25, 5.0, 5.0]
+kd = [0.29, 0.25, 0.0625]
 """)
     p = load_protocol(path)
     assert p.strategies == ["lqrl", "share"] and p.questionnaire == []
     assert build_strategy(p.trial_spec("lqrl", "only")).rule.rates(7)[0] == 0.5
     assert p.source == str(path)
+    share = p.trial_spec("share", "only")  # its own PD gain (the authors'), LQR+L the LQR's
+    np.testing.assert_allclose(np.asarray(share.gain)[:, 3:], np.diag([0.29, 0.25, 0.0625]))
+    assert "kp" not in share.strategy_options
+    np.testing.assert_allclose(p.trial_spec("lqrl", "only").gain, p.gain())
