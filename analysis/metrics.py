@@ -29,19 +29,30 @@ def state(samples: np.ndarray) -> np.ndarray:
     return np.concatenate([samples["q"], samples["qd"]], axis=1)
 
 
+def _quadratic(e: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """eᵀ W e per row (elementwise for a diagonal W; no BLAS threads for these tiny sizes)."""
+    W = np.asarray(W, dtype=float)
+    if np.count_nonzero(W - np.diag(np.diag(W))) == 0:
+        return np.einsum("ni,ni,i->n", e, e, np.diag(W))
+    return np.einsum("ni,ij,nj->n", e, W, e)
+
+
 def loss(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Eq. 3 per sample: ‖x − ξ(θ*)‖²_Q + ‖u_r‖²_R, shape (N,)."""
     e = state(samples) - samples["xi_star"]
-    u = np.ascontiguousarray(samples["u_r"])
-    Q = np.asarray(Q, dtype=float)
-    R = np.asarray(R, dtype=float)
-    return ((e @ Q) * e).sum(axis=1) + ((u @ R) * u).sum(axis=1)
+    return _quadratic(e, Q) + _quadratic(np.ascontiguousarray(samples["u_r"]), R)
 
 
 def total_cost(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
     """Eq. 2: J(θ*) = ∫ L dt over the whole trial, trapezoidal in the recorded sample times."""
     _check(samples)
     return float(np.trapezoid(loss(samples, Q, R), samples["t"]))
+
+
+def _norm(a: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row."""
+    a = np.ascontiguousarray(a)
+    return np.sqrt(np.einsum("ni,ni->n", a, a))
 
 
 def _durations(t: np.ndarray) -> np.ndarray:
@@ -53,13 +64,13 @@ def _durations(t: np.ndarray) -> np.ndarray:
 def interaction_time(samples: np.ndarray, threshold: float) -> float:
     """Time (s) during which the participant's torque ‖u_h‖ exceeded ``threshold`` (N·m)."""
     _check(samples)
-    above = np.linalg.norm(samples["u_h"], axis=1) > threshold
+    above = _norm(samples["u_h"]) > threshold
     return float(_durations(samples["t"])[above].sum())
 
 
 def speed(samples: np.ndarray) -> np.ndarray:
     """The robot's joint-space speed ‖q̇‖ (rad/s) per sample."""
-    return np.linalg.norm(samples["qd"], axis=1)
+    return _norm(samples["qd"])
 
 
 def sample_rate(samples: np.ndarray) -> float:

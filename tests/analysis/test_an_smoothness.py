@@ -43,3 +43,26 @@ def test_no_movement_is_nan_and_bad_input_is_refused():
         sparc([0.0, np.nan, 1.0], 100.0)
     with pytest.raises(ValueError):
         sparc([0.0, 1.0, 0.0], 0.0)
+
+
+def _reference(v, fs, padlevel=4, fc=10.0, amp_th=0.05):
+    """DESIGN.md §4's definition, literally: the full two-sided nfft-point spectrum."""
+    nfft = 2 ** (math.ceil(math.log2(v.size)) + padlevel)
+    f = np.arange(nfft) * fs / nfft
+    mag = np.abs(np.fft.fft(v, nfft))
+    mag = mag / mag.max()
+    f, mag = f[f <= fc], mag[f <= fc]
+    keep = np.flatnonzero(mag >= amp_th)
+    f, mag = f[keep[0]: keep[-1] + 1], mag[keep[0]: keep[-1] + 1]
+    return -np.sum(np.sqrt((np.diff(f) / (f[-1] - f[0])) ** 2 + np.diff(mag) ** 2))
+
+
+@pytest.mark.parametrize("n", [50, 201, 4097, 35000, 35001])
+def test_band_limited_spectrum_equals_the_full_fft_definition(n):
+    rng = np.random.default_rng(n)
+    speed = np.abs(np.cumsum(rng.normal(size=n))) / np.sqrt(n)  # a wandering speed >= 0
+    assert sparc(speed, 1000.0) == pytest.approx(_reference(speed, 1000.0), abs=1e-9)
+    signed = speed - speed.mean()  # negative samples: the full-FFT path
+    assert sparc(signed, 1000.0) == pytest.approx(_reference(signed, 1000.0), abs=1e-9)
+    assert sparc(speed, 1000.0, padlevel=2, fc=40.0, amp_th=0.1) == pytest.approx(
+        _reference(speed, 1000.0, padlevel=2, fc=40.0, amp_th=0.1), abs=1e-9)
