@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
 
 from study.protocol import load_protocol
 from study.simulated import simulate_study
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def run(args) -> int:
     protocol = load_protocol(args.protocol)
+    signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, no partial file
     as_json = getattr(args, "json", False)
     summary = simulate_study(
         args.data, participants=args.participants, seed=args.seed, workers=args.workers,

@@ -222,21 +222,26 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
         results: dict[tuple[int, int], np.ndarray] = {}
         cpu = 0.0
         sim_seconds = 0.0
-        with _Progress(progress, len(jobs), participants) as bar, \
-                ProcessPoolExecutor(max_workers=workers) as pool:
-            pending = {pool.submit(_run_job, job) for job in jobs}
-            while pending:
-                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    key, samples, seconds = fut.result()
-                    results[key] = samples
-                    cpu += seconds
-                    sim_seconds += len(samples) * protocol.dt
-                    bar.trial_done()
-                for number, sm in managers.items():
-                    done = _advance(sm, protocol, results, extra[number])
-                    bar.update(done, number, len(sm.steps))
-                bar.refresh(sim_seconds, time.perf_counter() - wall0)
+        pool = ProcessPoolExecutor(max_workers=workers)
+        try:
+            with _Progress(progress, len(jobs), participants) as bar:
+                pending = {pool.submit(_run_job, job) for job in jobs}
+                while pending:
+                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        key, samples, seconds = fut.result()
+                        results[key] = samples
+                        cpu += seconds
+                        sim_seconds += len(samples) * protocol.dt
+                        bar.trial_done()
+                    for number, sm in managers.items():
+                        done = _advance(sm, protocol, results, extra[number])
+                        bar.update(done, number, len(sm.steps))
+                    bar.refresh(sim_seconds, time.perf_counter() - wall0)
+        except BaseException:  # Ctrl-C or a failed trial: stop the workers now, not after the queue
+            _stop_pool(pool)
+            raise
+        pool.shutdown()
         for sm in managers.values():
             if sm.state != "done":
                 raise RuntimeError(f"{sm.code} did not finish: {sm.state}")
@@ -257,6 +262,17 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
             "us_per_tick": 1e6 * cpu / max(sim_seconds / protocol.dt, 1),
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
             "workers": workers, "seed": seed, "protocol": protocol.name, "robot": robot}
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the running trials' worker processes."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes:
+        proc.join(timeout=5)
 
 
 def _advance(sm: SessionManager, protocol: Protocol, results: dict, extra: dict) -> int:
