@@ -276,7 +276,7 @@ class ParticipantDisplay:
         with self.server.atomic():
             self.robot.position = robot
             self.ps_robot.position = gauge(frame.q[0])
-            if len(trail) >= 2:
+            if len(trail) >= 2 and in_trial:
                 pts = plane(trail)
                 if len(pts) < self._trail_points:  # pad at the old end: same shape every time
                     pad = np.repeat(pts[:1], self._trail_points - len(pts), axis=0)

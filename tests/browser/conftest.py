@@ -141,9 +141,9 @@ class Served:
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     """``lqrl-study serve`` on free ports, a fresh data folder and the short protocol (LQR+L,
-    3 s trials, plan: training, recorded global, questionnaire); stopped afterwards."""
+    5 s trials, plan: training, recorded global, questionnaire); stopped afterwards."""
     data = tmp_path_factory.mktemp("serve")
-    protocol = short_protocol(data, duration=3.0, ramp=0.3, drop_tasks=("local", "timing"))
+    protocol = short_protocol(data, duration=5.0, ramp=0.3, drop_tasks=("local", "timing"))
     s = Served(data, ["--protocol", str(protocol)])
     try:
         yield s
@@ -181,6 +181,18 @@ def register(console, code: str) -> None:
     field(console, "New code").fill(code)
     press(console.get_by_role("button", name="Register new participant"))
     console.get_by_text(f"Participant: {code}").wait_for(timeout=15000)
+
+
+def green_pixels(png: bytes) -> int:
+    """How many pixels have the correct trajectory's green (drawn only during a trial)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((g > 130) & (r < 80) & (b < 120) & (g - r > 80)).sum())
 
 
 def blue_centroid(png: bytes):
@@ -227,12 +239,17 @@ def trials(served):
 
 
 def make_ready(console) -> None:
-    """Re-enable the robot if it is in its safe state (a loaded 2-core machine can stall the
-    loop past the supervisor's 10 ms at start-up)."""
-    button = console.get_by_role("button", name="Re-enable the robot")
-    if button.is_enabled():
-        button.click(force=True)
-        wait_until(lambda: not button.is_enabled(), 5)
+    """Leave the robot's safe state if it is in it (a loaded 2-core machine can stall the loop
+    past the supervisor's 10 ms): re-enable, or restart the twin if that is refused."""
+    reenable = console.get_by_role("button", name="Re-enable the robot")
+    restart = console.get_by_role("button", name="Restart the simulated robot")
+    if not reenable.is_enabled():
+        return
+    reenable.click(force=True)
+    if wait_until(lambda: not reenable.is_enabled(), 3):
+        return
+    press(restart)
+    assert wait_until(lambda: not reenable.is_enabled(), 30), "the robot stays in its safe state"
 
 
 def run_trial(console, served, start_label: str, during=None, attempts: int = 3):

@@ -2,7 +2,7 @@
 
 import time
 
-from conftest import blue_centroid, open_page, register, run_trial
+from conftest import blue_centroid, green_pixels, open_page, register, run_trial
 
 
 def test_participant_page_renders_the_scene(browser, served):
@@ -41,6 +41,7 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
     moved = []
 
     def watch():
+        participant.bring_to_front()  # a background tab does not redraw its canvas
         participant.get_by_text("Follow the green point").wait_for(timeout=15000)
         canvas = participant.locator("canvas").first
         first = canvas.screenshot()
@@ -49,6 +50,8 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
         (served.data / "participant_trial.png").write_bytes(second)
         a, b = blue_centroid(first), blue_centroid(second)
         assert a is not None and b is not None
+        assert green_pixels(first) > 200 and green_pixels(second) > 200, \
+            "the correct trajectory is not drawn during the trial"
         moved.append(abs(a[0] - b[0]) + abs(a[1] - b[1]))
 
     run_trial(console, served, "Start familiarisation trial", during=watch)
