@@ -12,8 +12,10 @@ the result with the machine in benchmarks/results/analysis.md.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -36,35 +38,49 @@ def ensure_study(data_dir: Path | None) -> Path:
 
         CACHE.mkdir(parents=True, exist_ok=True)
         print(f"making a simulated 12-participant study in {CACHE} (once) ...", flush=True)
-        simulate_study(CACHE, participants=12, seed=0, workers=2, progress=False)
+        simulate_study(CACHE, participants=12, seed=0, workers=2, progress=False,
+                       practice=False)  # the analysis reads the recorded trials only
     return CACHE
 
 
-def end_to_end(data_dir: Path, out: Path) -> float:
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime + _children_cpu()
+
+
+def end_to_end(data_dir: Path, out: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the whole process tree) of one `lqrl-study analyze --json`."""
     exe = ROOT / ".venv" / "bin" / "lqrl-study"
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
-    start = time.perf_counter()
+    cpu0, start = _children_cpu(), time.perf_counter()
     subprocess.run([*cmd, "analyze", str(data_dir), "--out", str(out), "--json"], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, _children_cpu() - cpu0
 
 
-def phases(data_dir: Path, out: Path) -> dict[str, float]:
-    t0 = time.perf_counter()
+def phases(data_dir: Path, out: Path) -> dict:
+    """Wall and CPU seconds of each phase, in this (fresh) process."""
+    marks = [(time.perf_counter(), _cpu())]
     from analysis import pipeline, report
     from analysis.load import load_study
 
-    t1 = time.perf_counter()
+    marks.append((time.perf_counter(), _cpu()))
     study = load_study(data_dir)
-    t2 = time.perf_counter()
+    marks.append((time.perf_counter(), _cpu()))
     res = pipeline.analyze(study)
-    t3 = time.perf_counter()
+    marks.append((time.perf_counter(), _cpu()))
     report.write_report(study, res, out)
-    t4 = time.perf_counter()
-    n_samples = int(sum(1 for _ in study.trials.itertuples()))
-    return {"imports": t1 - t0, "read + measures": t2 - t1, "statistics": t3 - t2,
-            "figures + report": t4 - t3, "trials": n_samples,
-            "participants": study.trials["participant"].nunique()}
+    marks.append((time.perf_counter(), _cpu()))
+    names = ["imports", "read + measures (2 worker processes)", "statistics",
+             "Fig. 7 curves, figures, report files"]
+    return {"phases": {n: (b[0] - a[0], b[1] - a[1])
+                       for n, a, b in zip(names, marks, marks[1:], strict=False)},
+            "trials": len(study.trials), "participants": int(study.trials["participant"].nunique())}
 
 
 def machine() -> str:
@@ -94,16 +110,26 @@ def main(argv=None) -> int:
     ap.add_argument("data_dir", nargs="?", type=Path, default=None)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--write", action="store_true", help=f"record in {RESULTS.name}")
+    ap.add_argument("--phases-json", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     data_dir = ensure_study(args.data_dir)
+    if args.phases_json is not None:  # the child run of the phase breakdown
+        with tempfile.TemporaryDirectory() as tmp:
+            args.phases_json.write_text(json.dumps(phases(data_dir, Path(tmp) / "report")))
+        return 0
     info = machine()
     tmp = Path(tempfile.mkdtemp(prefix="lqrl-bench-analysis-"))
     try:
-        walls = [end_to_end(data_dir, tmp / f"run{k}") for k in range(args.runs)]
-        ph = phases(data_dir, tmp / "phases")
+        runs = [end_to_end(data_dir, tmp / f"run{k}") for k in range(args.runs)]
+        subprocess.run([sys.executable, "-m", "benchmarks.analysis", str(data_dir),
+                        "--phases-json", str(tmp / "phases.json")], check=True, cwd=ROOT)
+        ph = json.loads((tmp / "phases.json").read_text())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    load_end = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    walls = [w for w, _ in runs]
     med = statistics.median(walls)
+    med_cpu = statistics.median(c for _, c in runs)
     verdict = "meets" if med <= TARGET_S else "MISSES"
     lines = [
         "# Benchmark: `lqrl-study analyze` on a 12-participant study",
@@ -115,14 +141,16 @@ def main(argv=None) -> int:
         "each), 8 questionnaire items × 3 strategies.",
         "",
         f"End to end (fresh process: start-up, imports, read, measures, statistics, figures, "
-        f"report), {args.runs} runs: " + ", ".join(f"{w:.2f} s" for w in walls)
-        + f"; median **{med:.2f} s** — {verdict} the {TARGET_S:.0f} s target.",
+        f"report), {args.runs} runs, wall: " + ", ".join(f"{w:.2f} s" for w in walls)
+        + f"; median **{med:.2f} s** — {verdict} the {TARGET_S:.0f} s target. CPU time of "
+        f"the whole process tree (user + system, all cores): median {med_cpu:.2f} s. Load "
+        f"average at the end: {load_end:.2f}.",
         "",
-        "Phases (one in-process run):",
+        "Phases (one more run, in a fresh process):",
         "",
-        "| phase | s |",
-        "| --- | ---: |",
-        *[f"| {k} | {v:.2f} |" for k, v in ph.items() if k not in ("trials", "participants")],
+        "| phase | wall s | CPU s |",
+        "| --- | ---: | ---: |",
+        *[f"| {k} | {w:.2f} | {c:.2f} |" for k, (w, c) in ph["phases"].items()],
         "",
         "Command: `.venv/bin/python -m benchmarks.analysis --write`. Timings on a shared "
         "2-core machine are noisy; compare runs made together.",
