@@ -82,7 +82,8 @@ class Traits:
     """One simulated person's individual characteristics (SI units, per joint where arrays).
 
     delay: reaction delay (s): the person acts on what they saw ``delay`` s ago.
-    kp, kv: how hard they push per rad of position error and per rad/s of velocity error.
+    kp, kv: how hard they push per rad of position error, and per rad/s: towards the correct
+        velocity (voluntary) and against the handle's velocity (the arm's viscosity).
     strength: the most torque they apply at each joint (N·m).
     engage, release: they take hold once the position error ‖e_p‖ exceeds ``engage`` (rad) and
         let go once it falls below ``release`` (hysteresis, release < engage).
@@ -127,11 +128,15 @@ class RealisticParticipant(Participant):
     """A person who pushes the robot towards where it should be, the way people do.
 
     The person sees the correct trajectory and the robot, with a reaction delay d. Their hand
-    on the handle acts as a spring-damper (the arm's own impedance, no delay) pulling towards
-    the correct point they saw d ago (Section 6.2: people correct where the robot *is*):
+    on the handle acts as a spring-damper pulling towards the correct point they saw d ago
+    (Section 6.2: people correct where the robot *is*): a voluntary push, limited by their
+    strength and smoothed by the muscles, plus the arm's own viscosity, which is immediate:
 
-        intent = clip(kp·(ξ*_p(t − d) − q) + kv·(ξ*_v(t − d) − q̇), ±strength)  while holding
-        u_h    = lag_muscle(intent) + noise,  noise = lag_muscle(N(0, noise + noise_rel·|u|))
+        push = clip(kp·(ξ*_p(t − d) − q) + kv·ξ*_v(t − d), ±strength)
+        u_h  = lag_muscle(push) − kv·q̇ + noise,  noise = lag_muscle(N(0, noise + noise_rel·|u|))
+
+    while holding; once they let go the push fades with the muscle lag and the viscosity is
+    gone (the hand is off the handle).
 
     Holding is decided on the delayed view too: they take hold when the error they saw,
     ‖ξ*_p(t − d) − q(t − d)‖, exceeds ``engage`` and let go once it is below ``release``.
@@ -191,21 +196,23 @@ class RealisticParticipant(Participant):
                 self.holding = True
         a = min(1.0, self.dt / tr.muscle)
         u, noise = self._u, self._noise
+        viscous = [0.0] * n
         if self.holding:
             kp, kv, mx = self._kp, self._kv, self._max
             w = self._normal()
             gain = math.sqrt((2.0 - a) / a)  # gives the lagged noise a stationary σ
             for j in range(n):
-                f = kp[j] * (target[j] - xl[j]) + kv[j] * (target[n + j] - xl[n + j])
+                f = kp[j] * (target[j] - xl[j]) + kv[j] * target[n + j]
                 f = mx[j] if f > mx[j] else (-mx[j] if f < -mx[j] else f)
                 u[j] += a * (f - u[j])
                 sigma = tr.noise + tr.noise_rel * abs(u[j])
                 noise[j] += a * (float(w[j]) * sigma * gain - noise[j])
-        else:  # letting go: the torque fades with the muscle's lag
+                viscous[j] = -kv[j] * xl[n + j]
+        else:  # letting go: the push fades with the muscle's lag
             for j in range(n):
                 u[j] -= a * u[j]
                 noise[j] -= a * noise[j]
-        return np.array([u[j] + noise[j] for j in range(n)])
+        return np.array([u[j] + viscous[j] + noise[j] for j in range(n)])
 
 
 class VirtualSpringParticipant(Participant):

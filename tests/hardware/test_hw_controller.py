@@ -150,3 +150,38 @@ def test_same_inputs_same_samples():
     a = run_trial(LinearJoints(INERTIA), spec, IdealParticipant(kp=[2, 2, 2]))
     b = run_trial(LinearJoints(INERTIA), spec, IdealParticipant(kp=[2, 2, 2]))
     assert a.tobytes() == b.tobytes()
+
+
+def test_share_on_the_twin_with_a_realistic_person_stays_within_the_safety_limits():
+    # regression: the person's damping used to be clipped with their push, so once Share
+    # dropped its gains a push flung the RU joint past 400°/s and tripped the supervisor
+    from hardware.motion import HOLD_GAIN
+    from hardware.participants import RealisticParticipant
+    from hardware.safety import Supervisor
+    from hardware.twin import OpenWristTwin
+
+    spec = TrialSpec("share", (0.2, 0.1, 0, 0.2, 0.2, 0, 1), (0.5, 0.5, 0.2, 0, 0, 0, 1),
+                     tuple(map(tuple, HOLD_GAIN)), duration=7.0, ramp=5.0)
+    twin = OpenWristTwin()
+    sup = Supervisor(twin)
+    s = run_trial(twin, spec, RealisticParticipant(seed=1), supervisor=sup)
+    assert sup.fault is None
+    assert np.any(s["flags"] & INTERACTING)
+    assert np.abs(s["qd"]).max() < 4.0  # rad/s, well below the 7 rad/s limit
+
+
+def test_the_twins_current_sense_goes_through_the_authors_estimate():
+    from hardware.motion import HOLD_GAIN
+    from hardware.twin import OpenWristTwin
+
+    class Steady(Participant):
+        def torque(self, t, x, xi, xi_star):
+            return np.array([0.0, 0.8, 0.0])
+
+    spec = TrialSpec("impedance", (0, 0, 0, 0, 0, 0, 1), (0, 0, 0, 0, 0, 0, 1),
+                     tuple(map(tuple, HOLD_GAIN)), duration=3.0, ramp=0.0)
+    twin = OpenWristTwin(sensor="current", current_noise=0.0)
+    s = run_trial(twin, spec, Steady())
+    # held against the push, the motors resist it: u_h ≈ push − the 0.2 N·m FE deadband
+    np.testing.assert_allclose(s["u_h"][-1], [0.0, 0.6, 0.0], atol=0.03)
+    assert np.all(s["u_h"][:, 0] == 0.0)  # PS: inside its deadband
