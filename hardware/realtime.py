@@ -37,6 +37,7 @@ import numpy as np
 
 from hardware import owparams
 from hardware.ring import Ring
+from hardware.robot import RobotState
 from hardware.samples import LATE, from_rows, row_slices, row_width
 from hardware.trial import TrialSpec, build_family, build_strategy
 from lqrl.errors import InputError
@@ -202,13 +203,6 @@ class _Loop:
             except InputError as exc:
                 self.status.set_fault(str(exc))
                 return
-            if getattr(self.robot, "state", None) is not None and \
-                    self.robot.state.value == "fault":
-                try:
-                    self.robot.enable()
-                except InputError as exc:
-                    self.status.set_fault(str(exc))
-                    return
             self.status.set_fault(None)
             self.ctrl = self._hold(self._pose(), 0.0)
             self.ctrl_t0 = now
@@ -266,16 +260,18 @@ class _Loop:
                 if missed:
                     row[self.i_flags] = int(row[self.i_flags]) | LATE
                 ring.push(row)
+            robot_fault = self.robot.state is RobotState.FAULT
+            if robot_fault and not self.sup.safe:  # e.g. an amplifier fault line
+                self.sup.trip(getattr(self.robot, "fault", None) or "the robot reports a fault",
+                              t)
             if self.sup.safe and self.mode == "trial":
                 self._end_trial(start, "idle")
             # -- status
             if self.sup.safe:
-                state = 4
+                state = 5 if robot_fault else 4
                 if self.sup.fault != fault_shown:
                     fault_shown = self.sup.fault
                     self.status.set_fault(fault_shown)
-            elif getattr(self.robot.state, "value", "") == "fault":
-                state = 5
             elif self.mode == "trial":
                 state = 1 if t < self.ctrl.ramp else 2
             elif self.mode == "done":

@@ -108,11 +108,11 @@ class Supervisor:
                 raise InputError(f"cannot re-enable: {problem}")
         if self._heartbeat_lost(self._now(None)):
             raise InputError("cannot re-enable: the app's heartbeat is missing")
+        if self.action == "disable":
+            self.robot.enable()  # refuses (InputError) while the amplifiers report a fault
         self.safe = False
         self.fault = None
         self.restart()
-        if self.action == "disable":
-            self.robot.enable()
 
     # -- every tick ------------------------------------------------------------------------
     def check(self, t: float, reading: Reading) -> bool:

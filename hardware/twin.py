@@ -154,39 +154,47 @@ def _solve3(m, b0, b1, b2):
             (C * b0 + F * b1 + Ii * b2) / det)
 
 
+# the closed forms of ``dynamics`` also use where the centres of mass sit: PS's on its z axis,
+# FE's on its y axis, RU's on its x axis (the other products of m·p are zero)
+assert _MP[0][:2] == (0.0, 0.0) and _MP[1][0] == _MP[1][2] == 0.0 and _MP[2][1:] == (0.0, 0.0)
+_AZ, _BY, _CX = _MP[0][2], _MP[1][1], _MP[2][0]
+_D3 = _C3 - _A3
+_P11 = _B2 + _B3 - _A2
+_M11_2 = _B2 + _B3
+
+
 def dynamics(q0: float, q1: float, q2: float, v0: float, v1: float, v2: float):
-    """M(q) and the bias τ_g(q) − c(q, q̇) in one pass (the trigonometry shared): the same
-    numbers as ``mass_matrix``, ``gravity_torque`` and ``coriolis``, for the integrator."""
-    ca, sa = math.cos(q0), math.sin(q0)
+    """M(q) and the bias τ_g(q) − c(q, q̇) in one pass, the trigonometry shared and the zero
+    terms dropped: the same numbers as ``mass_matrix``, ``gravity_torque`` and ``coriolis``
+    (the tests check it), for the integrator's hot path."""
+    s1, c1 = math.sin(q0), math.cos(q0)
     c2, s2, c3, s3 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
-    c22, s22, c33, s33, sc3 = c2 * c2, s2 * s2, c3 * c3, s3 * s3, s3 * c3
-    d3 = _C3 - _A3
-    m11 = _M11_0 + (_A2 + _A3 * c33 + _C3 * s33) * c22 + (_B2 + _B3) * s22
+    c22, c33, s33, sc3, s2c2 = c2 * c2, c3 * c3, s3 * s3, s3 * c3, s2 * c2
+    w = _A3 * c33 + _C3 * s33
+    m11 = _M11_0 + (_A2 + w) * c22 + _M11_2 * (1.0 - c22)
     m22 = _M22_0 + _A3 * s33 + _C3 * c33
-    m12 = d3 * sc3 * c2
+    m12 = _D3 * sc3 * c2
     m13 = -_B3 * s2
-    # Coriolis / centrifugal (see ``coriolis``)
-    p11 = 2.0 * s2 * c2 * (_B2 + _B3 - _A2 - _A3 * c33 - _C3 * s33)
-    p12 = -d3 * sc3 * s2
+    # Coriolis / centrifugal: ∂M/∂q2 (p··) and ∂M/∂q3 (r··), see ``coriolis``
+    p11 = 2.0 * s2c2 * (_P11 - w)
+    p12 = -_D3 * sc3 * s2
     p13 = -_B3 * c2
-    r11 = 2.0 * c22 * sc3 * d3
-    r22 = -2.0 * sc3 * d3
-    r12 = d3 * (c33 - s33) * c2
+    r11 = 2.0 * c22 * sc3 * _D3
+    r22 = -2.0 * sc3 * _D3
+    r12 = _D3 * (c33 - s33) * c2
     n12 = v1 * p12 + v2 * r12
     n13 = v1 * p13
     k1 = (v1 * p11 + v2 * r11) * v0 + n12 * v1 + n13 * v2
-    k2 = n12 * v0 + v2 * r22 * v1 - 0.5 * (p11 * v0 * v0 + 2.0 * (p12 * v0 * v1 + p13 * v0 * v2))
+    k2 = n12 * v0 + v2 * r22 * v1 - 0.5 * (p11 * v0 * v0 + 2.0 * v0 * (p12 * v1 + p13 * v2))
     k3 = n13 * v0 - 0.5 * (r11 * v0 * v0 + r22 * v1 * v1 + 2.0 * r12 * v0 * v1)
-    # gravity (see ``gravity_torque``)
-    g1y, g1z = -GRAVITY * sa, -GRAVITY * ca
+    # gravity, see ``gravity_torque``
+    g1y, g1z = -GRAVITY * s1, -GRAVITY * c1
     g2x, g2y = s2 * g1y, c2 * g1y
-    g3x, g3z = c3 * g2x - s3 * g1z, s3 * g2x + c3 * g1z
-    (_, ay, az), (bx, by, bz), (cx, cy, cz) = _MP
-    n2x, n2y, n2z = by * g1z - bz * g2y, bz * g2x - bx * g1z, bx * g2y - by * g2x
-    n3x, n3y, n3z = cy * g3z - cz * g2y, cz * g3x - cx * g3z, cx * g2y - cy * g3x
-    t1 = ay * g1z - az * g1y + c2 * n2x - s2 * n2y + c3 * c2 * n3x - s2 * n3y + s3 * c2 * n3z
-    t2 = n2z - s3 * n3x + c3 * n3z
-    return (m11, m22, _M33, m12, m13, 0.0), (t1 - k1, t2 - k2, n3y - k3)
+    g3z = s3 * g2x + c3 * g1z
+    t1 = -_AZ * g1y + _BY * c2 * g1z + _CX * (s2 * g3z + s3 * c2 * g2y)
+    t2 = -_BY * g2x + _CX * c3 * g2y
+    t3 = -_CX * g3z
+    return (m11, m22, _M33, m12, m13, 0.0), (t1 - k1, t2 - k2, t3 - k3)
 
 
 class OpenWristTwin(SimulatedRobot):
@@ -375,12 +383,12 @@ class OpenWristTwin(SimulatedRobot):
     def read(self) -> Reading:
         r0, r1, r2 = self._res_t
         q0, q1, q2, v0, v1, v2 = self._s
-        # whole encoder counts (x // 1 is floor; + 0.5 rounds to the nearest count)
-        q = np.array(((q0 / r0 + 0.5) // 1 * r0, (q1 / r1 + 0.5) // 1 * r1,
-                      (q2 / r2 + 0.5) // 1 * r2))
-        # the hardware velocity: one count per second
-        qd = np.array(((v0 / r0 + 0.5) // 1 * r0, (v1 / r1 + 0.5) // 1 * r1,
-                       (v2 / r2 + 0.5) // 1 * r2))
+        # whole encoder counts (x // 1 is floor; + 0.5 rounds to the nearest count), and the
+        # hardware velocity to one count per second
+        x = np.array(((q0 / r0 + 0.5) // 1 * r0, (q1 / r1 + 0.5) // 1 * r1,
+                      (q2 / r2 + 0.5) // 1 * r2, (v0 / r0 + 0.5) // 1 * r0,
+                      (v1 / r1 + 0.5) // 1 * r1, (v2 / r2 + 0.5) // 1 * r2))
+        q, qd = x[:3], x[3:]
         if self.sensor == "ideal":
             tau_h = np.array(self._ext_acted)
         else:

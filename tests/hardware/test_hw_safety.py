@@ -184,3 +184,19 @@ def test_strategy_asking_for_nan_torque_trips():
     c.strategy.gain = c.strategy.gain * np.nan
     c.tick(0.001)
     assert sup.safe and "not finite" in sup.fault and np.all(np.isfinite(tw.tau_cmd))
+
+
+def test_reenable_stays_safe_when_the_robot_refuses_to_enable():
+    tw = OpenWristTwin(q0=[0.0, 0.2, 0.0])
+    tw.safe_action = "disable"
+    tw, sup, c = _setup(robot=tw)
+    sup.estop()
+    c.tick(0.0)
+
+    def refuse():
+        raise InputError("amplifier fault on joint(s) [1]: clear it, then re-enable")
+
+    tw.enable = refuse
+    with pytest.raises(InputError, match="amplifier fault"):
+        sup.reenable(tw.read())
+    assert sup.safe and "e-stop" in sup.fault
