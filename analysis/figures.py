@@ -98,9 +98,18 @@ def fig7(panels: list[dict], family: str, tasks: list[str], synthetic: bool = Fa
         deg = 180.0 / math.pi
         curves = [("correct", p["correct"], dict(color="black", lw=2.0, ls="--"))]
         for k, (s, curve) in enumerate(p["learned"].items()):
-            if curve is not None:
-                curves.append((labels.strategy(s), curve,
+            if curve is None:
+                continue
+            # strategies ending on the same trajectory (e.g. both keep θ0) share one line
+            same = next((c for c in curves[1:] if np.allclose(c[1], curve, atol=1e-9)), None)
+            if same is not None:
+                same[0].append(labels.strategy(s))
+            else:
+                curves.append(([labels.strategy(s)], curve,
                                dict(color=labels.color(s, k), lw=1.4)))
+        initial = p["initial"]
+        curves = [(", ".join(n) + (" (initial)" if np.allclose(c, initial, atol=1e-9) else "")
+                   if isinstance(n, list) else n, c, st) for n, c, st in curves]
         if p["kind"] == "path":
             for name, c, style in curves:
                 ax.plot(c[:, i] * deg, c[:, j] * deg, label=name, **style)
