@@ -1,3 +1,15 @@
 """Robots and the real-time loop: the Robot interface, the OpenWrist on a Quanser Q8-USB, the
 simulated twin and the 2-DoF arm of Section 6, simulated participants, the 1 kHz controller and
-the safety supervisor."""
+the safety supervisor.
+
+- ``robot``: the Robot interface (enable/disable, read, write, gravity, advance, state).
+- ``controller``: THE tick (``Controller``, ``run_trial``) for every robot and simulation.
+- ``sim`` (simulation base, ``LinearJoints``), ``twin`` (``OpenWristTwin``), ``arm``.
+- ``openwrist``: the real robot through ``quanser.hardware``; ``owparams``: its numbers.
+- ``estimator``: the human-torque estimate from current sense (the authors' program).
+- ``participants``: ideal, actual, realistic and virtual-spring simulated people.
+- ``safety``: the ``Supervisor`` below every strategy.
+- ``realtime`` (``ControllerProcess``) with ``ring``: the 1 kHz loop in its own process;
+  ``motion``: hold / go-to between trials.
+- ``samples``: the per-tick record; ``trial``: the picklable ``TrialSpec``.
+"""
