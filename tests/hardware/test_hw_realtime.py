@@ -57,6 +57,22 @@ def test_a_trial_runs_and_every_tick_comes_out_of_the_ring(proc):
           f"missed {st['missed']}, priority {st['priority']}")
 
 
+def test_abort_ends_the_trial_at_once_and_the_robot_returns_to_rest(proc):
+    proc.drain()
+    proc.start_trial(_spec(duration=10.0, ramp=0.1))
+    _wait(proc, lambda s: s["state"] == "running")
+    time.sleep(0.4)
+    proc.abort_trial()
+    st = _wait(proc, lambda s: not s["trial_running"])
+    assert st["state"] == "idle"
+    n = len(proc.drain())
+    time.sleep(0.1)
+    assert len(proc.drain()) == 0 and n > 300  # no trial samples after the abort
+    away = np.abs(proc.status()["q"]).max()
+    time.sleep(1.0)
+    assert np.abs(proc.status()["q"]).max() < away  # on its way back to rest (0, 0, 0)
+
+
 def test_estop_then_reenable(proc):
     proc.start_trial(_spec(duration=5.0))
     _wait(proc, lambda s: s["trial_running"])
