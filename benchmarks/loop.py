@@ -56,7 +56,9 @@ def twin_speed(seconds: float = 35.0) -> dict:
     return {"twin_realtime_factor": seconds / twin_s,
             "twin_realtime_factor_cpu": seconds / twin_cpu,
             "trial_realtime_factor": seconds / trial_s,
-            "twin_us_per_step": 1e6 * twin_s / steps, "trial_us_per_tick": 1e6 * trial_s / steps}
+            "twin_us_per_step": 1e6 * twin_s / steps,
+            "twin_cpu_us_per_step": 1e6 * twin_cpu / steps,
+            "trial_us_per_tick": 1e6 * trial_s / steps}
 
 
 class _Streamer(threading.Thread):
@@ -219,4 +221,8 @@ def measure(seconds: float = 5.0) -> dict:
     out = {"machine": machine()}
     out.update(measure_loop(seconds))
     out.update(twin_speed())
+    # the twin's step in units of "100 Python float multiply-adds" on this machine: divide a
+    # machine's own python_100_flops_us into 1e3 / this to estimate its real-time factor
+    out["twin_step_in_100_flops"] = out["twin_cpu_us_per_step"] / out["machine"][
+        "python_100_flops_us"]
     return out
