@@ -73,7 +73,7 @@ def main_realtime(path, protocol_path, log_path):
 
     protocol = load_protocol(protocol_path)
     store = Store(path, create=True, protocol=protocol)
-    cp = ControllerProcess("twin", participant="realistic", seed=1, priority=False)
+    cp = ControllerProcess("twin", participant="realistic", seed=1)  # real-time priority if allowed
     cp.start()
     try:
         sm = SessionManager(store, cp)
@@ -90,10 +90,11 @@ def main_realtime(path, protocol_path, log_path):
                         except InputError:  # tripped again before it took the start
                             pass
                 else:
+                    wall = time.time()  # before status(): t + (kill − wall) never underestimates
                     status = sm.poll()
                     if sm.state == "running" and status["state"] in ("ramp", "running"):
                         attempt = sm.progress()["attempt"]
-                        log.write(f"{attempt} {status['t']!r} {time.time()!r}\n")
+                        log.write(f"{attempt} {status['t']!r} {wall!r}\n")
                         log.flush()
                 time.sleep(0.05)
         print("finished before the kill", flush=True)
