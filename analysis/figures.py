@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import io
 import math
+import multiprocessing as mp
 import os
 import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -217,6 +219,24 @@ def render(fig: Figure) -> dict[str, bytes]:
         out[fmt] = buf.getvalue()
     plt.close(fig)
     return out
+
+
+def _render_job(job: tuple[str, tuple]) -> dict[str, bytes]:
+    name, args = job
+    return render({"fig7": fig7, "fig8": fig8, "table1": table1}[name](*args))
+
+
+def render_all(jobs: dict[str, tuple[str, tuple]]) -> dict[str, dict[str, bytes]]:
+    """Build and render several figures: name -> (figure function name, its arguments).
+
+    On a multi-core Linux machine the figures are drawn in two forked processes at once
+    (drawing is most of the report's time); elsewhere one after the other.
+    """
+    names = list(jobs)
+    if len(names) < 2 or (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods():
+        return {n: _render_job(jobs[n]) for n in names}
+    with ProcessPoolExecutor(2, mp_context=mp.get_context("fork")) as pool:
+        return dict(zip(names, pool.map(_render_job, [jobs[n] for n in names]), strict=True))
 
 
 def _metadata(fmt: str) -> dict:

@@ -315,14 +315,12 @@ def write_report(study: StudyData, res: dict, out_dir: str | Path) -> dict[str, 
         raise InputError(f"{out}: exists and is not a folder; choose another --out")
     panels = pipeline.trajectories(study)
     t1_rows = figures.table1_rows(res, study.protocol) if res["questionnaire"] else []
-    built = {
-        "fig8": figures.render(figures.fig8(res, study.synthetic)),
-        "fig7": figures.render(figures.fig7(panels, study.protocol.family, study.tasks,
-                                            study.synthetic)),
-    }
+    jobs = {"fig7": ("fig7", (panels, study.protocol.family, study.tasks, study.synthetic)),
+            "fig8": ("fig8", (res, study.synthetic))}
     if t1_rows:
-        built["table1"] = figures.render(figures.table1(
-            t1_rows, figures.focus_first(study.strategies), study.synthetic))
+        jobs["table1"] = ("table1", (t1_rows, figures.focus_first(study.strategies),
+                                     study.synthetic))
+    built = figures.render_all(jobs)
     files: dict[str, bytes] = {}
     for name, formats in built.items():
         for fmt, data in formats.items():

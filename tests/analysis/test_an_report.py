@@ -209,3 +209,24 @@ def test_parallel_and_serial_measures_agree(study_dir, monkeypatch):
     monkeypatch.setattr(load, "PARALLEL_FROM", 10_000)
     serial = load_study(study_dir).trials
     pd.testing.assert_frame_equal(parallel, serial)
+
+
+def test_fig8_without_an_interaction_marks_the_overall_comparisons():
+    from test_an_stats import _study_like
+
+    df = _study_like(interaction=False)
+    strategies, tasks = ["share", "deform", "lqrl"], ["global", "local", "timing"]
+    res = {"strategies": strategies, "tasks": tasks, "measures": {},
+           "descriptives": {}}
+    for m in pipeline.ANOVA_MEASURES:
+        d = df.assign(**{m: df["cost"]})
+        res["measures"][m] = pipeline.stats.analyze_measure(d, m, factor_levels=strategies,
+                                                            by_levels=tasks)
+        res["descriptives"][m] = pipeline.descriptives(
+            d.assign(final_parameter_error=0.0, interaction_time=d[m], smoothness=d[m]),
+            strategies, tasks)[m]
+    fig = figures.fig8(res)
+    for ax in fig.axes:
+        assert not [t for t in ax.texts if t.get_text() == "*"]  # no per-task brackets
+        (note,) = [t.get_text() for t in ax.texts if t.get_text().startswith("(all tasks)")]
+        assert "LQR+L vs Share*" in note
