@@ -330,13 +330,16 @@ class OpenWristTwin(SimulatedRobot):
         q0, q1, q2, v0, v1, v2 = self._s
         (m11, m22, m33, m12, m13, m23), (k0, k1, k2) = dynamics(q0, q1, q2, v0, v1, v2)
         d0, d1, d2 = u0 + e0 + k0, u1 + e1 + k1, u2 + e2 + k2
-        h = dt / self.substeps
+        # a long step (a late tick in the real-time loop) is cut into nominal-length pieces
+        steps = self.substeps if dt <= self.dt * 1.001 else \
+            self.substeps * math.ceil(dt / self.dt - 1e-9)
+        h = dt / steps
         (b0, b1, b2), (f0, f1, f2) = self._b, self._fk
         (lo0, lo1, lo2), (hi0, hi1, hi2) = self._qmin, self._qmax
         ks, bs = self._k_stop, self._b_stop
         hks = h * ks
         tanh = math.tanh
-        for _ in range(self.substeps):
+        for _ in range(steps):
             # forces at (q, v) and their slope −∂F/∂v (taken implicitly)
             t0, t1, t2 = tanh(10.0 * v0), tanh(10.0 * v1), tanh(10.0 * v2)
             F0 = d0 - b0 * v0 - f0 * t0

@@ -183,3 +183,15 @@ def test_twin_is_a_robot_with_a_clear_state_and_checks_its_options():
         OpenWristTwin(sensor="magic")
     with pytest.raises(InputError, match="substeps"):
         OpenWristTwin(substeps=0)
+
+
+def test_a_late_long_step_is_integrated_like_many_short_ones():
+    a, b = OpenWristTwin(q0=[0.3, -0.2, 0.5]), OpenWristTwin(q0=[0.3, -0.2, 0.5])
+    for tw in (a, b):
+        tw.enable()
+        tw.write(np.array([0.5, -0.5, 2.0]))  # RU driven into its stop
+    a.advance(0.02)  # one 20 ms step, as after a stalled tick
+    for _ in range(20):
+        b.advance(0.001)
+    np.testing.assert_allclose(a.q, b.q, atol=2e-3)
+    assert np.all(np.isfinite(a.qd)) and abs(a.qd[2]) < 2.0
