@@ -99,6 +99,7 @@ class Served:
                                                app.submit_answers)
 
         def slow(frame, status):
+            console.beat()
             console.update(frame, status)
             if frame is not None:
                 mirror.update(frame)

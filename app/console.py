@@ -148,19 +148,24 @@ class Console:
         with self._lock:
             return self.active is not None
 
+    def beat(self) -> None:
+        """Send the controller's heartbeat if a console is open (or within the grace time);
+        after the grace, the console is lost. Called by the heartbeat thread and, so that one
+        starved thread cannot stop the robot on a busy machine, by the app's other threads."""
+        with self._lock:
+            lost = self._lost_at
+            gone = lost is not None and time.monotonic() - lost > GRACE_S
+            if gone:
+                self._lost_at = None
+            beat = self.active is not None or (lost is not None and not gone)
+        if beat:
+            self.app.heartbeat()
+        elif gone:
+            self.app.console_lost()
+
     def _beat(self) -> None:
-        """The controller's heartbeat while a console is open (or within the grace time)."""
         while not self._stop.wait(1.0 / HEARTBEAT_HZ):
-            with self._lock:
-                lost = self._lost_at
-                gone = lost is not None and time.monotonic() - lost > GRACE_S
-                if gone:
-                    self._lost_at = None
-                beat = self.active is not None or (lost is not None and not gone)
-            if beat:
-                self.app.heartbeat()
-            elif gone:
-                self.app.console_lost()
+            self.beat()
 
     def stop(self) -> None:
         self._stop.set()

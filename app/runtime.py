@@ -163,6 +163,8 @@ class StudyApp:
 
     def record_round(self) -> None:
         """Store new samples, finish the trial when it is done, notice a dead controller."""
+        if self.console is not None:
+            self.console.beat()
         with self._lock:
             status = self.tee.status()
             if not status.get("alive", True):

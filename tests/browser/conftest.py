@@ -243,13 +243,18 @@ def make_ready(console) -> None:
     past the supervisor's 10 ms): re-enable, or restart the twin if that is refused."""
     reenable = console.get_by_role("button", name="Re-enable the robot")
     restart = console.get_by_role("button", name="Restart the simulated robot")
+    console.get_by_text("Loop:").first.wait_for()  # the live status has arrived
+    time.sleep(0.5)
     if not reenable.is_enabled():
         return
     reenable.click(force=True)
     if wait_until(lambda: not reenable.is_enabled(), 3):
         return
-    press(restart)
-    assert wait_until(lambda: not reenable.is_enabled(), 30), "the robot stays in its safe state"
+    for _ in range(3):  # a fresh twin can stall again while the machine is this busy
+        press(restart)
+        if wait_until(lambda: not reenable.is_enabled(), 10):
+            return
+    raise AssertionError("the robot stays in its safe state")
 
 
 def run_trial(console, served, start_label: str, during=None, attempts: int = 3):

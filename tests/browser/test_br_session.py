@@ -46,6 +46,10 @@ def test_a_drag_on_the_handle_changes_theta_under_lqrl(browser, served):
     console.close()
 
 
+def _title(page):
+    return page.get_by_role("heading", name="About the robot you just worked with")
+
+
 def _move_every_slider(page) -> None:
     sliders = page.get_by_role("slider")
     assert sliders.count() == 8
@@ -58,11 +62,11 @@ def test_the_questionnaire_survives_a_reload_and_is_stored_once(browser, served)
     console = open_page(browser, served.console)
     run_trial(console, served, "Start recorded trial")
     participant = open_page(browser, served.participant)
-    participant.get_by_text("About the robot you just worked with").wait_for(timeout=15000)
+    _title(participant).wait_for(timeout=15000)
     press(participant.get_by_role("button", name="Send answers"))  # nothing moved yet
     participant.get_by_text("Please move the slider of every statement").wait_for(timeout=5000)
     participant.reload()
-    participant.get_by_text("About the robot you just worked with").wait_for(timeout=15000)
+    _title(participant).wait_for(timeout=15000)
     _move_every_slider(participant)
     time.sleep(0.5)
     press(participant.get_by_role("button", name="Send answers"))
@@ -75,6 +79,6 @@ def test_the_questionnaire_survives_a_reload_and_is_stored_once(browser, served)
     console.get_by_text("Session complete").first.wait_for(timeout=10000)
     participant.reload()
     time.sleep(2.0)
-    assert participant.get_by_text("About the robot you just worked with").count() == 0
+    assert _title(participant).count() == 0
     participant.close()
     console.close()
