@@ -21,6 +21,9 @@ from analysis.load import StudyData
 from lqrl.errors import InputError
 
 ANOVA_KEYS = ("effect", "F", "df1", "df2", "p", "p_gg", "eps", "effect_size")
+#: every file a report folder can hold
+OUTPUTS = {f"{fig}.{fmt}" for fig in ("fig7", "fig8", "table1") for fmt in ("png", "svg")} | {
+    "trials.csv", "answers.csv", "results.json", "report.html"}
 
 
 def _anova_public(row: dict) -> dict:
@@ -341,4 +344,6 @@ def write_report(study: StudyData, res: dict, out_dir: str | Path) -> dict[str, 
     for name, data in files.items():
         figures.write_atomic(out / name, data)
         written[name] = out / name
+    for name in OUTPUTS - set(files):  # a previous run's file this run does not make
+        (out / name).unlink(missing_ok=True)
     return written

@@ -230,3 +230,17 @@ def test_fig8_without_an_interaction_marks_the_overall_comparisons():
         assert not [t for t in ax.texts if t.get_text() == "*"]  # no per-task brackets
         (note,) = [t.get_text() for t in ax.texts if t.get_text().startswith("(all tasks)")]
         assert "LQR+L vs Share*" in note
+
+
+def test_a_rerun_without_questionnaire_removes_the_old_table(tmp_path, capsys):
+    write_study(tmp_path / "s.sqlite", n=3, **SMALL)
+    assert _run(["analyze", str(tmp_path)], capsys)[0] == 0
+    assert (tmp_path / "report" / "table1.png").exists()
+    con = sqlite3.connect(tmp_path / "s.sqlite")  # the same study without its answers
+    con.execute("DELETE FROM answers")
+    con.commit()
+    con.close()
+    rc, stdout, _ = _run(["analyze", str(tmp_path)], capsys)
+    assert rc == 0 and "questionnaire not analysed" in stdout
+    assert not (tmp_path / "report" / "table1.png").exists()
+    assert json.loads((tmp_path / "report" / "results.json").read_text())["questionnaire"] == {}
