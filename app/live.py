@@ -2,7 +2,9 @@
 
 Never in the tick: the controller runs in its own process and hands samples over through its
 ring (``drain``); this thread takes them, keeps a short trail and the newest sample, and calls
-the display (every round) and the console (a few times a second). It also keeps the numbers the
+the display (every round); a second thread refreshes the console a few times a second from the
+newest frame (the console reads the store, which must never hold up the display). It also keeps
+the numbers the
 display benchmark reports: publish rate and the age of the newest sample when it was published.
 """
 
@@ -25,7 +27,8 @@ class Publisher:
 
     ``status()`` is the controller's status dict. ``display(frame)`` runs every round that has a
     sample (and should hand its messages to the network before it returns);
-    ``console(frame, status)`` about ``console_hz`` times a second (frame may be None).
+    ``console(frame, status)`` about ``console_hz`` times a second, in its own thread (frame
+    may be None).
 
     The delay of a round is the newest sample's age when the display update has left: the
     controller's clock at the pull (status ``t``, its latest tick) minus the sample's time, plus
@@ -39,7 +42,8 @@ class Publisher:
         self.pump, self.status = pump, status
         self.display, self.console = display, console
         self.period = 1.0 / rate_hz
-        self.console_every = max(1, round(rate_hz / console_hz))
+        self.console_period = 1.0 / console_hz
+        self.status_now: dict = {}
         self.trail: collections.deque = collections.deque(maxlen=trail_points)
         self.last: np.void | None = None
         self.frame: Frame | None = None
@@ -48,15 +52,29 @@ class Publisher:
         self.errors = 0
         self._idle_q = None
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="publisher", daemon=True)
+        self._threads = [threading.Thread(target=self._run, name="publisher", daemon=True)]
+        if console is not None:
+            self._threads.append(threading.Thread(target=self._run_console, name="console-feed",
+                                                  daemon=True))
 
     def start(self) -> None:
-        self._thread.start()
+        for thread in self._threads:
+            thread.start()
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(timeout=2.0)
+        for thread in self._threads:
+            if thread.is_alive() and threading.current_thread() is not thread:
+                thread.join(timeout=2.0)
+
+    def _run_console(self) -> None:
+        while not self._stop.wait(self.console_period):
+            try:
+                self.console(self.frame, self.status_now or self.status())
+            except Exception:
+                self.errors += 1
+                if self.errors <= 3:
+                    traceback.print_exc()
 
     def rate(self) -> float:
         """Display updates per second while samples flow (pauses between trials left out)."""
@@ -121,8 +139,7 @@ class Publisher:
             if idle is not None:
                 frame = self.frame = idle
                 self.display(idle)
-        if self.console is not None and k % self.console_every == 0:
-            self.console(frame, status)
+        self.status_now = status
 
     def _run(self) -> None:
         k = 0

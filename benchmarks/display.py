@@ -112,7 +112,8 @@ def measure(seconds: float) -> dict:
             participant.bring_to_front()
             participant.get_by_text("Follow the green point").wait_for()
             start = time.monotonic()
-            time.sleep(seconds)
+            while time.monotonic() - start < seconds:  # (time.sleep would not deliver events)
+                participant.wait_for_timeout(50)
             end = time.monotonic()
             ctx.close()
     finally:
