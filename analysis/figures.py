@@ -85,9 +85,11 @@ def fig8(results: dict, synthetic: bool = False) -> Figure:
                     va="bottom", fontsize=7)
         ax.relim()
         ax.autoscale_view()
-    np.atleast_1d(axes)[0].legend(frameon=False, fontsize=8)
+    handles, names = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper right", ncol=len(names), frameon=False, fontsize=8)
     title = "Objective measures (mean ± SEM); * Holm-corrected p < .05"
-    fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9)
+    fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9, x=0.01,
+                 ha="left")
     return fig
 
 
