@@ -338,6 +338,9 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
     for s in strategies:
         if s not in STRATEGIES:
             r.fail("study.strategies", f"unknown strategy {s!r}; known: {', '.join(STRATEGIES)}")
+        if not STRATEGIES[s].realtime:
+            r.fail("study.strategies", f"{s!r} cannot run in the 1 kHz loop (simulation only); "
+                   "use one of: " + ", ".join(k for k, v in STRATEGIES.items() if v.realtime))
     if len(set(strategies)) != len(strategies):
         r.fail("study.strategies", "a strategy is listed twice")
     duration = r.number(st, "study.duration", positive=True)

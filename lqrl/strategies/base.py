@@ -21,6 +21,9 @@ class Strategy(ABC):
     """
 
     name: str = "strategy"
+    #: False for a strategy whose step can block for longer than a control period (Replan's
+    #: re-solve): it is for simulations only, never for the robot's 1 kHz loop
+    realtime: bool = True
 
     def __init__(self, family: Trajectory, theta0, gain: np.ndarray):
         self.family = family

@@ -51,6 +51,7 @@ class Replan(Strategy):
     """The offline-optimal baseline: learned objective, fixed start and goal, a real solve."""
 
     name = "replan"
+    realtime = False  # a re-solve takes 0.2-0.6 s: the paper's offline optimum, simulation only
 
     def __init__(
         self,

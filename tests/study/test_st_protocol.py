@@ -81,6 +81,8 @@ GOOD = (load_protocol().to_dict())
     (lambda r: r["tasks"]["global"].update(theta0=[0.1, 0.2]), "tasks.global.theta0",
      "7 numbers"),
     (lambda r: r["study"].update(duration=-1.0), "study.duration", "> 0"),
+    (lambda r: r["study"].update(strategies=["lqrl", "replan"]), "study.strategies",
+     "simulation only"),
     (lambda r: r["study"].update(strategies=["lqrl", "teleport"]), "study.strategies",
      "unknown strategy"),
     (lambda r: r["strategies"]["share"].update(speed=3), "strategies.share.speed",
