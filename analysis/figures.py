@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from analysis import labels, stats  # noqa: E402
+from analysis.load import fork_workers  # noqa: E402
 from analysis.pipeline import ANOVA_MEASURES  # noqa: E402
 
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
@@ -231,13 +232,14 @@ def _render_job(job: tuple[str, tuple]) -> dict[str, bytes]:
 def render_all(jobs: dict[str, tuple[str, tuple]]) -> dict[str, dict[str, bytes]]:
     """Build and render several figures: name -> (figure function name, its arguments).
 
-    On a multi-core Linux machine the figures are drawn in two forked processes at once
-    (drawing is most of the report's time); elsewhere one after the other.
+    On a multi-core Linux machine the figures are drawn in forked processes at once (drawing
+    is most of the report's time); elsewhere one after the other.
     """
     names = list(jobs)
-    if len(names) < 2 or (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods():
+    workers = fork_workers(len(names))
+    if workers < 2:
         return {n: _render_job(jobs[n]) for n in names}
-    with ProcessPoolExecutor(2, mp_context=mp.get_context("fork")) as pool:
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
         return dict(zip(names, pool.map(_render_job, [jobs[n] for n in names]), strict=True))
 
 

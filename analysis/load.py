@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -221,6 +222,17 @@ def _measure_chunk(jobs: list[dict], protocol: Protocol) -> list[dict]:
     return rows
 
 
+def fork_workers(n_jobs: int) -> int:
+    """How many forked worker processes to use for ``n_jobs`` jobs (< 2: work in-process).
+
+    Linux only: forking is cheap there (the workers need not import anything) and safe;
+    macOS and Windows work in-process.
+    """
+    if not sys.platform.startswith("linux") or "fork" not in mp.get_all_start_methods():
+        return 1
+    return max(1, min(os.cpu_count() or 1, MAX_WORKERS, n_jobs))
+
+
 def _measure_all(jobs: list[dict], protocol: Protocol,
                  progress: Callable[[int, int], None] | None) -> list[dict]:
     """Every trial's measures; over worker processes (forked, one per core) for big studies.
@@ -234,9 +246,9 @@ def _measure_all(jobs: list[dict], protocol: Protocol,
             chunks[-1].append(job)
         else:
             chunks.append([job])
-    workers = min(os.cpu_count() or 1, MAX_WORKERS, len(chunks))
+    workers = fork_workers(len(chunks))
     rows: list[dict] = []
-    if len(jobs) < PARALLEL_FROM or workers < 2 or "fork" not in mp.get_all_start_methods():
+    if len(jobs) < PARALLEL_FROM or workers < 2:
         for chunk in chunks:
             rows += _measure_chunk(chunk, protocol)
             if progress is not None:
