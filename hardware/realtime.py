@@ -65,6 +65,7 @@ class _Config:
     rest: tuple
     robot_options: dict = field(default_factory=dict)
     priority: bool = True
+    safety_options: dict = field(default_factory=dict)
 
 
 def _make_robot(cfg: _Config):
@@ -129,7 +130,7 @@ class _Loop:
         self.period = cfg.period
         self.robot = _make_robot(cfg)
         self.participant = _make_participant(cfg)
-        self.sup = Supervisor(self.robot, clock=time.monotonic)
+        self.sup = Supervisor(self.robot, clock=time.monotonic, **cfg.safety_options)
         sl = row_slices(N_JOINTS, N_PARAMS)
         self.i_flags, self.i_late = sl["flags"].start, sl["late"].start
         self.s_q, self.s_qd, self.s_uh = sl["q"], sl["qd"], sl["u_h"]
@@ -373,13 +374,17 @@ class ControllerProcess:
     """The 1 kHz controller of ``serve`` in its own process (see the module docstring).
 
     robot: "twin" or "openwrist"; participant: "spring" (the browser drag, twin only),
-    "realistic" (a simulated person, twin only) or "none" (a real person).
+    "realistic" (a simulated person, twin only) or "none" (a real person). robot_options go
+    to the robot (e.g. the OpenWrist's ``offsets`` from an earlier calibration: without them
+    it calibrates at start), safety_options to ``hardware.safety.Supervisor``; end: "rest"
+    (back to ``rest`` after a trial) or "hold"; priority: ask for real-time scheduling.
     """
 
     def __init__(self, robot: str = "twin", *, participant: str = "spring", seed: int = 0,
                  period: float = 1e-3, spin: float = 3e-4, end: str = "rest",
                  rest=(0.0, 0.0, 0.0), ring_seconds: float = 10.0,
-                 robot_options: dict | None = None, priority: bool = True):
+                 robot_options: dict | None = None, priority: bool = True,
+                 safety_options: dict | None = None):
         if robot not in ("twin", "openwrist"):
             raise InputError(f"unknown robot {robot!r}; choose 'twin' or 'openwrist'")
         if participant not in ("spring", "realistic", "none"):
@@ -393,7 +398,7 @@ class ControllerProcess:
             raise InputError(f"period must be between 0.1 ms and 100 ms, got {period} s")
         self.cfg = _Config(robot, participant, int(seed), float(period), float(spin), end,
                            tuple(float(v) for v in rest), dict(robot_options or {}),
-                           bool(priority))
+                           bool(priority), dict(safety_options or {}))
         self.limits = owparams.LIMITS
         self.n_joints, self.n_params = N_JOINTS, N_PARAMS
         self._capacity = max(1000, int(ring_seconds / period))

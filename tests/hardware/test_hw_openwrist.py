@@ -15,16 +15,22 @@ from lqrl.errors import InputError
 FAKE = str(Path(__file__).parent / "fake_quanser")
 
 
+def _forget_quanser():
+    for name in [m for m in sys.modules if m == "quanser" or m.startswith("quanser.")]:
+        del sys.modules[name]
+
+
 @pytest.fixture
 def hil(monkeypatch):
+    """The fake SDK, importable for this test only (later tests must not see a Quanser SDK)."""
     monkeypatch.syspath_prepend(FAKE)
-    for name in [m for m in sys.modules if m == "quanser" or m.startswith("quanser.")]:
-        monkeypatch.delitem(sys.modules, name)
+    _forget_quanser()
     import quanser.hardware as fake
 
     fake.instances.clear()
     fake.HIL.fail_open = False
-    return fake
+    yield fake
+    _forget_quanser()
 
 
 @pytest.fixture

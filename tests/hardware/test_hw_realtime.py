@@ -33,11 +33,25 @@ def _wait(proc, pred, timeout=3.0):
 
 
 @pytest.fixture(scope="module")
-def proc():
-    p = ControllerProcess("twin", participant="realistic", seed=1)
+def shared_proc():
+    # a loaded test machine can stall a tick past 10 ms: that trip is tested in
+    # test_hw_safety; here the trial's flow is, so the stall threshold is generous
+    p = ControllerProcess("twin", participant="realistic", seed=1,
+                          safety_options={"stall": 0.2})
     p.start()
     yield p
     p.stop()
+
+
+@pytest.fixture
+def proc(shared_proc):
+    """The shared process, out of any safe state a loaded machine's stall may have left."""
+    st = shared_proc.status()
+    if st["state"] in ("safe", "fault"):
+        shared_proc.heartbeat()
+        shared_proc.reenable()
+        _wait(shared_proc, lambda s: s["state"] == "idle")
+    return shared_proc
 
 
 def test_a_trial_runs_and_every_tick_comes_out_of_the_ring(proc):
@@ -86,16 +100,17 @@ def test_estop_then_reenable(proc):
     assert st["fault"] is None
 
 
-def test_lost_heartbeat_trips_the_safe_state(proc):
-    for _ in range(5):
+def test_lost_heartbeat_trips_the_safe_state():
+    with ControllerProcess("twin", participant="none") as proc:  # its own: it arms the check
+        for _ in range(5):
+            proc.heartbeat()
+            time.sleep(0.05)
+        assert proc.status()["state"] != "safe"
+        st = _wait(proc, lambda s: s["state"] == "safe")  # no more heartbeats
+        assert "heartbeat" in st["fault"]
         proc.heartbeat()
-        time.sleep(0.05)
-    assert proc.status()["state"] != "safe"
-    st = _wait(proc, lambda s: s["state"] == "safe")  # no more heartbeats
-    assert "heartbeat" in st["fault"]
-    proc.heartbeat()
-    proc.reenable()
-    _wait(proc, lambda s: s["state"] == "idle")
+        proc.reenable()
+        _wait(proc, lambda s: s["state"] == "idle")
 
 
 def test_bad_specs_fail_in_the_caller(proc):
