@@ -83,6 +83,12 @@ def phases(data_dir: Path, out: Path) -> dict:
             "trials": len(study.trials), "participants": int(study.trials["participant"].nunique())}
 
 
+def _idle_estimate(phases: dict) -> float:
+    """Wall seconds on 2 idle cores, from the phases' CPU seconds (parallel phases halved)."""
+    parallel = {"read + measures (2 worker processes)", "Fig. 7 curves, figures, report files"}
+    return sum(c / 2 if name in parallel else c for name, (_, c) in phases.items()) + 0.1
+
+
 def machine() -> str:
     cpu = platform.processor() or "unknown"
     try:
@@ -151,6 +157,11 @@ def main(argv=None) -> int:
         "| phase | wall s | CPU s |",
         "| --- | ---: | ---: |",
         *[f"| {k} | {w:.2f} | {c:.2f} |" for k, (w, c) in ph["phases"].items()],
+        "",
+        "On two otherwise idle cores the wall time would be about the serial phases' CPU plus "
+        "half the parallel phases' (read + measures and the figures run in two processes): "
+        f"**{_idle_estimate(ph['phases']):.1f} s** (an estimate from the CPU seconds above, "
+        "not a measurement).",
         "",
         "Command: `.venv/bin/python -m benchmarks.analysis --write`. Timings on a shared "
         "2-core machine are noisy; compare runs made together.",

@@ -41,7 +41,8 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-ne
          "--disable-component-update", "--disable-sync", "--no-first-run"]
 TARGET_HZ, TARGET_MS = 30.0, 50.0
 SUMMARY = re.compile(r"participant display: (\d+) updates, ([\d.]+) Hz, tick→sent p50 ([\d.]+) "
-                     r"ms, p99 ([\d.]+) ms, max ([\d.]+) ms")
+                     r"ms, p99 ([\d.]+) ms, max ([\d.]+) ms \(of which waiting in the ring p99 "
+                     r"([\d.]+) ms\)")
 
 
 def _port() -> int:
@@ -79,6 +80,29 @@ def _press(page, name: str) -> None:
     button.click(force=True)
 
 
+def _start_trial(console, participant) -> None:
+    """Start the first trial; first leave a safe state the loaded machine may have caused
+    (a stalled tick): re-enable, or restart the twin when re-enabling is refused."""
+    for _ in range(4):
+        console.get_by_text("Loop:").first.wait_for()
+        time.sleep(1.0)
+        reenable = console.get_by_role("button", name="Re-enable the robot")
+        if reenable.is_enabled():
+            reenable.click(force=True)
+            time.sleep(2.0)
+            if reenable.is_enabled():
+                _press(console, "Restart the simulated robot")
+                time.sleep(3.0)
+                continue
+        _press(console, "Start familiarisation trial")
+        try:
+            participant.get_by_text("Follow the green point").wait_for(timeout=20000)
+            return
+        except Exception:  # refused or tripped at once: try again
+            continue
+    raise SystemExit("the trial could not be started (the robot keeps tripping)")
+
+
 def measure(seconds: float) -> dict:
     from playwright.sync_api import sync_playwright
 
@@ -108,9 +132,8 @@ def measure(seconds: float) -> dict:
             _field(console, "New code").fill("B01")
             _press(console, "Register new participant")
             console.get_by_text("Participant: B01").wait_for()
-            _press(console, "Start familiarisation trial")
             participant.bring_to_front()
-            participant.get_by_text("Follow the green point").wait_for()
+            _start_trial(console, participant)
             start = time.monotonic()
             while time.monotonic() - start < seconds:  # (time.sleep would not deliver events)
                 participant.wait_for_timeout(50)
@@ -128,9 +151,10 @@ def measure(seconds: float) -> dict:
     m = SUMMARY.search(output)
     if m:
         result |= {"updates": int(m[1]), "display_hz": float(m[2]), "delay_p50_ms": float(m[3]),
-                   "delay_p99_ms": float(m[4]), "delay_max_ms": float(m[5])}
+                   "delay_p99_ms": float(m[4]), "delay_max_ms": float(m[5]),
+                   "in_ring_p99_ms": float(m[6])}
     with Store(data / "lqrl-study.sqlite") as store:
-        t = store.trials().iloc[0]
+        t = store.trials().iloc[-1]
         result |= {"loop_rate_hz": float(t["rate_hz"]), "loop_late_p99_us": float(
             t["late_p99_us"]), "loop_missed": int(t["missed"]), "trial_status": t["status"]}
     return result
@@ -164,6 +188,8 @@ def write(result: dict) -> None:
         f"| tick → sent, p99 | {result.get('delay_p99_ms', float('nan')):.1f} ms | "
         f"≤ {TARGET_MS:.0f} ms {'✓' if ok_ms else '✗'} |",
         f"| tick → sent, max | {result.get('delay_max_ms', float('nan')):.1f} ms | |",
+        f"| of which waiting in the ring, p99 | {result.get('in_ring_p99_ms', float('nan')):.1f}"
+        " ms | |",
         f"| loop rate during the trial | {result['loop_rate_hz']:.1f} Hz | |",
         f"| loop lateness p99 | {result['loop_late_p99_us']:.0f} µs | |",
         f"| missed ticks | {result['loop_missed']} | |",
