@@ -529,7 +529,8 @@ class ControllerProcess:
 
     def status(self) -> dict:
         """rate_hz, late_p50_us, late_p99_us, late_max_us, missed, state, fault, trial_running,
-        t, alive — and the live q, qd, u_h, the tick count and the last measured dt."""
+        t, alive — and the live q, qd, u_h, the tick count, the last measured dt, the samples
+        ``lost`` (overwritten before a drain took them) and the scheduling ``priority``."""
         if self._status is None:
             return {"state": "idle", "alive": False, "trial_running": False, "fault": None,
                     "rate_hz": 0.0, "late_p50_us": 0.0, "late_p99_us": 0.0,
@@ -559,7 +560,7 @@ class ControllerProcess:
             "trial_running": bool(v[TRIAL_RUNNING]) and alive, "t": float(v[T]),
             "alive": alive, "q": v[Q:Q + 3].copy(), "qd": v[QD:QD + 3].copy(),
             "u_h": v[U_H:U_H + 3].copy(), "ticks": int(v[TICKS]), "dt": float(v[DT]),
-            "trials_started": int(v[TRIAL_SEQ]),
+            "trials_started": int(v[TRIAL_SEQ]), "lost": self.lost,
             "priority": ("normal", "raised (nice)", "real-time (SCHED_FIFO)")[int(v[PRIORITY])],
         }
 
