@@ -148,7 +148,8 @@ def main(argv=None) -> int:
         "",
         f"End to end (fresh process: start-up, imports, read, measures, statistics, figures, "
         f"report), {args.runs} runs, wall: " + ", ".join(f"{w:.2f} s" for w in walls)
-        + f"; median **{med:.2f} s** — {verdict} the {TARGET_S:.0f} s target. CPU time of "
+        + f"; median **{med:.2f} s**, best {min(walls):.2f} s — the median {verdict} the "
+        f"{TARGET_S:.0f} s target. CPU time of "
         f"the whole process tree (user + system, all cores): median {med_cpu:.2f} s. Load "
         f"average at the end: {load_end:.2f}.",
         "",
