@@ -129,6 +129,9 @@ class Served:
 
 
 def run(args) -> int:
+    # the display's thread must get the interpreter quickly when it wakes: with the default
+    # 5 ms switch interval a few busy threads (store, console, viser) delay it by tens of ms
+    sys.setswitchinterval(0.001)
     served = Served(args, _process_factory(args.robot))
     try:
         stop = threading.Event()
@@ -148,7 +151,8 @@ def run(args) -> int:
     if stats.get("updates"):
         print(f"participant display: {stats['updates']} updates, {stats['rate_hz']:.1f} Hz, "
               f"tick→sent p50 {stats['delay_p50_ms']:.1f} ms, p99 {stats['delay_p99_ms']:.1f} ms, "
-              f"max {stats['delay_max_ms']:.1f} ms", file=sys.stderr, flush=True)
+              f"max {stats['delay_max_ms']:.1f} ms (of which waiting in the ring p99 "
+              f"{stats['in_ring_p99_ms']:.1f} ms)", file=sys.stderr, flush=True)
     print(f"stopped: robot safe, data stored in {served.store.path}", file=sys.stderr,
           flush=True)
     return 0

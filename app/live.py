@@ -49,6 +49,7 @@ class Publisher:
         self.frame: Frame | None = None
         self.publish_times: collections.deque = collections.deque(maxlen=600)
         self.delays: collections.deque = collections.deque(maxlen=3000)
+        self.waits: collections.deque = collections.deque(maxlen=3000)  # the ring's share
         self.errors = 0
         self._idle_q = None
         self._stop = threading.Event()
@@ -87,8 +88,10 @@ class Publisher:
         d = np.array(self.delays) * 1e3
         out = {"rate_hz": self.rate(), "updates": len(d)}
         if len(d):
+            w = np.array(self.waits) * 1e3
             out |= {"delay_p50_ms": float(np.percentile(d, 50)),
-                    "delay_p99_ms": float(np.percentile(d, 99)), "delay_max_ms": float(d.max())}
+                    "delay_p99_ms": float(np.percentile(d, 99)), "delay_max_ms": float(d.max()),
+                    "in_ring_p99_ms": float(np.percentile(w, 99))}
         return out
 
     def _frame(self, samples: np.ndarray, state: str) -> Frame | None:
@@ -134,6 +137,7 @@ class Publisher:
             if behind > 1.0:  # the status clock is another trial's: not a delay
                 behind = 0.0
             self.delays.append(behind + (now - pulled))
+            self.waits.append(behind)
         elif not len(samples) and status.get("q") is not None and self.display is not None:
             idle = self._idle_frame(status)  # between trials: the live pose from the status
             if idle is not None:

@@ -76,3 +76,52 @@ def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_s
         assert list(trials["status"]) == ["aborted"]
         assert len(store.samples(int(trials["trial_id"][0]))) > 300
         assert "serve stopped (Ctrl-C)" in set(store.events()["detail"])
+
+
+def _served(tmp_path, duration=5.0):
+    args = argparse.Namespace(
+        robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path, duration=duration)),
+        console_port=_port(), participant_port=_port(), participant_host="127.0.0.1")
+    return Served(args, _process_factory("twin"))
+
+
+def test_the_controller_process_dying_mid_trial_is_marked_and_the_study_resumes(tmp_path):
+    import os
+    import signal
+
+    served = _served(tmp_path)
+    app = served.app
+    try:
+        app.register("P01")
+        app.start_next()
+        assert wait_for(lambda: app.session.progress()["samples"] > 200, 20)
+        dead = app.tee.process
+        os.kill(dead._proc.pid, signal.SIGKILL)
+        assert wait_for(lambda: app.tee.process is not dead, 20)
+        assert list(app.store.trials()["status"]) == ["aborted"]
+        assert "stopped unexpectedly" in app.session_view()["next"]
+        assert "controller_restart" in set(app.store.events()["kind"])
+        assert wait_for(lambda: app.tee.status().get("alive"), 10)
+        app.start_next()  # the redo runs on the new controller
+        assert wait_for(lambda: app.session.progress()["samples"] > 100, 20)
+    finally:
+        served.close()
+
+
+def test_ctrl_c_stops_serve_cleanly(tmp_path):
+    import signal
+
+    cport, pport = _port(), _port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--data", str(tmp_path),
+                             "--console-port", str(cport), "--participant-port", str(pport)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline()
+        assert first.startswith(f"experimenter console: http://127.0.0.1:{cport}")
+        assert proc.stdout.readline().startswith(f"participant display:  http://127.0.0.1:{pport}")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "stopped: robot safe" in err and "Traceback" not in err
+    assert (tmp_path / "lqrl-study.sqlite").exists()
