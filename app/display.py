@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -25,7 +26,8 @@ import viser
 UNIT = 0.01
 RAD = 180.0 / math.pi * UNIT  # scene units per radian
 PS_ROW = -0.62  # y of the PS gauge (below the RU lower limit, -42° → -0.42)
-PS_SCALE = 0.7  # the PS gauge's ±86° drawn as wide as the FE axis
+PS_SCALE = 0.7
+LEARNED_HZ = 5.0  # the PS gauge's ±86° drawn as wide as the FE axis
 
 GREEN = (22, 163, 74)
 BLUE = (37, 99, 235)
@@ -113,6 +115,7 @@ class ParticipantDisplay:
         self._family = None
         self._trail_points = trail_points
         self._message = None
+        self._learned_at = 0.0
         self._build_camera()
         self._build_static(limits)
         self._build_dynamic()
@@ -266,8 +269,9 @@ class ParticipantDisplay:
         self._message = text
         self.status.content = f"### {text}"
 
-    def update(self, frame: Frame, *, learned_curve: bool = False) -> None:
-        """Move the markers to ``frame`` (called by the publisher at ≥ 30 Hz)."""
+    def update(self, frame: Frame) -> None:
+        """Move the markers to ``frame`` (called by the publisher at ≥ 30 Hz); the learned
+        trajectory, when shown, is redrawn at most ``LEARNED_HZ`` times a second."""
         with self._lock:
             family, show_learned = self._family, self._show_learned
         in_trial = family is not None
@@ -287,9 +291,12 @@ class ParticipantDisplay:
                 self.target.position = plane(frame.xi_star[:3])
                 self.ps_target.position = gauge(frame.xi_star[0])
                 self.target.visible = self.ps_target.visible = True
-                if show_learned and learned_curve:
+                now = time.monotonic()
+                if show_learned and now - self._learned_at > 1.0 / LEARNED_HZ:
+                    self._learned_at = now
                     points, _ = trajectory_curve(family, frame.theta)
                     self.learned.points = polyline(points, closed=True)
+                    self.learned.visible = True
             if self.handle is not None and not self.dragging:
                 self.handle.position = robot
                 self.ps_handle.position = gauge(frame.q[0])

@@ -86,3 +86,20 @@ def test_drag_handle_reports_joint_angles_and_release(server):
     assert got[-1] == pytest.approx(np.array([0.2 / PS_SCALE, 0.3, -0.1]) / RAD)
     display._handle_moved(SimpleNamespace(phase="end", target=display.handle))
     assert got[-1] is None and not display.dragging
+
+
+def test_the_learned_trajectory_is_hidden_unless_the_experimenter_shows_it(server):
+    display = ParticipantDisplay(server, on_handle=None)
+    theta = np.array([0.3, 0.2, 0.1, 0.0, 0.0, 0.0, 1.0])
+    display.set_trial(WristFamily(), theta * 1.5)
+    sample = _samples(0.5, 1, tuple(theta))[0]
+    frame = Publisher(lambda: None, dict)._frame(np.array([sample]), "running")
+    display.update(frame)
+    assert not display.learned.visible  # off by default, as in the paper
+    display.show_learned(True)
+    display.update(frame)
+    assert display.learned.visible
+    expected, _ = trajectory_curve(WristFamily(), theta)
+    assert display.learned.points[:, 0] == pytest.approx(expected.astype(np.float32), abs=1e-6)
+    display.show_learned(False)
+    assert not display.learned.visible
