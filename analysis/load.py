@@ -107,10 +107,12 @@ def _missing(cells: set[tuple[str, str]], have: set[tuple[str, str]]) -> str:
 def load_study(
     data_dir: str | Path,
     progress: Callable[[int, int], None] | None = None,
+    while_waiting: Callable[[], None] | None = None,
 ) -> StudyData:
     """Read every study file in ``data_dir`` and compute the per-trial measures.
 
-    ``progress(done, total)`` is called after each trial's samples are processed.
+    ``progress(done, total)`` is called after each trial's samples are processed;
+    ``while_waiting()`` once while the worker processes compute (see ``_measure_all``).
     Raises InputError (one line) when nothing can be analysed.
     """
     files = find_studies(data_dir)
@@ -170,7 +172,8 @@ def load_study(
     _check_enough(data_dir, list(dict.fromkeys(j["participant"] for j in chosen)), excluded)
     columns = ["participant", "strategy", "task", *metrics.MEASURES, "theta_final", "file",
                "trial_id", "attempt"]
-    trials_df = pd.DataFrame(_measure_all(chosen, protocol, progress), columns=columns)
+    trials_df = pd.DataFrame(_measure_all(chosen, protocol, progress, while_waiting),
+                             columns=columns)
     nonfinite = trials_df[~np.isfinite(trials_df[list(metrics.MEASURES)]).all(axis=1)]
     for code in pd.unique(nonfinite["participant"]):
         bad = nonfinite[nonfinite["participant"] == code]
@@ -234,11 +237,15 @@ def fork_workers(n_jobs: int) -> int:
 
 
 def _measure_all(jobs: list[dict], protocol: Protocol,
-                 progress: Callable[[int, int], None] | None) -> list[dict]:
+                 progress: Callable[[int, int], None] | None,
+                 while_waiting: Callable[[], None] | None = None) -> list[dict]:
     """Every trial's measures; over worker processes (forked, one per core) for big studies.
 
     Each worker opens the study file itself and reads its own trials: SQLite in WAL mode
-    serves concurrent readers, and no connection crosses a fork.
+    serves concurrent readers, and no connection crosses a fork. ``while_waiting`` runs in
+    this process once every worker has been forked (and before the first result is taken):
+    the caller's own work, e.g. importing the statistics and plotting libraries, overlaps the
+    workers'. No thread is involved and nothing forks after it starts.
     """
     chunks: list[list[dict]] = []
     for job in jobs:  # chunks of <= CHUNK trials of one file each, in order
@@ -253,10 +260,16 @@ def _measure_all(jobs: list[dict], protocol: Protocol,
             rows += _measure_chunk(chunk, protocol)
             if progress is not None:
                 progress(len(rows), len(jobs))
+        if while_waiting is not None:
+            while_waiting()
         return rows
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
-        for part in pool.map(_measure_chunk, chunks, [protocol] * len(chunks)):
-            rows += part
+        # with the fork start method the first submit launches every worker at once
+        futures = [pool.submit(_measure_chunk, chunk, protocol) for chunk in chunks]
+        if while_waiting is not None:
+            while_waiting()
+        for future in futures:
+            rows += future.result()
             if progress is not None:
                 progress(len(rows), len(jobs))
     return rows

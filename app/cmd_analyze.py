@@ -6,6 +6,7 @@ prints a compact summary of every test (or, with --json, results.json on stdout)
 
 from __future__ import annotations
 
+import importlib
 import sys
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from analysis import labels, pipeline, report, stats
+from analysis import labels
 from analysis.load import load_study
 
 
@@ -30,7 +31,7 @@ def _p(p) -> str:
 
 def _sig(p) -> str:
     text = _p(p)
-    return f"[bold]{text}[/bold]" if p is not None and p < stats.ALPHA else text
+    return f"[bold]{text}[/bold]" if labels.stars(p) else text
 
 
 def _anova_table(title: str, rows: list[dict]) -> Table:
@@ -85,6 +86,8 @@ def _questionnaire_table(q: dict) -> Table:
 def summary(console: Console, study, res: dict, written: dict[str, Path],
             brief: bool = False) -> None:
     """The terminal summary; ``brief``: only the warnings and where the report is."""
+    from analysis import pipeline, stats
+
     if study.synthetic:
         console.print("[bold yellow]SYNTHETIC DATA[/bold yellow]: a simulated study — these "
                       "numbers test the pipeline, they are not evidence about people.")
@@ -125,6 +128,13 @@ def summary(console: Console, study, res: dict, written: dict[str, Path],
                   "results.json beside it)")
 
 
+def _warm_imports() -> None:
+    """Import the statistics and figure modules (pingouin, statsmodels, matplotlib: seconds)
+    while the worker processes read the trials (``load_study``'s ``while_waiting``)."""
+    for name in ("analysis.pipeline", "analysis.report"):
+        importlib.import_module(name)
+
+
 def run(args) -> int:
     data_dir = Path(args.data_dir)
     out = Path(args.out) if args.out else data_dir / "report"
@@ -139,7 +149,9 @@ def run(args) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        study = load_study(data_dir, progress=progress)
+        study = load_study(data_dir, progress=progress, while_waiting=_warm_imports)
+    from analysis import pipeline, report
+
     res = pipeline.analyze(study)
     written = report.write_report(study, res, out)
     if args.json:
