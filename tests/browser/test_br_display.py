@@ -64,3 +64,20 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
     second_console.close()
     participant.close()
     console.close()
+
+
+def test_closing_the_console_mid_trial_stops_the_trial_and_makes_the_robot_safe(browser, served):
+    from conftest import make_ready, press, trials, wait_until
+
+    console = open_page(browser, served.console)
+    make_ready(console)
+    before = len(trials(served))
+    press(console.get_by_role("button", name="Start recorded trial"))
+    assert wait_until(lambda: len(trials(served)) > before, 15)
+    console.close()  # the experimenter closes the last console tab mid-trial
+    assert wait_until(lambda: trials(served)["status"].iloc[-1] == "aborted", 15)
+    assert wait_until(lambda: "the experimenter console was closed" in served.output()
+                      or "console closed" in served.output(), 5)
+    console = open_page(browser, served.console)
+    console.get_by_text("Fault:").first.wait_for(timeout=15000)  # safe state, in plain words
+    console.close()
