@@ -8,7 +8,7 @@ import sqlite3
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import synthetic_trial, write_study
+from an_synthetic import synthetic_trial, write_study
 
 from analysis import figures, pipeline, report
 from analysis.load import load_study
