@@ -151,7 +151,7 @@ def run(args) -> int:
     if stats.get("updates"):
         print(f"participant display: {stats['updates']} updates, {stats['rate_hz']:.1f} Hz, "
               f"tick→sent p50 {stats['delay_p50_ms']:.1f} ms, p99 {stats['delay_p99_ms']:.1f} ms, "
-              f"max {stats['delay_max_ms']:.1f} ms (of which waiting in the ring p99 "
+              f"max {stats['delay_max_ms']:.1f} ms (of which tick to pull p99 "
               f"{stats['in_ring_p99_ms']:.1f} ms)", file=sys.stderr, flush=True)
     print(f"stopped: robot safe, data stored in {served.store.path}", file=sys.stderr,
           flush=True)

@@ -49,7 +49,7 @@ class Publisher:
         self.frame: Frame | None = None
         self.publish_times: collections.deque = collections.deque(maxlen=600)
         self.delays: collections.deque = collections.deque(maxlen=3000)
-        self.waits: collections.deque = collections.deque(maxlen=3000)  # the ring's share
+        self.waits: collections.deque = collections.deque(maxlen=3000)  # tick → pull share
         self.errors = 0
         self._idle_q = None
         self._stop = threading.Event()

@@ -41,7 +41,7 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-ne
          "--disable-component-update", "--disable-sync", "--no-first-run"]
 TARGET_HZ, TARGET_MS = 30.0, 50.0
 SUMMARY = re.compile(r"participant display: (\d+) updates, ([\d.]+) Hz, tick→sent p50 ([\d.]+) "
-                     r"ms, p99 ([\d.]+) ms, max ([\d.]+) ms \(of which waiting in the ring p99 "
+                     r"ms, p99 ([\d.]+) ms, max ([\d.]+) ms \(of which tick to pull p99 "
                      r"([\d.]+) ms\)")
 
 
@@ -188,7 +188,7 @@ def write(result: dict) -> None:
         f"| tick → sent, p99 | {result.get('delay_p99_ms', float('nan')):.1f} ms | "
         f"≤ {TARGET_MS:.0f} ms {'✓' if ok_ms else '✗'} |",
         f"| tick → sent, max | {result.get('delay_max_ms', float('nan')):.1f} ms | |",
-        f"| of which waiting in the ring, p99 | {result.get('in_ring_p99_ms', float('nan')):.1f}"
+        f"| of which tick → pull, p99 | {result.get('in_ring_p99_ms', float('nan')):.1f}"
         " ms | |",
         f"| loop rate during the trial | {result['loop_rate_hz']:.1f} Hz | |",
         f"| loop lateness p99 | {result['loop_late_p99_us']:.0f} µs | |",
