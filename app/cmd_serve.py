@@ -92,6 +92,8 @@ class Served:
         display = self.display = ParticipantDisplay(
             participant_server, limits=limits, on_handle=app.set_handle if twin else None)
         mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
+        mirror.show_learned(True)  # the experimenter sees what the robot has learned
+        app.mirror = mirror
         app.display = display
         console = self.console = Console(console_server, app, twin=twin)
         app.console = console

@@ -117,6 +117,7 @@ class StudyApp:
         self.session = session_cls(store, self.tee)
         self.log = log
         self.display = None  # the participant display (app.display.ParticipantDisplay)
+        self.mirror = None  # the console's copy of it (shows the learned trajectory always)
         self.console = None  # app.console.Console
         self.questionnaires = None  # app.cmd_serve's participant-side questionnaire manager
         self._lock = threading.RLock()
@@ -234,12 +235,14 @@ class StudyApp:
         if progress["trial_id"] is not None and spec is not None:
             self._trial = {"label": spec.label, "duration": spec.duration,
                            "theta_star": spec.theta_star, "strategy": spec.strategy}
-            if self.display is not None:
-                self.display.set_trial(build_family(spec), np.asarray(spec.theta_star))
+            for view in (self.display, self.mirror):
+                if view is not None:
+                    view.set_trial(build_family(spec), np.asarray(spec.theta_star))
         else:
             self._trial = {}
-            if self.display is not None:
-                self.display.set_trial(None, None)
+            for view in (self.display, self.mirror):
+                if view is not None:
+                    view.set_trial(None, None)
         if self.questionnaires is not None:
             self.questionnaires.sync()
 
