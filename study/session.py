@@ -58,6 +58,7 @@ class _Active:
         self.missed = 0
         self.t_first = self.t_last = None
         self.seen_running = False
+        self.trials_started = None  # the runner's trial counter before this one, if it has one
 
     def observe(self, samples: np.ndarray) -> None:
         if len(samples) == 0:
@@ -277,6 +278,8 @@ class SessionManager:
             self._active = _Active(trial_id, attempt, step, spec)
         if self.runner is not None:
             try:
+                before = self.runner.status().get("trials_started")
+                self._active.trials_started = before
                 self.runner.start_trial(spec)
             except BaseException as exc:
                 self.abort_trial(f"the controller did not start: {exc}")
@@ -311,7 +314,10 @@ class SessionManager:
                 state = status.get("state")
                 # the runner may still report the previous trial's "done" until it has taken
                 # the start command: only a "done" after this trial was seen running ends it
-                if status.get("trial_running") or state in ("ramp", "running"):
+                started = status.get("trials_started")
+                if (status.get("trial_running") or state in ("ramp", "running")
+                        or (started is not None and a.trials_started is not None
+                            and started > a.trials_started)):
                     a.seen_running = True
                 if state in ("safe", "fault"):
                     self._close("aborted", status, [("fault", status.get("fault") or state)])

@@ -79,3 +79,34 @@ def test_a_fault_aborts_the_trial_and_keeps_its_samples(study):
     ev = study.events(int(t["trial_id"]))
     assert "velocity limit" in ev.loc[ev["kind"] == "fault", "detail"].iloc[0]
     assert sm.state == "familiarisation"  # the same step, to be redone
+
+
+class CountingRealtime(FakeRealtime):
+    """A trial so short that no poll ever sees it running; the runner counts trials started."""
+
+    def __init__(self):
+        super().__init__(n=1000, chunk=1000)
+        self.started = 0
+
+    def start_trial(self, spec):
+        super().start_trial(spec)
+        self.k = self.n  # over before the first poll
+        self.started += 1
+
+    def drain(self):
+        out, self.pending = (self.pending, None) if self.pending is not None else (None, None)
+        return out
+
+    def status(self):
+        return {"state": "done", "trial_running": False, "fault": None,
+                "trials_started": self.started}
+
+
+def test_a_trial_over_between_two_polls_still_completes(study):
+    sm = SessionManager(study, CountingRealtime())
+    sm.register("P12")
+    sm.start_trial()
+    sm.poll()
+    assert sm.state != "running"
+    t = study.trials().iloc[0]
+    assert t["status"] == "complete" and t["n_samples"] == 1000
