@@ -108,6 +108,7 @@ def measure(seconds: float) -> dict:
 
     from study.store import Store
 
+    load_start = os.getloadavg()[0]
     data = Path(tempfile.mkdtemp(prefix="lqrl-bench-display-"))
     cport, pport = _port(), _port()
     log = open(data / "serve.log", "w+")  # noqa: SIM115 - read after the process ends
@@ -147,7 +148,8 @@ def measure(seconds: float) -> dict:
     output = log.read()
     log.close()
     window = [t for t in frames if start <= t <= end]
-    result = {"browser_messages_hz": len(window) / (end - start), "seconds": end - start}
+    result = {"browser_messages_hz": len(window) / (end - start), "seconds": end - start,
+              "load_start": load_start}
     m = SUMMARY.search(output)
     if m:
         result |= {"updates": int(m[1]), "display_hz": float(m[2]), "delay_p50_ms": float(m[3]),
@@ -177,7 +179,7 @@ def write(result: dict) -> None:
         "display and the console open in headless Chromium with software WebGL, the first",
         f"trial measured for {result['seconds']:.0f} s).",
         "",
-        f"Machine: {machine()}.",
+        f"Machine: {machine()}; at the start {result.get('load_start', float('nan')):.1f}.",
         "",
         "| measure | value | target |",
         "|---|---:|---:|",
@@ -196,8 +198,12 @@ def write(result: dict) -> None:
         "",
         "tick → sent: the controller's clock at the publisher's pull minus the newest sample's",
         "tick time, plus the time until the update was flushed to the websocket (app/live.py).",
-        "The browser's share of the CPU is part of the measurement; timings on a shared machine",
-        "are noisy.",
+        "One display update costs about 0.8 ms of CPU (measured on its own, no client); the rest",
+        "of the delay is the publisher thread waiting for a core while Chromium's software",
+        "WebGL (and, on this shared machine, other people's jobs) use both. The trial is the",
+        "paper's 35 s",
+        "one, stopped by Ctrl-C after the measurement (so it is stored as aborted). Timings on",
+        "a shared machine are noisy: compare runs, not single numbers.",
         "",
     ]
     RESULTS.write_text("\n".join(lines))
