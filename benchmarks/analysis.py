@@ -80,7 +80,8 @@ def phases(data_dir: Path, out: Path) -> dict:
              "Fig. 7 curves, figures, report files"]
     return {"phases": {n: (b[0] - a[0], b[1] - a[1])
                        for n, a, b in zip(names, marks, marks[1:], strict=False)},
-            "trials": len(study.trials), "participants": int(study.trials["participant"].nunique())}
+            "trials": len(study.trials), "participants": int(study.trials["participant"].nunique()),
+            "duration": study.protocol.duration, "rate": 1.0 / study.protocol.dt}
 
 
 def _idle_estimate(phases: dict) -> float:
@@ -143,8 +144,8 @@ def main(argv=None) -> int:
         f"Machine: {info}.",
         "",
         f"Study: {data_dir.relative_to(ROOT) if data_dir.is_relative_to(ROOT) else data_dir} — "
-        f"{ph['participants']} participants, {ph['trials']} recorded trials (35 s at 1 kHz "
-        "each), 8 questionnaire items × 3 strategies.",
+        f"{ph['participants']} participants, {ph['trials']} recorded trials "
+        f"({ph['duration']:g} s at {ph['rate']:g} Hz each) and their questionnaires.",
         "",
         f"End to end (fresh process: start-up, imports, read, measures, statistics, figures, "
         f"report), {args.runs} runs, wall: " + ", ".join(f"{w:.2f} s" for w in walls)
