@@ -170,8 +170,23 @@ def press(button, timeout: float = 60.0) -> None:
     button.click(force=True)
 
 
+_OPEN: list = []
+
+
+@pytest.fixture(autouse=True)
+def _close_pages():
+    """Every page a test opened is closed after it, even when it fails (a console tab left
+    open would make the next test's console the refused second one)."""
+    yield
+    while _OPEN:
+        page = _OPEN.pop()
+        if not page.is_closed():
+            page.close()
+
+
 def open_page(browser, url: str, timeout: float = 30.0):
     page = browser.new_page()
+    _OPEN.append(page)
     page.goto(url)
     page.locator("canvas").first.wait_for(timeout=timeout * 1000)
     return page

@@ -42,7 +42,10 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
 
     def watch():
         participant.bring_to_front()  # a background tab does not redraw its canvas
-        participant.get_by_text("Follow the green point").wait_for(timeout=15000)
+        try:
+            participant.get_by_text("Follow the green point").wait_for(timeout=15000)
+        except Exception:
+            return  # the loop tripped at once (a stall on a busy machine): run_trial redoes it
         canvas = participant.locator("canvas").first
         first = canvas.screenshot()
         time.sleep(0.3)
@@ -55,7 +58,7 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
         moved.append(abs(a[0] - b[0]) + abs(a[1] - b[1]))
 
     run_trial(console, served, "Start familiarisation trial", during=watch)
-    assert max(moved) > 2.0, f"the robot did not move on the display ({moved} px)"
+    assert moved and max(moved) > 2.0, f"the robot did not move on the display ({moved} px)"
     console.get_by_text("Next: step 2/3").wait_for(timeout=10000)
     # a second console tab gets no controls
     second_console = open_page(browser, served.console)

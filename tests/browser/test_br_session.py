@@ -19,7 +19,10 @@ def test_a_drag_on_the_handle_changes_theta_under_lqrl(browser, served):
 
     def drag():
         participant.bring_to_front()  # a background tab does not redraw (or pick) its scene
-        participant.get_by_text("Follow the green point").wait_for(timeout=15000)
+        try:
+            participant.get_by_text("Follow the green point").wait_for(timeout=15000)
+        except Exception:
+            return  # the loop tripped at once (a stall on a busy machine): run_trial redoes it
         # the PS handle's arrow sits at the robot's PS angle (about 0 in the training task)
         x, y = scene_point(participant, 0.05, PS_ROW)
         participant.mouse.move(x, y)
