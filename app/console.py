@@ -289,13 +289,3 @@ class Console:
                                   + theta_table(frame.theta, np.asarray(trial["theta_star"])))
         if self.app.session_changed():
             self.refresh_session()
-
-
-def wait_connected(console: Console, timeout: float) -> bool:
-    """True once a console tab is connected (for tests and the benchmark)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if console.connected:
-            return True
-        time.sleep(0.05)
-    return False
