@@ -66,7 +66,7 @@ def _open_all(files: list[Path]) -> list[Store]:
     stores = []
     try:
         for path in files:
-            stores.append(Store(path))
+            stores.append(Store(path, readonly=True))
     except InputError:
         for s in stores:
             s.close()
@@ -205,7 +205,7 @@ def _check_enough(data_dir, included: list[str], excluded: list[dict]) -> None:
 def _measure_chunk(jobs: list[dict], protocol: Protocol) -> list[dict]:
     """The measures of some trials (all from one study file), as rows of the trials table."""
     rows = []
-    with Store(jobs[0]["path"]) as store:
+    with Store(jobs[0]["path"], readonly=True) as store:
         for job in jobs:
             samples = store.samples(job["trial_id"])
             task = protocol.tasks[job["task"]]

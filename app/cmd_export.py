@@ -69,7 +69,7 @@ def _iso(df: pd.DataFrame) -> pd.DataFrame:
 def export_study(path: Path, out: Path) -> Path:
     """Write one study's CSV folder ``out/<stem>``; returns it."""
     final = out / path.stem
-    with Store(path) as store:
+    with Store(path, readonly=True) as store:
         out.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.stem}-", dir=out))
         try:

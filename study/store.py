@@ -114,13 +114,16 @@ def _utc(series: pd.Series) -> pd.Series:
 class Store:
     """One study file. ``Store(path, create=True, protocol=p)`` makes a new study for protocol p
     (the paper's if None); opening an existing study with a ``protocol`` checks that it matches.
+    ``readonly=True`` only reads (analysis, export), also from an archive in a read-only folder.
 
     Safe to share between threads (one lock around the connection).
     """
 
     def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
-                 protocol: Protocol | None = None, durable: bool = True):
+                 protocol: Protocol | None = None, durable: bool = True,
+                 readonly: bool = False):
         self.path = Path(path)
+        self.readonly = readonly
         self._lock = threading.RLock()
         self._batches: dict[int, int] = {}
         exists = self.path.exists()
@@ -143,8 +146,17 @@ class Store:
     # --- opening ---------------------------------------------------------------------------
     def _connect(self, mode: str, durable: bool) -> sqlite3.Connection:
         uri = f"{self.path.resolve().as_uri()}?mode={mode}"
-        con = sqlite3.connect(uri, uri=True, check_same_thread=False, timeout=10.0,
-                              isolation_level=None)
+        try:
+            con = sqlite3.connect(uri, uri=True, check_same_thread=False, timeout=10.0,
+                                  isolation_level=None)
+            con.execute("PRAGMA schema_version").fetchone()
+        except sqlite3.OperationalError:
+            if mode != "ro":
+                raise
+            # an archived study in a read-only folder: WAL needs a -shm file it cannot create,
+            # so read the file as it is (no writer can be active there)
+            con = sqlite3.connect(uri + "&immutable=1", uri=True, check_same_thread=False,
+                                  isolation_level=None)
         con.execute("PRAGMA foreign_keys = ON")
         con.execute(f"PRAGMA synchronous = {'FULL' if durable else 'NORMAL'}")
         return con
@@ -172,7 +184,7 @@ class Store:
 
     def _open(self, durable: bool) -> None:
         try:
-            con = self._connect("rw", durable)
+            con = self._connect("ro" if self.readonly else "rw", durable)
             app_id = con.execute("PRAGMA application_id").fetchone()[0]
         except sqlite3.DatabaseError as exc:
             raise InputError(f"{self.path}: not a study file ({exc})") from None

@@ -68,3 +68,15 @@ def test_a_trial_started_twice_adds_no_attempt(study):
     with pytest.raises(InputError, match="already running"):
         sm.start_trial()
     assert len(study.trials()) == 1
+
+
+def test_a_study_opened_read_only_reads_and_never_writes(study):
+    path = study.path
+    study.close()
+    before = path.read_bytes()
+    with Store(path, readonly=True) as ro:
+        assert ro.schema_version == SCHEMA_VERSION
+        ro.trials()
+        with pytest.raises(sqlite3.OperationalError, match="readonly"):
+            ro._con.execute("INSERT INTO meta VALUES ('x', 'y')")
+    assert path.read_bytes() == before
