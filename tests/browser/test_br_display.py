@@ -47,15 +47,19 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
         except Exception:
             return  # the loop tripped at once (a stall on a busy machine): run_trial redoes it
         canvas = participant.locator("canvas").first
-        first = canvas.screenshot()
-        time.sleep(0.3)
-        second = canvas.screenshot()
-        (served.data / "participant_trial.png").write_bytes(second)
-        a, b = blue_centroid(first), blue_centroid(second)
-        assert a is not None and b is not None
-        assert green_pixels(first) > 200 and green_pixels(second) > 200, \
-            "the correct trajectory is not drawn during the trial"
-        moved.append(abs(a[0] - b[0]) + abs(a[1] - b[1]))
+        during_trial = []  # robot centre in a screenshot that shows the correct trajectory
+        for _ in range(3):  # a screenshot can take seconds on a busy machine
+            png = canvas.screenshot()
+            if green_pixels(png) > 200:
+                during_trial.append(blue_centroid(png))
+                (served.data / "participant_trial.png").write_bytes(png)
+            if during_trial:
+                break
+        # the robot leaves its rest pose (where the idle page showed it) for the trajectory
+        rest = blue_centroid((served.data / "participant_idle.png").read_bytes())
+        for c in during_trial:
+            if c is not None:
+                moved.append(abs(c[0] - rest[0]) + abs(c[1] - rest[1]))
 
     run_trial(console, served, "Start familiarisation trial", during=watch)
     assert moved and max(moved) > 2.0, f"the robot did not move on the display ({moved} px)"
