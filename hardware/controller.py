@@ -97,7 +97,9 @@ class Controller:
         self.width = row_width(n, self.m)
         self.row = np.zeros(self.width)  # the last tick's record, as a flat row
         sl = row_slices(n, self.m)
-        self._sl = tuple(sl[k] for k in ("q", "qd", "u_h", "u_r", "xi", "xi_star", "theta"))
+        assert sl["q"].stop == sl["qd"].start, "q and q̇ are adjacent: the row takes x at once"
+        self._sl = (slice(sl["q"].start, sl["qd"].stop),) + tuple(
+            sl[k] for k in ("u_h", "u_r", "xi", "xi_star", "theta"))
         self._i_flags, self._i_late = sl["flags"].start, sl["late"].start
         self._x = np.zeros(2 * n)
         self.reading = None  # the last tick's reading
@@ -164,7 +166,7 @@ class Controller:
                 flags |= RAMP
             else:
                 u_r, xi = self.strategy.step(t, x, u_h, dt)
-                if float(np.dot(u_h, u_h)) > self.threshold**2:
+                if float(u_h.dot(u_h)) > self.threshold**2:  # ndarray.dot: np.dot, cheaper
                     flags |= INTERACTING
             self.xi = xi
             tau = u_r + gravity
@@ -183,10 +185,9 @@ class Controller:
 
         robot.write(tau)
 
-        s_q, s_qd, s_uh, s_ur, s_xi, s_xs, s_th = self._sl
+        s_x, s_uh, s_ur, s_xi, s_xs, s_th = self._sl
         row[0] = t
-        row[s_q] = r.q
-        row[s_qd] = r.qd
+        row[s_x] = x
         row[s_uh] = u_h
         row[s_ur] = tau - gravity
         row[s_xi] = self.xi

@@ -155,6 +155,10 @@ class RealisticParticipant(Participant):
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
         self._kp, self._kv, self._max = (np.asarray(v, float).tolist()
                                          for v in (tr.kp, tr.kv, tr.strength))
+        # per-person constants of the tick: the muscle's lag a per tick, and the gain that gives
+        # the lagged noise a stationary σ
+        self._a = a = min(1.0, self.dt / tr.muscle)
+        self._gain = math.sqrt((2.0 - a) / a)
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -165,54 +169,60 @@ class RealisticParticipant(Participant):
         n = len(self._kp)
         self._u = [0.0] * n
         self._noise = [0.0] * n
-        self._draws = np.zeros((0, n))
+        self._draws: list[list[float]] = []
         self._k = 0
 
-    def _normal(self) -> np.ndarray:
+    def _normal(self) -> list[float]:
         """One standard-normal draw per joint (drawn 1000 at a time: cheap per tick)."""
         if self._k >= len(self._draws):
-            self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp)))
+            self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp))).tolist()
             self._k = 0
         self._k += 1
         return self._draws[self._k - 1]
 
     def torque(self, t, x, xi, xi_star):
+        # Python floats throughout: the same IEEE operations as on arrays, without numpy's
+        # per-call cost on three-element vectors (this runs every tick)
         tr = self.traits
         n = len(self._kp)
         xs = xi_star.tolist()
         xl = x.tolist()
         seen = self._seen
-        dist_now = math.sqrt(sum((xs[j] - xl[j]) ** 2 for j in range(n)))
-        seen.append((t, xs, dist_now))
+        dist_now = 0.0
+        for j in range(n):
+            d = xs[j] - xl[j]
+            dist_now += d * d
+        seen.append((t, xs, math.sqrt(dist_now)))
         # what they saw ``delay`` ago: the newest observation at least that old
         then = t - tr.delay + 1e-9
         while len(seen) > 1 and seen[1][0] <= then:
             seen.popleft()
-        target, dist = (seen[0][1], seen[0][2]) if seen[0][0] <= then else (None, 0.0)
-        if target is not None:
+        seen_t, target, dist = seen[0]
+        if seen_t <= then:
             if self.holding and dist < tr.release:
                 self.holding = False
             elif not self.holding and dist > tr.engage:
                 self.holding = True
-        a = min(1.0, self.dt / tr.muscle)
+        a = self._a
         u, noise = self._u, self._noise
-        viscous = [0.0] * n
         if self.holding:
             kp, kv, mx = self._kp, self._kv, self._max
             w = self._normal()
-            gain = math.sqrt((2.0 - a) / a)  # gives the lagged noise a stationary σ
+            gain, noise0, noise_rel = self._gain, tr.noise, tr.noise_rel
+            out = [0.0] * n
             for j in range(n):
                 f = kp[j] * (target[j] - xl[j]) + kv[j] * target[n + j]
                 f = mx[j] if f > mx[j] else (-mx[j] if f < -mx[j] else f)
-                u[j] += a * (f - u[j])
-                sigma = tr.noise + tr.noise_rel * abs(u[j])
-                noise[j] += a * (float(w[j]) * sigma * gain - noise[j])
-                viscous[j] = -kv[j] * xl[n + j]
-        else:  # letting go: the push fades with the muscle's lag
-            for j in range(n):
-                u[j] -= a * u[j]
-                noise[j] -= a * noise[j]
-        return np.array([u[j] + viscous[j] + noise[j] for j in range(n)])
+                uj = u[j] = u[j] + a * (f - u[j])
+                sigma = noise0 + noise_rel * abs(uj)
+                nj = noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
+                out[j] = uj + -kv[j] * xl[n + j] + nj  # push, the arm's viscosity, noise
+            return np.array(out)
+        # letting go: the push fades with the muscle's lag
+        for j in range(n):
+            u[j] -= a * u[j]
+            noise[j] -= a * noise[j]
+        return np.array([u[j] + noise[j] for j in range(n)])
 
 
 class VirtualSpringParticipant(Participant):

@@ -238,13 +238,17 @@ class OpenWristTwin(SimulatedRobot):
         self._ext_acted = [0.0, 0.0, 0.0]
 
         self._res_t = tuple(float(v) for v in ow.RAD_PER_COUNT)
+        # what ``advance`` needs of the above, in one tuple (fewer lookups on the hot path);
+        # 10·F_k is the tanh friction's slope at zero velocity
+        self._step_constants = (self._b, tuple(10.0 * f for f in self._fk), self._fk,
+                                self._qmin, self._qmax, self._k_stop, self._b_stop)
         if q0 is not None:
             self.set_state(q0)
 
     # -- model -----------------------------------------------------------------------------
     def gravity(self, q) -> np.ndarray:
         """The compensation torque −τ_g(q) that holds the robot still at q."""
-        t1, t2, t3 = gravity_torque(float(q[0]), float(q[1]), float(q[2]))
+        t1, t2, t3 = gravity_torque(*(q.tolist() if isinstance(q, np.ndarray) else q))
         return np.array((-t1, -t2, -t3))
 
     def motor_torque(self, tau_cmd, dt: float) -> list[float]:
@@ -334,9 +338,8 @@ class OpenWristTwin(SimulatedRobot):
         steps = self.substeps if dt <= self.dt * 1.001 else \
             self.substeps * math.ceil(dt / self.dt - 1e-9)
         h = dt / steps
-        (b0, b1, b2), (f0, f1, f2) = self._b, self._fk
-        (lo0, lo1, lo2), (hi0, hi1, hi2) = self._qmin, self._qmax
-        ks, bs = self._k_stop, self._b_stop
+        (b0, b1, b2), (s0, s1, s2), (f0, f1, f2), (lo0, lo1, lo2), (hi0, hi1, hi2), ks, bs = \
+            self._step_constants
         hks = h * ks
         tanh = math.tanh
         for _ in range(steps):
@@ -345,9 +348,9 @@ class OpenWristTwin(SimulatedRobot):
             F0 = d0 - b0 * v0 - f0 * t0
             F1 = d1 - b1 * v1 - f1 * t1
             F2 = d2 - b2 * v2 - f2 * t2
-            D0 = b0 + 10.0 * f0 * (1.0 - t0 * t0)
-            D1 = b1 + 10.0 * f1 * (1.0 - t1 * t1)
-            D2 = b2 + 10.0 * f2 * (1.0 - t2 * t2)
+            D0 = b0 + s0 * (1.0 - t0 * t0)
+            D1 = b1 + s1 * (1.0 - t1 * t1)
+            D2 = b2 + s2 * (1.0 - t2 * t2)
             if q0 < lo0 or q0 > hi0:
                 lim = lo0 if q0 < lo0 else hi0
                 F0 += ks * (lim - q0 - h * v0) - bs * v0

@@ -54,8 +54,9 @@ class Strategy(ABC):
         return self.family.sample(self.theta, times)[:, : self.family.n_joints]
 
     def _check_finite(self, x: np.ndarray, u_h: np.ndarray) -> None:
-        # one sum catches NaN and ±inf in either input (inf − inf is NaN too)
-        if not math.isfinite(float(x.sum()) + float(u_h.sum())):
+        # one sum catches NaN and ±inf in either input (inf − inf is NaN too); on Python floats,
+        # cheaper than numpy's reductions for a few elements
+        if not math.isfinite(sum(x.tolist()) + sum(u_h.tolist())):
             raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
 
     def _track(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:

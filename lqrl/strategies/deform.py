@@ -28,7 +28,13 @@ def deformation_shape(N: int) -> np.ndarray:
 
 
 class Deform(Strategy):
-    """Tracks the deformed window with Eq. 12; velocity from the window's first two samples."""
+    """Tracks the deformed window with Eq. 12; velocity from the window's first two samples.
+
+    The window is kept joint-major (n × N, so each numpy operation runs over N samples) in a
+    buffer of twice its length: shifting it moves its start by one (the buffer is compacted
+    once every N ticks), and the deformation goes through a preallocated array. The same
+    operations on the same numbers as a window of N samples shifted every tick.
+    """
 
     name = "deform"
 
@@ -39,26 +45,40 @@ class Deform(Strategy):
         self.N = max(2, int(round(window / dt)))
         self.mu = float(mu)
         self.H = deformation_shape(self.N)
+        self._deformation = np.empty((family.n_joints, self.N))
         super().__init__(family, theta0, gain)
+
+    @property
+    def window(self) -> np.ndarray:
+        """The next N desired positions, N × n (a view; the first row is the current one)."""
+        return self._buffer[:, self._start:self._start + self.N].T
 
     def reset(self, t0: float = 0.0) -> None:
         super().reset(t0)
-        n = self.family.n_joints
-        times = t0 + self.dt * np.arange(self.N)
-        self.window = self.family.sample(self.theta, times)[:, :n].copy()
-        self._next = t0 + self.dt * self.N
+        n, N = self.family.n_joints, self.N
+        times = t0 + self.dt * np.arange(N)
+        self._buffer = np.empty((n, 2 * N))
+        self._buffer[:, :N] = self.family.sample(self.theta, times)[:, :n].T
+        self._start = 0
+        self._next = t0 + self.dt * N
 
     def step(self, t, x, u_h, dt):
         self._check_finite(x, u_h)
-        n = self.family.n_joints
-        W = self.window
+        n, N, start, B = self.family.n_joints, self.N, self._start, self._buffer
         if u_h.any():
-            W += self.mu * np.outer(self.H, u_h)
-        xi = np.empty(2 * n)
-        xi[:n] = W[0]
-        xi[n:] = (W[1] - W[0]) / self.dt
-        W[:-1] = W[1:]
-        W[-1] = self.family.state(self.theta, self._next)[:n]
+            d = self._deformation
+            np.multiply(u_h[:, None], self.H, out=d)  # the outer product H u_hᵀ, transposed
+            d *= self.mu
+            B[:, start:start + N] += d
+        now = B[:, start:start + 2].tolist()  # each joint's first two samples
+        xi = np.array([w0 for w0, _ in now] + [(w1 - w0) / self.dt for w0, w1 in now])
+        # shift the window by one sample and append the next original point
+        start += 1
+        if start > N:  # no room after the window: move it to the buffer's start
+            B[:, : N - 1] = B[:, start:start + N - 1]
+            start = 0
+        B[:, start + N - 1] = self.family.state(self.theta, self._next)[:n]
+        self._start = start
         self._next += self.dt
         self.tau += dt
         return self._track(x, xi), xi

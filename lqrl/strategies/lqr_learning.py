@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from lqrl.learning import LearningRule
 from lqrl.strategies.base import Strategy
 
@@ -24,11 +22,9 @@ class LQRLearning(Strategy):
         super().__init__(family, theta0, gain)
 
     def step(self, t, x, u_h, dt):
-        us = u_h.tolist()
-        if not math.isfinite(sum(x.tolist()) + sum(us)):
-            self._check_finite(x, u_h)  # raises the one message for NaN/inf
+        self._check_finite(x, u_h)
         family, tau = self.family, self.tau
-        if any(us):
+        if any(u_h.tolist()):
             J = family.jacobian(self.theta, tau)
             self.theta, self.tau = self.rule.update(family, self.theta, tau, u_h, dt, J=J)
             if family.linear and self.tau == tau:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from lqrl.strategies.base import Strategy
 
 
@@ -33,7 +31,7 @@ class Share(Strategy):
 
     def step(self, t, x, u_h, dt):
         self._check_finite(x, u_h)
-        if float(np.dot(u_h, u_h)) > self.threshold**2:
+        if float(u_h.dot(u_h)) > self.threshold**2:  # ndarray.dot: np.dot's BLAS call, cheaper
             self.last_interaction = t
             self.scale = 0.0
         else:
