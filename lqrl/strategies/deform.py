@@ -65,7 +65,7 @@ class Deform(Strategy):
     def step(self, t, x, u_h, dt):
         self._check_finite(x, u_h)
         n, N, start, B = self.family.n_joints, self.N, self._start, self._buffer
-        if u_h.any():
+        if any(u_h.tolist()):  # (Python's any on floats: cheaper than ndarray.any)
             d = self._deformation
             np.multiply(u_h[:, None], self.H, out=d)  # the outer product H u_hᵀ, transposed
             d *= self.mu
