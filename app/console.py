@@ -114,12 +114,15 @@ class Console:
     # -- who has the console ----------------------------------------------------------------
     def _connect(self, client) -> None:
         with self._lock:
-            if self.active is None:
+            first = self.active is None
+            if first:
                 self.active = client
                 self._lost_at = None
-                self._build(client)
-                return
-            self.waiting.append(client)
+            else:
+                self.waiting.append(client)
+        if first:  # built outside the lock: the heartbeat must never wait for a GUI build
+            self._build(client)
+            return
         client.gui.add_markdown(
             "## Console already open\nThe experimenter console is open in another tab or "
             "browser. Only one console can control the study; use that one (this tab takes "
@@ -152,12 +155,15 @@ class Console:
         """Send the controller's heartbeat if a console is open (or within the grace time);
         after the grace, the console is lost. Called by the heartbeat thread and, so that one
         starved thread cannot stop the robot on a busy machine, by the app's other threads."""
-        with self._lock:
-            lost = self._lost_at
-            gone = lost is not None and time.monotonic() - lost > GRACE_S
-            if gone:
-                self._lost_at = None
-            beat = self.active is not None or (lost is not None and not gone)
+        lost = self._lost_at  # plain reads: never wait for a lock to send the heartbeat
+        gone = lost is not None and time.monotonic() - lost > GRACE_S
+        beat = self.active is not None or (lost is not None and not gone)
+        if gone:
+            with self._lock:
+                if self._lost_at is not lost or self.active is not None:
+                    gone = False  # a console came back meanwhile
+                else:
+                    self._lost_at = None
         if beat:
             self.app.heartbeat()
         elif gone:
