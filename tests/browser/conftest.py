@@ -272,7 +272,7 @@ def make_ready(console) -> None:
     raise AssertionError("the robot stays in its safe state")
 
 
-def run_trial(console, served, start_label: str, during=None, attempts: int = 3):
+def run_trial(console, served, start_label: str, during=None, attempts: int = 4):
     """Start the next trial from the console and wait for it to end; a trial the supervisor
     aborted (loop stall under load) is redone. ``during()`` runs once it has started.
     Returns the stored trial row of the complete attempt."""
@@ -280,10 +280,11 @@ def run_trial(console, served, start_label: str, during=None, attempts: int = 3)
         before = len(trials(served))
         make_ready(console)
         press(console.get_by_role("button", name=start_label))
-        assert wait_until(lambda n=before: len(trials(served)) > n, 15), "the trial did not start"
+        assert wait_until(lambda n=before: len(trials(served)) > n, 15, 0.3), \
+            "the trial did not start"
         if during is not None:
             during()
-        assert wait_until(lambda: trials(served)["status"].iloc[-1] != "incomplete", 30)
+        assert wait_until(lambda: trials(served)["status"].iloc[-1] != "incomplete", 30, 0.5)
         last = trials(served).iloc[-1]
         if last["status"] == "complete":
             return last
