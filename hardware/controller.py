@@ -101,7 +101,6 @@ class Controller:
         self._sl = (slice(sl["q"].start, sl["qd"].stop),) + tuple(
             sl[k] for k in ("u_h", "u_r", "xi", "xi_star", "theta"))
         self._i_flags, self._i_late = sl["flags"].start, sl["late"].start
-        self._x = np.zeros(2 * n)
         self.reading = None  # the last tick's reading
         self._zeros = np.zeros(n)
         self.start()
@@ -129,16 +128,14 @@ class Controller:
         or ``self.row`` and returns it; ``sample`` gives it as a structured record.
         """
         dt = self.dt if dt is None else dt
-        robot, sup, n = self.robot, self.supervisor, self.n
+        robot, sup = self.robot, self.supervisor
         row = self.row if out is None else out
         if self.fresh:
             self.fresh = False
         else:
             robot.advance(dt)
         r = self.reading = robot.read()
-        x = self._x
-        x[:n] = r.q
-        x[n:] = r.qd
+        x = np.concatenate((r.q, r.qd))  # one call: cheaper than filling a buffer in two
         flags = 0
         ok = True if sup is None else sup.check(t, r)
         ramping = t < self.ramp

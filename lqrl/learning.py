@@ -91,13 +91,15 @@ class LearningRule:
         """
         if J is None:
             J = family.jacobian(theta, tau)
-        dtheta = dt * self.theta_dot(J, u_h)
+        dtheta = self.theta_dot(J, u_h)  # a new array: scaled in place (dt·v is v·dt)
+        dtheta *= dt
         r = family.rate_index if self.timing is not None else None
         if r is not None:
             g, d = float(theta[r]), float(dtheta[r])  # Python floats: same values, faster
             dg = 0.0 if d == 0.0 else math.copysign(self.timing.step, d)
             lo, hi = self.timing.bounds
-            g_new = min(max(g + dg, lo), hi)
+            g_new = g + dg  # kept in [lo, hi] (conditionals: cheaper than min/max calls)
+            g_new = lo if g_new < lo else (hi if g_new > hi else g_new)
             dtheta[r] = g_new - g
             if g_new != g:
                 tau = tau * g / g_new
