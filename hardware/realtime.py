@@ -205,7 +205,10 @@ class _Loop:
                 self.status.set_fault(str(exc))
                 return
             self.status.set_fault(None)
-            self.ctrl = self._hold(self._pose(), 0.0)
+            # hold where it is, or bring a joint left beyond a soft limit back inside
+            pose = self._pose()
+            goal = np.clip(pose, self.sup.q_lo, self.sup.q_hi)
+            self.ctrl = self._hold(goal, 2.0 if np.any(goal != pose) else 0.0)
             self.ctrl_t0 = now
             self.mode = "idle"
         elif kind == "stop":

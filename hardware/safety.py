@@ -14,6 +14,11 @@ The safe state depends on the robot (its ``safe_action``): "damp" — zero torqu
 damping −b·q̇ (the twin and other simulations) — or "disable" — the amplifiers off at once
 (the OpenWrist). It holds until ``reenable()``, which refuses while the cause persists. The
 cause of every trip is kept (``fault``, ``history``).
+
+A robot left beyond a soft limit (a limit trip, or gravity on an unpowered wrist) can still be
+re-enabled while inside its hard stops: that joint's limit then sits where the joint is, less
+``recover_tol``, and tightens as the joint comes back (never loosens), until it is inside the
+normal soft limit again. So the robot can be brought back, but not pushed further out.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ class Supervisor:
         heartbeat_timeout: float = 0.250,
         damping=0.05,
         clock=None,
+        recover_tol: float = math.radians(2.0),
     ):
         lim = robot.limits
         n = robot.n_joints
@@ -50,10 +56,14 @@ class Supervisor:
             np.asarray(lim.tau_max if tau_max is None else tau_max, dtype=float), (n,)).copy()
         if np.any(self.tau_max <= 0):
             raise InputError("safety: tau_max must be > 0 N·m for every joint")
-        self.q_lo = np.asarray(lim.q_min, dtype=float) + soft_margin
-        self.q_hi = np.asarray(lim.q_max, dtype=float) - soft_margin
+        self.q_min = np.asarray(lim.q_min, dtype=float)
+        self.q_max = np.asarray(lim.q_max, dtype=float)
+        self.q_lo = self.q_min + soft_margin
+        self.q_hi = self.q_max - soft_margin
         if np.any(self.q_lo >= self.q_hi):
             raise InputError("safety: soft_margin leaves no room between the joint limits")
+        self.recover_tol = float(recover_tol)
+        self._lo, self._hi = self.q_lo, self.q_hi  # the soft limits in force (see recovery)
         self.qd_max = np.broadcast_to(
             np.asarray(lim.qd_max if qd_max is None else qd_max, dtype=float), (n,)).copy()
         self.stall = float(stall)
@@ -64,6 +74,7 @@ class Supervisor:
         if self.action not in ("damp", "disable"):
             raise InputError(f"safety: unknown safe action {self.action!r}")
         self.safe = False
+        self.recovering = False  # a joint re-enabled beyond its soft limit is coming back
         self.fault: str | None = None
         self.history: list[tuple[float, str]] = []
         self._last_heartbeat: float | None = None
@@ -102,14 +113,26 @@ class Supervisor:
     def reenable(self, reading: Reading | None = None) -> None:
         """Leave the safe state. Refused (InputError) while a cause persists: a bad reading, a
         joint outside its soft limits or too fast, or the heartbeat still missing."""
+        lo, hi = self.q_lo, self.q_hi
         if reading is not None:
+            q = reading.q
+            if np.all(np.isfinite(q)):
+                if np.any(q < self.q_min) or np.any(q > self.q_max):
+                    raise InputError("cannot re-enable: a joint reads beyond its hard stop; "
+                                     "check the encoders (recalibrate)")
+                lo = np.minimum(self.q_lo, q - self.recover_tol)
+                hi = np.maximum(self.q_hi, q + self.recover_tol)
+            self._lo, self._hi = lo, hi
             problem = self._reading_problem(reading, check_jump=False)
             if problem:
+                self._lo, self._hi = self.q_lo, self.q_hi
                 raise InputError(f"cannot re-enable: {problem}")
         if self._heartbeat_lost(self._now(None)):
             raise InputError("cannot re-enable: the app's heartbeat is missing")
         if self.action == "disable":
             self.robot.enable()  # refuses (InputError) while the amplifiers report a fault
+        self._lo, self._hi = lo, hi
+        self.recovering = bool(np.any(lo < self.q_lo) or np.any(hi > self.q_hi))
         self.safe = False
         self.fault = None
         self.restart()
@@ -172,7 +195,11 @@ class Supervisor:
                 j = int(np.argmax(step - allowed))
                 return (f"impossible jump in joint {j}: {step[j]:.4f} rad in "
                         f"{1e3 * elapsed:.1f} ms")
-        below, above = q < self.q_lo, q > self.q_hi
+        if self.recovering:  # the recovery limits follow the joint inwards, never outwards
+            self._lo = np.minimum(self.q_lo, np.maximum(self._lo, q - self.recover_tol))
+            self._hi = np.maximum(self.q_hi, np.minimum(self._hi, q + self.recover_tol))
+            self.recovering = bool(np.any(self._lo < self.q_lo) or np.any(self._hi > self.q_hi))
+        below, above = q < self._lo, q > self._hi
         if below.any() or above.any():
             j = int(np.argmax(below | above))
             return f"joint {j} beyond its soft limit ({math.degrees(q[j]):.1f}°)"

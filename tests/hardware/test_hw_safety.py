@@ -87,18 +87,43 @@ def test_bad_readings_trip_within_the_tick(fault, cause):
     assert sup.history and cause in sup.history[0][1]
 
 
-def test_soft_joint_limit_trips_and_reenable_is_refused_while_outside():
+def test_soft_joint_limit_trips_and_reenable_lets_the_joint_come_back_but_not_go_further():
     tw, sup, c = _setup(robot=OpenWristTwin(q0=[0.0, 0.0, 0.0]))
     _ticks(c, 0, 10)
-    tw.set_state([0.0, 0.0, ow.Q_MAX[2] - math.radians(0.5)])  # inside the 1° margin
+    outside = ow.Q_MAX[2] - math.radians(0.5)  # inside the 1° margin, short of the hard stop
+    tw.set_state([0.0, 0.0, outside])
     sup.restart()  # a teleport, not a jump
     c.tick(0.01)
     _assert_safe_now(tw, sup, "soft limit", c)
-    with pytest.raises(InputError, match="soft limit"):
-        sup.reenable(tw.read())
-    tw.set_state([0.0, 0.0, 0.3])
+    # re-enabled where it lies (e.g. an unpowered wrist that sagged there): recovering
     sup.reenable(tw.read())
-    assert not sup.safe
+    assert not sup.safe and sup.recovering
+    # further out than where it was re-enabled (beyond the 2° tolerance): trips again
+    tw.set_state([0.0, 0.0, outside + math.radians(2.5)])
+    sup.restart()
+    c.tick(0.02)
+    assert sup.safe and "soft limit" in sup.fault
+    # back where it was and re-enabled, it comes in: the normal limit is in force again
+    tw.set_state([0.0, 0.0, outside])
+    sup.reenable(tw.read())
+    tw.set_state([0.0, 0.0, 0.3])
+    sup.restart()
+    c.tick(0.03)
+    assert not sup.safe and not sup.recovering
+    tw.set_state([0.0, 0.0, outside])
+    sup.restart()
+    c.tick(0.04)
+    assert sup.safe and "soft limit" in sup.fault
+
+
+def test_reenable_is_refused_for_a_joint_read_beyond_its_hard_stop():
+    tw, sup, c = _setup(robot=OpenWristTwin(q0=[0.0, 0.0, 0.0]))
+    sup.estop()
+    reading = tw.read()
+    reading.q[1] = ow.Q_MAX[1] + 0.1
+    with pytest.raises(InputError, match="hard stop"):
+        sup.reenable(reading)
+    assert sup.safe
 
 
 def test_velocity_limit_trips_and_damping_slows_the_joint():
