@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import ThreadProcess
+from app_helpers import ThreadProcess
 
 from app.runtime import StudyApp, wait_for
 from lqrl.errors import InputError

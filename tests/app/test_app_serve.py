@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import short_protocol
+from app_helpers import short_protocol
 
 from app.cmd_serve import Served, _process_factory
 from app.runtime import wait_for

@@ -2,7 +2,7 @@
 
 import time
 
-from conftest import blue_centroid, green_pixels, open_page, register, run_trial
+from br_helpers import blue_centroid, green_pixels, open_page, register, run_trial
 
 
 def test_participant_page_renders_the_scene(browser, served):
@@ -74,7 +74,7 @@ def test_a_trial_started_from_the_console_moves_the_robot_for_the_participant(br
 
 
 def test_closing_the_console_mid_trial_stops_the_trial_and_makes_the_robot_safe(browser, served):
-    from conftest import make_ready, press, trials, wait_until
+    from br_helpers import make_ready, press, trials, wait_until
 
     console = open_page(browser, served.console)
     make_ready(console)

@@ -4,7 +4,7 @@ the questionnaire, which survives a reload and lands in the store."""
 import time
 
 import numpy as np
-from conftest import open_page, press, register, run_trial, scene_point
+from br_helpers import open_page, press, register, run_trial, scene_point
 
 from hardware.samples import INTERACTING
 from study.store import Store

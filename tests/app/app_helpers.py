@@ -1,0 +1,164 @@
+"""Test helpers for the app: a short protocol and a stand-in for the controller process.
+
+``ThreadProcess`` keeps the ``hardware.realtime.ControllerProcess`` contract (start_trial,
+abort_trial, estop, reenable, heartbeat, set_handle, drain, status) but runs the real
+``hardware.controller.Controller`` in a thread, faster than real time, so that the app's own
+logic (tee, recorder, session, faults) is tested in-process and quickly. Its ``die()`` makes it
+look like a crashed process.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hardware.controller import Controller
+from hardware.participants import Participant
+from hardware.sim import LinearJoints
+from hardware.trial import build_family, build_strategy
+from study.protocol import PAPER
+
+
+def short_protocol(folder: Path, *, strategies=("lqrl",), duration=1.0, ramp=0.2,
+                   drop_tasks=()) -> Path:
+    """The paper's protocol with short trials, fewer strategies and tasks, no familiarisation
+    repeats."""
+    text = PAPER.read_text()
+    for task in drop_tasks:
+        text = re.sub(rf"(?ms)^\[tasks\.{task}\].*?(?=^\[)", "", text)
+    text = re.sub(r"(?m)^strategies = .*$",
+                  "strategies = [" + ", ".join(f'"{s}"' for s in strategies) + "]", text)
+    text = re.sub(r"(?m)^duration = .*$", f"duration = {duration}", text)
+    text = re.sub(r"(?m)^ramp = 5\.0.*$", f"ramp = {ramp}", text)
+    text = re.sub(r"(?m)^practice_trials = .*$", "practice_trials = 0", text)
+    path = folder / "short.toml"
+    path.write_text(text)
+    return path
+
+
+class _Spring(Participant):
+    def __init__(self, owner):
+        self.owner = owner
+
+    def torque(self, t, x, xi, xi_star):
+        h = self.owner.handle
+        if h is None:
+            return np.zeros(3)
+        return 2.0 * (np.asarray(h) - x[:3])
+
+
+class ThreadProcess:
+    limits = None
+
+    def __init__(self, speed: float = 4.0, fail_start: str | None = None):
+        self.speed = speed
+        self.fail_start = fail_start
+        self._lock = threading.Lock()
+        self._rows: list[np.ndarray] = []
+        self.state = "idle"
+        self.fault = None
+        self.alive = True
+        self.handle = None
+        self.heartbeats = 0
+        self.calls: list[str] = []
+        self._abort = threading.Event()
+        self._thread = None
+        self.t = 0.0
+
+    def start(self):
+        self.calls.append("start")
+        if self.fail_start:
+            from lqrl.errors import InputError
+
+            raise InputError(self.fail_start)
+
+    def stop(self):
+        self.calls.append("stop")
+        self._abort.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        self.state = "safe"
+
+    def die(self):
+        self._abort.set()
+        self.alive = False
+
+    def start_trial(self, spec):
+        if not self.alive:
+            raise RuntimeError("dead")
+        if self.state in ("safe", "fault"):
+            raise RuntimeError("robot in safe state")
+        self.calls.append("start_trial")
+        robot = LinearJoints([0.0128, 0.0081, 0.00265], [0.0252, 0.0019, 0.0029])
+        strategy = build_strategy(spec)
+        robot.set_state(build_family(spec).state(np.asarray(spec.theta0), 0.0)[:3])
+        robot.enable()
+        ctl = Controller(robot, strategy, correct=build_family(spec),
+                         theta_star=spec.theta_star, participant=_Spring(self), ramp=spec.ramp,
+                         interaction_threshold=spec.interaction_threshold, dt=spec.dt)
+        self._abort.clear()
+        self.state = "ramp"
+        self._thread = threading.Thread(target=self._run, args=(ctl, spec), daemon=True)
+        self._thread.start()
+
+    def _run(self, ctl, spec):
+        steps = int(round(spec.duration / spec.dt))
+        k = 0
+        t0 = time.monotonic()
+        while k < steps and not self._abort.is_set():
+            target = min(steps, int((time.monotonic() - t0) * self.speed / spec.dt))
+            rows = []
+            while k < target:
+                rows.append(ctl.tick(k * spec.dt).copy())
+                k += 1
+            if rows:
+                with self._lock:
+                    self._rows.append(np.array(rows))
+                    self.t = k * spec.dt
+                    self.state = "ramp" if self.t < spec.ramp else "running"
+            time.sleep(0.002)
+        with self._lock:
+            if self.state in ("ramp", "running"):
+                self.state = "idle" if self._abort.is_set() else "done"
+        self._n, self._m = ctl.n, ctl.m
+
+    def abort_trial(self):
+        self.calls.append("abort_trial")
+        self._abort.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+    def estop(self):
+        self.calls.append("estop")
+        self.abort_trial()
+        self.state = "safe"
+
+    def reenable(self):
+        self.calls.append("reenable")
+        self.state = "idle"
+
+    def heartbeat(self):
+        self.heartbeats += 1
+
+    def set_handle(self, q):
+        self.handle = None if q is None else np.asarray(q, float)
+
+    def drain(self):
+        from hardware.samples import from_rows
+
+        with self._lock:
+            rows, self._rows = self._rows, []
+        if not rows:
+            return None
+        return from_rows(np.concatenate(rows), 3, 7)
+
+    def status(self):
+        with self._lock:
+            running = self._thread is not None and self._thread.is_alive()
+            return {"rate_hz": 1000.0 * self.speed, "late_p50_us": 5.0, "late_p99_us": 20.0,
+                    "late_max_us": 50.0, "missed": 0, "state": self.state, "fault": self.fault,
+                    "trial_running": running and self.alive, "t": self.t, "alive": self.alive}

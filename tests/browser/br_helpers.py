@@ -1,0 +1,291 @@
+"""Real-browser test infrastructure: Debian's Chromium driven by Playwright (DESIGN.md §4).
+
+``playwright install`` cannot download browsers here, so Playwright launches /usr/bin/chromium.
+Without it the browser tests skip — unless LQRL_REQUIRE_BROWSER=1 (CI), where they fail.
+One browser per test module (a software-rendering browser takes most of 2 cores).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def pytest_collection_modifyitems(items):
+    here = Path(__file__).parent
+    for item in items:
+        if Path(str(item.fspath)).parent == here:
+            item.add_marker(pytest.mark.browser)
+
+
+def _need_browser() -> None:
+    if Path(CHROMIUM).exists():
+        return
+    if os.environ.get("LQRL_REQUIRE_BROWSER") == "1":
+        pytest.fail(f"LQRL_REQUIRE_BROWSER=1 but {CHROMIUM} is missing (apt-get install chromium)")
+    pytest.skip(f"{CHROMIUM} not installed")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """A fresh headless Chromium (its own profile directory) for one test module."""
+    _need_browser()
+    from playwright.sync_api import sync_playwright
+
+    profile = tempfile.mkdtemp(prefix="lqrl-chromium-")
+    try:
+        with sync_playwright() as pw:
+            context = pw.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, headless=True, args=FLAGS,
+                viewport={"width": 1280, "height": 800},
+            )
+            context.set_default_timeout(60000)  # a shared 2-core machine can be very slow
+            try:
+                yield context
+            finally:
+                context.close()
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_http(url: str, timeout: float, proc: subprocess.Popen | None = None) -> None:
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=1.0) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            pass
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"serve exited early with code {proc.returncode}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{url} did not answer within {timeout} s")
+        time.sleep(0.1)
+
+
+def short_protocol(folder: Path, **kw) -> Path:
+    """tests/app/app_helpers.py's short protocol (short trials, LQR+L only)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("app_test_helpers",
+                                                  ROOT / "tests" / "app" / "app_helpers.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.short_protocol(folder, **kw)
+
+
+class Served:
+    """A running ``lqrl-study serve`` subprocess and where to reach it."""
+
+    def __init__(self, data: Path, extra: list[str] | None = None):
+        self.data = data
+        self.console_port, self.participant_port = free_port(), free_port()
+        self.console = f"http://127.0.0.1:{self.console_port}"
+        self.participant = f"http://127.0.0.1:{self.participant_port}"
+        self.log = open(data / "serve.log", "w+b")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "app.cli", "serve", "--data", str(data),
+             "--console-port", str(self.console_port),
+             "--participant-port", str(self.participant_port), *(extra or [])],
+            cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        try:
+            wait_http(self.console, 60.0, self.proc)
+            wait_http(self.participant, 10.0, self.proc)
+        except Exception:
+            self.stop()
+            raise
+
+    def output(self) -> str:
+        self.log.flush()
+        return (self.data / "serve.log").read_text(errors="replace")
+
+    def stop(self, timeout: float = 15.0) -> int:
+        """Ctrl-C, then wait; kill only if it does not stop in time."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.log.close()
+        return self.proc.returncode
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """``lqrl-study serve`` on free ports, a fresh data folder and the short protocol (LQR+L,
+    5 s trials, plan: training, recorded global, questionnaire); stopped afterwards."""
+    data = tmp_path_factory.mktemp("serve")
+    protocol = short_protocol(data, duration=5.0, ramp=0.3, drop_tasks=("local", "timing"))
+    s = Served(data, ["--protocol", str(protocol)])
+    try:
+        yield s
+    finally:
+        s.stop()
+
+
+# -- driving the pages ------------------------------------------------------------------------
+def field(page, label: str):
+    """The input next to a viser GUI label."""
+    return page.locator(f"xpath=//label[text()='{label}']/ancestor::div"
+                        "[contains(@class,'mantine-Flex-root')][1]//input")
+
+
+def press(button, timeout: float = 60.0) -> None:
+    """Click a GUI button once it is visible and enabled.
+
+    Playwright's own wait for a "stable" element needs two animation frames with the same box,
+    which a software-rendered WebGL page on a busy 2-core machine can take tens of seconds to
+    produce; the panel's layout does not move (fixed-height status), so click directly.
+    """
+    button.wait_for(state="visible", timeout=timeout * 1000)
+    assert wait_until(button.is_enabled, timeout), "the button stayed disabled"
+    button.click(force=True)
+
+
+_OPEN: list = []
+
+
+@pytest.fixture(autouse=True)
+def _close_pages():
+    """Every page a test opened is closed after it, even when it fails (a console tab left
+    open would make the next test's console the refused second one)."""
+    yield
+    while _OPEN:
+        page = _OPEN.pop()
+        if not page.is_closed():
+            page.close()
+
+
+def open_page(browser, url: str, timeout: float = 30.0):
+    page = browser.new_page()
+    _OPEN.append(page)
+    page.goto(url)
+    page.locator("canvas").first.wait_for(timeout=timeout * 1000)
+    return page
+
+
+def register(console, code: str) -> None:
+    field(console, "New code").fill(code)
+    press(console.get_by_role("button", name="Register new participant"))
+    console.get_by_text(f"Participant: {code}").wait_for(timeout=15000)
+
+
+def green_pixels(png: bytes) -> int:
+    """How many pixels have the correct trajectory's green (drawn only during a trial)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((g > 130) & (r < 80) & (b < 120) & (g - r > 80)).sum())
+
+
+def blue_centroid(png: bytes):
+    """Centre (x, y) of the robot marker's blue pixels in a screenshot, or None."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    mask = (b > 150) & (r < 90) & (g < 140) & (b - r > 100)
+    if mask.sum() < 20:
+        return None
+    ys, xs = np.nonzero(mask)
+    return float(xs.mean()), float(ys.mean())
+
+
+def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return bool(predicate())
+
+
+def scene_point(page, x: float, y: float) -> tuple[float, float]:
+    """Screen pixel of a point of the display's FE-RU plane (scene units), from the camera the
+    display sets (app.display: top-down, looking at (0, -0.08), 1.9 away, 50° field of view)."""
+    import math
+
+    box = page.locator("canvas").first.bounding_box()
+    f = (box["height"] / 2) / math.tan(math.radians(25.0))
+    return (box["x"] + box["width"] / 2 + f * x / 1.9,
+            box["y"] + box["height"] / 2 - f * (y + 0.08) / 1.9)
+
+
+def trials(served):
+    from study.store import Store
+
+    with Store(served.data / "lqrl-study.sqlite") as store:
+        return store.trials()
+
+
+def make_ready(console) -> None:
+    """Leave the robot's safe state if it is in it (a loaded 2-core machine can stall the loop
+    past the supervisor's 10 ms): re-enable, or restart the twin if that is refused."""
+    reenable = console.get_by_role("button", name="Re-enable the robot")
+    restart = console.get_by_role("button", name="Restart the simulated robot")
+    console.get_by_text("Loop:").first.wait_for()  # the live status has arrived
+    time.sleep(0.5)
+    if not reenable.is_enabled():
+        return
+    reenable.click(force=True)
+    if wait_until(lambda: not reenable.is_enabled(), 3):
+        return
+    for _ in range(3):  # a fresh twin can stall again while the machine is this busy
+        press(restart)
+        if wait_until(lambda: not reenable.is_enabled(), 10):
+            return
+    raise AssertionError("the robot stays in its safe state")
+
+
+def run_trial(console, served, start_label: str, during=None, attempts: int = 4):
+    """Start the next trial from the console and wait for it to end; a trial the supervisor
+    aborted (loop stall under load) is redone. ``during()`` runs once it has started.
+    Returns the stored trial row of the complete attempt."""
+    for _ in range(attempts):
+        before = len(trials(served))
+        make_ready(console)
+        press(console.get_by_role("button", name=start_label))
+        assert wait_until(lambda n=before: len(trials(served)) > n, 15, 0.3), \
+            "the trial did not start"
+        if during is not None:
+            during()
+        assert wait_until(lambda: trials(served)["status"].iloc[-1] != "incomplete", 30, 0.5)
+        last = trials(served).iloc[-1]
+        if last["status"] == "complete":
+            return last
+    raise AssertionError(f"no complete trial in {attempts} attempts")
