@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lqrl_helpers import numeric_jacobian
 from scipy.integrate import solve_ivp
 
 from lqrl.dmp import DMP
@@ -11,15 +12,6 @@ from lqrl.waypoints import Waypoints
 
 DMP2 = DMP([0.2, -0.4], [1.0, 0.3], duration=4.0, n_basis=6,
            directions=np.array([[1.0, 0.3], [0.0, 1.0]]))
-
-
-def numeric_jacobian(family, theta, t, h=1e-4):
-    J = np.zeros((2 * family.n_joints, family.n_params))
-    for i in range(family.n_params):
-        d = np.zeros(family.n_params)
-        d[i] = h
-        J[:, i] = (family.state(theta + d, t) - family.state(theta - d, t)) / (2 * h)
-    return J
 
 
 def integrate_dmp(dmp, theta, t_end):
@@ -53,7 +45,7 @@ def test_dmp_state_matches_direct_integration_of_its_equations(theta, t):
 def test_dmp_jacobian_matches_finite_differences(theta, t):
     theta = np.array(theta)
     np.testing.assert_allclose(
-        DMP2.jacobian(theta, t), numeric_jacobian(DMP2, theta, t), atol=1e-8
+        DMP2.jacobian(theta, t), numeric_jacobian(DMP2, theta, t, h=1e-4), atol=1e-8
     )
 
 
@@ -112,7 +104,9 @@ points = st.lists(st.floats(-2, 2, allow_nan=False), min_size=12, max_size=12)
 @given(points, st.floats(-0.5, 4.5))
 def test_waypoint_jacobian_matches_finite_differences(theta, t):
     theta = np.array(theta)
-    np.testing.assert_allclose(WP.jacobian(theta, t), numeric_jacobian(WP, theta, t), atol=1e-8)
+    np.testing.assert_allclose(
+        WP.jacobian(theta, t), numeric_jacobian(WP, theta, t, h=1e-4), atol=1e-8
+    )
 
 
 @settings(max_examples=30, deadline=None)

@@ -1,19 +1,11 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lqrl_helpers import numeric_jacobian
 
 from lqrl.trajectories import WristFamily, stirring
 
 finite = st.floats(-1.5, 1.5, allow_nan=False)
-
-
-def numeric_jacobian(family, theta, t, h=1e-6):
-    J = np.zeros((2 * family.n_joints, family.n_params))
-    for i in range(family.n_params):
-        d = np.zeros(family.n_params)
-        d[i] = h
-        J[:, i] = (family.state(theta + d, t) - family.state(theta - d, t)) / (2 * h)
-    return J
 
 
 @settings(max_examples=60, deadline=None)
