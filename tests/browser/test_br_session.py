@@ -4,7 +4,7 @@ the questionnaire, which survives a reload and lands in the store."""
 import time
 
 import numpy as np
-from br_helpers import open_page, press, register, run_trial, scene_point
+from br_helpers import open_page, press, register, run_trial, scene_point, wait_until
 
 from hardware.samples import INTERACTING
 from study.store import Store
@@ -66,8 +66,12 @@ def test_the_questionnaire_survives_a_reload_and_is_stored_once(browser, served)
     run_trial(console, served, "Start recorded trial")
     participant = open_page(browser, served.participant)
     _title(participant).wait_for(timeout=15000)
-    press(participant.get_by_role("button", name="Send answers"))  # nothing moved yet
-    participant.get_by_text("Please move the slider of every statement").wait_for(timeout=5000)
+    refusal = participant.get_by_text("Please move the slider of every statement")
+    for _ in range(3):  # a click on a page still settling in software WebGL can be lost
+        press(participant.get_by_role("button", name="Send answers"))  # nothing moved yet
+        if wait_until(refusal.is_visible, 10, 0.2):
+            break
+    assert refusal.is_visible(), "sending with untouched sliders was not refused"
     participant.reload()
     _title(participant).wait_for(timeout=15000)
     _move_every_slider(participant)
