@@ -19,34 +19,24 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {value}")
-    return value
+def _number(cast, minimum, what: str, strict: bool = False):
+    """An argparse type: ``cast`` of the text, at least (or, strict, above) ``minimum``."""
+    def parse(text: str):
+        try:
+            value = cast(text)
+        except ValueError:
+            kind = "a whole number" if cast is int else "a number"
+            raise argparse.ArgumentTypeError(f"{what} must be {kind}, got {text!r}") from None
+        if not (value > minimum if strict else value >= minimum):
+            sign = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"{what} must be {sign} {minimum}, got {text}")
+        return value
+    return parse
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text}")
-    return value
+_seed = _number(int, 0, "seed")
+_positive_int = _number(int, 1, "the value")
+_positive_float = _number(float, 0, "the value", strict=True)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -27,30 +27,30 @@ class Participant(ABC):
         """u_h at time t."""
 
 
-class IdealParticipant(Participant):
+class _ErrorPush(Participant):
+    """A person who pushes like a PD spring on an error e: u_h = k_p e_p + k_v e_v."""
+
+    def __init__(self, kp, kv=0.0):
+        self.kp = np.asarray(kp, dtype=float)
+        self.kv = np.asarray(kv, dtype=float)
+
+    def _push(self, e: np.ndarray) -> np.ndarray:
+        n = e.shape[0] // 2
+        return self.kp * e[:n] + self.kv * e[n:]
+
+
+class IdealParticipant(_ErrorPush):
     """The observation model (Eq. 5): u_h = k_p e_p + k_v e_v with e = ξ(θ*) − ξ(θ) (Eq. 4)."""
 
-    def __init__(self, kp, kv=0.0):
-        self.kp = np.asarray(kp, dtype=float)
-        self.kv = np.asarray(kv, dtype=float)
-
     def torque(self, t, x, xi, xi_star):
-        n = x.shape[0] // 2
-        e = xi_star - xi
-        return self.kp * e[:n] + self.kv * e[n:]
+        return self._push(xi_star - xi)
 
 
-class ActualParticipant(Participant):
+class ActualParticipant(_ErrorPush):
     """The human of Section 6.2: pushes by the actual error ξ(θ*) − x, not the trajectory error."""
 
-    def __init__(self, kp, kv=0.0):
-        self.kp = np.asarray(kp, dtype=float)
-        self.kv = np.asarray(kv, dtype=float)
-
     def torque(self, t, x, xi, xi_star):
-        n = x.shape[0] // 2
-        e = xi_star - x
-        return self.kp * e[:n] + self.kv * e[n:]
+        return self._push(xi_star - x)
 
 
 class Intermittent(Participant):
