@@ -21,7 +21,10 @@
 Integration: ``substeps`` steps per control period (default 1) of a semi-implicit scheme: the
 velocity step takes the stiff velocity terms (damping, the tanh friction's slope, the hard
 stop) implicitly by one linearisation, the position step the trapezoid of old and new velocity.
-M, c and τ_g are evaluated once per period. Against a tight-tolerance ODE solution of the same
+M, c and τ_g are evaluated once per period. The period's step (``_advance``), the encoder
+reading and the gravity compensation are compiled with numba (the same IEEE operations as the
+Python they are written in: a trial's samples are bit for bit those of the interpreted code, and
+a step takes a few µs instead of ~30). Against a tight-tolerance ODE solution of the same
 model the error is ~0.7 mrad after 2 s of tracking at 1 kHz (~0.2 mrad with 2 substeps, about
 one encoder count).
 
@@ -36,6 +39,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from hardware import owparams as ow
 from hardware.robot import Reading
@@ -112,6 +116,7 @@ def coriolis(q2: float, q3: float, v1: float, v2: float, v3: float):
     return mdv1, mdv2 - 0.5 * e2, mdv3 - 0.5 * e3
 
 
+@njit("UniTuple(float64, 3)(float64, float64, float64)", cache=True)
 def gravity_torque(q1: float, q2: float, q3: float):
     """τ_g(q), the generalised gravity force on each joint (N·m), as a tuple.
 
@@ -163,6 +168,8 @@ _P11 = _B2 + _B3 - _A2
 _M11_2 = _B2 + _B3
 
 
+@njit("Tuple((UniTuple(float64, 6), UniTuple(float64, 3)))"
+      "(float64, float64, float64, float64, float64, float64)", cache=True)
 def dynamics(q0: float, q1: float, q2: float, v0: float, v1: float, v2: float):
     """M(q) and the bias τ_g(q) − c(q, q̇) in one pass, the trigonometry shared and the zero
     terms dropped: the same numbers as ``mass_matrix``, ``gravity_torque`` and ``coriolis``
@@ -197,6 +204,101 @@ def dynamics(q0: float, q1: float, q2: float, v0: float, v1: float, v2: float):
     return (m11, m22, _M33, m12, m13, 0.0), (t1 - k1, t2 - k2, t3 - k3)
 
 
+# ``_advance``'s per-step constants, packed in one float array (``OpenWristTwin._p``):
+# damping b, tanh-friction slope 10·F_k, Coulomb F_k, lower and upper joint limits (3 each),
+# hard-stop stiffness and damping, peak and continuous joint torques (3 each)
+_B, _SLOPE, _FK, _LO, _HI, _KS, _BS, _PEAK, _CONT = 0, 3, 6, 9, 12, 15, 16, 17, 20
+
+
+@njit("void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
+      "float64[::1], float64, float64, int64, float64)", cache=True)
+def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, substeps, i2t_tc):
+    """One control period of the twin, in place on its state s = [q; q̇] and its i²t budget.
+
+    Motors: the command saturated at the peak torque, or at the continuous one once the i²t
+    budget is used; the budget low-passes (τ/τ_cont)² with time constant ``i2t_tc``. Then
+    ``substeps`` steps of the semi-implicit scheme of the module docstring (a period longer than
+    the nominal one, a late tick of the real-time loop, is cut into nominal-length pieces).
+    Compiled by numba: the same IEEE operations as in Python, without the interpreter.
+    """
+    k = dt / i2t_tc
+    for j in range(3):
+        lim = p[_CONT + j] if i2t[j] >= 1.0 else p[_PEAK + j]
+        u = tau_cmd[j]
+        u = lim if u > lim else (-lim if u < -lim else u)
+        r = u / p[_CONT + j]
+        i2t[j] += k * (r * r - i2t[j])
+        tau_m[j] = u
+        ext_acted[j] = tau_ext[j]
+    q0, q1, q2, v0, v1, v2 = s[0], s[1], s[2], s[3], s[4], s[5]
+    (m11, m22, m33, m12, m13, m23), (k0, k1, k2) = dynamics(q0, q1, q2, v0, v1, v2)
+    d0 = tau_m[0] + tau_ext[0] + k0
+    d1 = tau_m[1] + tau_ext[1] + k1
+    d2 = tau_m[2] + tau_ext[2] + k2
+    steps = substeps if dt <= nominal_dt * 1.001 else \
+        substeps * math.ceil(dt / nominal_dt - 1e-9)
+    h = dt / steps
+    b0, b1, b2 = p[_B], p[_B + 1], p[_B + 2]
+    s0, s1, s2 = p[_SLOPE], p[_SLOPE + 1], p[_SLOPE + 2]
+    f0, f1, f2 = p[_FK], p[_FK + 1], p[_FK + 2]
+    lo0, lo1, lo2 = p[_LO], p[_LO + 1], p[_LO + 2]
+    hi0, hi1, hi2 = p[_HI], p[_HI + 1], p[_HI + 2]
+    ks, bs = p[_KS], p[_BS]
+    hks = h * ks
+    for _ in range(steps):
+        # forces at (q, v) and their slope −∂F/∂v (taken implicitly)
+        t0, t1, t2 = math.tanh(10.0 * v0), math.tanh(10.0 * v1), math.tanh(10.0 * v2)
+        F0 = d0 - b0 * v0 - f0 * t0
+        F1 = d1 - b1 * v1 - f1 * t1
+        F2 = d2 - b2 * v2 - f2 * t2
+        D0 = b0 + s0 * (1.0 - t0 * t0)
+        D1 = b1 + s1 * (1.0 - t1 * t1)
+        D2 = b2 + s2 * (1.0 - t2 * t2)
+        if q0 < lo0 or q0 > hi0:
+            lim = lo0 if q0 < lo0 else hi0
+            F0 += ks * (lim - q0 - h * v0) - bs * v0
+            D0 += bs + hks
+        if q1 < lo1 or q1 > hi1:
+            lim = lo1 if q1 < lo1 else hi1
+            F1 += ks * (lim - q1 - h * v1) - bs * v1
+            D1 += bs + hks
+        if q2 < lo2 or q2 > hi2:
+            lim = lo2 if q2 < lo2 else hi2
+            F2 += ks * (lim - q2 - h * v2) - bs * v2
+            D2 += bs + hks
+        # (M + h D) a = F, solved by the adjugate (``_solve3``, written out)
+        a, e, i = m11 + h * D0, m22 + h * D1, m33 + h * D2
+        A, B, C = e * i - m23 * m23, m13 * m23 - m12 * i, m12 * m23 - m13 * e
+        inv = 1.0 / (a * A + m12 * B + m13 * C)
+        a0 = (A * F0 + B * F1 + C * F2) * inv
+        a1 = (B * F0 + (a * i - m13 * m13) * F1 + (m12 * m13 - a * m23) * F2) * inv
+        a2 = (C * F0 + (m12 * m13 - a * m23) * F1 + (a * e - m12 * m12) * F2) * inv
+        # position by the trapezoid of the old and new velocity
+        q0 += h * (v0 + 0.5 * h * a0)
+        q1 += h * (v1 + 0.5 * h * a1)
+        q2 += h * (v2 + 0.5 * h * a2)
+        v0 += h * a0
+        v1 += h * a1
+        v2 += h * a2
+    s[0], s[1], s[2], s[3], s[4], s[5] = q0, q1, q2, v0, v1, v2
+
+
+@njit("void(float64[::1], float64[::1], float64[::1])", cache=True)
+def _encoders(s, rad_per_count, out):
+    """The reading of state s = [q; q̇] into ``out``: whole encoder counts (floor(x + 0.5)
+    rounds to the nearest), and the hardware velocity to one count per second."""
+    for j in range(6):
+        r = rad_per_count[j % 3]
+        out[j] = np.floor(s[j] / r + 0.5) * r
+
+
+@njit("void(float64[:], float64[::1])", cache=True)
+def _compensation(q, out):
+    """−τ_g(q) into ``out``: the torque that holds the robot still at q."""
+    t1, t2, t3 = gravity_torque(q[0], q[1], q[2])
+    out[0], out[1], out[2] = -t1, -t2, -t3
+
+
 class OpenWristTwin(SimulatedRobot):
     """The simulated OpenWrist (the module docstring gives the model)."""
 
@@ -212,7 +314,7 @@ class OpenWristTwin(SimulatedRobot):
         current_noise: float = 0.01,
         q0=None,
     ):
-        self._s = [0.0] * 6  # q, q̇ (rad, rad/s)
+        self._s = np.zeros(6)  # q, q̇ (rad, rad/s)
         super().__init__(3, ow.LIMITS, dt)
         if int(substeps) < 1:
             raise InputError(f"twin substeps must be >= 1, got {substeps}")
@@ -232,36 +334,23 @@ class OpenWristTwin(SimulatedRobot):
         self._qmax = tuple(float(v) for v in ow.Q_MAX)
         self._peak = tuple(float(v) for v in ow.TAU_PEAK)
         self._cont = tuple(float(v) for v in ow.TAU_CONT)
-        self._i2t = [0.0, 0.0, 0.0]  # low-passed (τ/τ_cont)²: >= 1 means the budget is used
+        self._i2t = np.zeros(3)  # low-passed (τ/τ_cont)²: >= 1 means the budget is used
         self.i2t_time_constant = 2.0  # s
-        self._tau_m = [0.0, 0.0, 0.0]
-        self._ext_acted = [0.0, 0.0, 0.0]
+        self._tau_m = np.zeros(3)
+        self._ext_acted = np.zeros(3)  # the external torque that acted over the last step
 
-        self._res_t = tuple(float(v) for v in ow.RAD_PER_COUNT)
-        # what ``advance`` needs of the above, in one tuple (fewer lookups on the hot path);
-        # 10·F_k is the tanh friction's slope at zero velocity
-        self._step_constants = (self._b, tuple(10.0 * f for f in self._fk), self._fk,
-                                self._qmin, self._qmax, self._k_stop, self._b_stop)
+        self._res_t = np.array(ow.RAD_PER_COUNT, dtype=float)
+        self._p = np.concatenate((self._b, [10.0 * f for f in self._fk], self._fk, self._qmin,
+                                  self._qmax, hard_stop, self._peak, self._cont)).astype(float)
+        assert self._p.shape == (_CONT + 3,)
         if q0 is not None:
             self.set_state(q0)
 
     # -- model -----------------------------------------------------------------------------
     def gravity(self, q) -> np.ndarray:
         """The compensation torque −τ_g(q) that holds the robot still at q."""
-        t1, t2, t3 = gravity_torque(*(q.tolist() if isinstance(q, np.ndarray) else q))
-        return np.array((-t1, -t2, -t3))
-
-    def motor_torque(self, tau_cmd, dt: float) -> list[float]:
-        """What the amplifiers and motors deliver for a command: peak, then i²t, limits."""
-        out = [0.0, 0.0, 0.0]
-        k = dt / self.i2t_time_constant
-        i2t, peak, cont = self._i2t, self._peak, self._cont
-        for j, tau in enumerate(tau_cmd.tolist()):
-            lim = cont[j] if i2t[j] >= 1.0 else peak[j]
-            tau = lim if tau > lim else (-lim if tau < -lim else tau)
-            r = tau / cont[j]
-            i2t[j] += k * (r * r - i2t[j])
-            out[j] = tau
+        out = np.empty(3)
+        _compensation(np.asarray(q, dtype=float), out)
         return out
 
     def passive(self, q, v) -> list[float]:
@@ -288,97 +377,32 @@ class OpenWristTwin(SimulatedRobot):
         return np.array(_solve3(mass_matrix(q2, q3), *b))
 
     # -- simulation ------------------------------------------------------------------------
-    # the state lives in Python floats (the integrator's hot path); q and qd are views of it
+    # the state lives in one array that the compiled integrator updates; q and qd are copies
     @property
     def q(self) -> np.ndarray:
-        return np.array(self._s[:3])
+        return self._s[:3].copy()
 
     @q.setter
     def q(self, value) -> None:
-        self._s[:3] = [float(v) for v in np.broadcast_to(value, (3,))]
+        self._s[:3] = value
 
     @property
     def qd(self) -> np.ndarray:
-        return np.array(self._s[3:])
+        return self._s[3:].copy()
 
     @qd.setter
     def qd(self, value) -> None:
-        self._s[3:] = [float(v) for v in np.broadcast_to(value, (3,))]
+        self._s[3:] = value
 
     def set_state(self, q, qd=None) -> None:
         self.q = q
         self.qd = 0.0 if qd is None else qd
-        self._i2t = [0.0, 0.0, 0.0]
+        self._i2t[:] = 0.0
 
     def advance(self, dt: float | None = None) -> None:
         dt = self.dt if dt is None else float(dt)
-        # motors: peak, then i²t limits (``motor_torque``, inlined: this is the hot path)
-        u0, u1, u2 = self.tau_cmd.tolist()
-        i2t, (p0, p1, p2), (c0, c1, c2) = self._i2t, self._peak, self._cont
-        if i2t[0] >= 1.0:
-            p0 = c0
-        if i2t[1] >= 1.0:
-            p1 = c1
-        if i2t[2] >= 1.0:
-            p2 = c2
-        u0 = p0 if u0 > p0 else (-p0 if u0 < -p0 else u0)
-        u1 = p1 if u1 > p1 else (-p1 if u1 < -p1 else u1)
-        u2 = p2 if u2 > p2 else (-p2 if u2 < -p2 else u2)
-        k = dt / self.i2t_time_constant
-        r0, r1, r2 = u0 / c0, u1 / c1, u2 / c2
-        i2t[0] += k * (r0 * r0 - i2t[0])
-        i2t[1] += k * (r1 * r1 - i2t[1])
-        i2t[2] += k * (r2 * r2 - i2t[2])
-        self._tau_m = (u0, u1, u2)
-        e0, e1, e2 = ext = self.tau_ext.tolist()
-        q0, q1, q2, v0, v1, v2 = self._s
-        (m11, m22, m33, m12, m13, m23), (k0, k1, k2) = dynamics(q0, q1, q2, v0, v1, v2)
-        d0, d1, d2 = u0 + e0 + k0, u1 + e1 + k1, u2 + e2 + k2
-        # a long step (a late tick in the real-time loop) is cut into nominal-length pieces
-        steps = self.substeps if dt <= self.dt * 1.001 else \
-            self.substeps * math.ceil(dt / self.dt - 1e-9)
-        h = dt / steps
-        (b0, b1, b2), (s0, s1, s2), (f0, f1, f2), (lo0, lo1, lo2), (hi0, hi1, hi2), ks, bs = \
-            self._step_constants
-        hks = h * ks
-        tanh = math.tanh
-        for _ in range(steps):
-            # forces at (q, v) and their slope −∂F/∂v (taken implicitly)
-            t0, t1, t2 = tanh(10.0 * v0), tanh(10.0 * v1), tanh(10.0 * v2)
-            F0 = d0 - b0 * v0 - f0 * t0
-            F1 = d1 - b1 * v1 - f1 * t1
-            F2 = d2 - b2 * v2 - f2 * t2
-            D0 = b0 + s0 * (1.0 - t0 * t0)
-            D1 = b1 + s1 * (1.0 - t1 * t1)
-            D2 = b2 + s2 * (1.0 - t2 * t2)
-            if q0 < lo0 or q0 > hi0:
-                lim = lo0 if q0 < lo0 else hi0
-                F0 += ks * (lim - q0 - h * v0) - bs * v0
-                D0 += bs + hks
-            if q1 < lo1 or q1 > hi1:
-                lim = lo1 if q1 < lo1 else hi1
-                F1 += ks * (lim - q1 - h * v1) - bs * v1
-                D1 += bs + hks
-            if q2 < lo2 or q2 > hi2:
-                lim = lo2 if q2 < lo2 else hi2
-                F2 += ks * (lim - q2 - h * v2) - bs * v2
-                D2 += bs + hks
-            # (M + h D) a = F, solved by the adjugate (``_solve3``, inlined)
-            a, e, i = m11 + h * D0, m22 + h * D1, m33 + h * D2
-            A, B, C = e * i - m23 * m23, m13 * m23 - m12 * i, m12 * m23 - m13 * e
-            inv = 1.0 / (a * A + m12 * B + m13 * C)
-            a0 = (A * F0 + B * F1 + C * F2) * inv
-            a1 = (B * F0 + (a * i - m13 * m13) * F1 + (m12 * m13 - a * m23) * F2) * inv
-            a2 = (C * F0 + (m12 * m13 - a * m23) * F1 + (a * e - m12 * m12) * F2) * inv
-            # position by the trapezoid of the old and new velocity
-            q0 += h * (v0 + 0.5 * h * a0)
-            q1 += h * (v1 + 0.5 * h * a1)
-            q2 += h * (v2 + 0.5 * h * a2)
-            v0 += h * a0
-            v1 += h * a1
-            v2 += h * a2
-        self._s = [q0, q1, q2, v0, v1, v2]
-        self._ext_acted = ext
+        _advance(self._s, self._i2t, self._tau_m, self._ext_acted, self.tau_cmd, self.tau_ext,
+                 self._p, dt, self.dt, self.substeps, self.i2t_time_constant)
         self.t += dt
 
     @property
@@ -387,16 +411,11 @@ class OpenWristTwin(SimulatedRobot):
         return np.array(self._tau_m)
 
     def read(self) -> Reading:
-        r0, r1, r2 = self._res_t
-        q0, q1, q2, v0, v1, v2 = self._s
-        # whole encoder counts (x // 1 is floor; + 0.5 rounds to the nearest count), and the
-        # hardware velocity to one count per second
-        x = np.array(((q0 / r0 + 0.5) // 1 * r0, (q1 / r1 + 0.5) // 1 * r1,
-                      (q2 / r2 + 0.5) // 1 * r2, (v0 / r0 + 0.5) // 1 * r0,
-                      (v1 / r1 + 0.5) // 1 * r1, (v2 / r2 + 0.5) // 1 * r2))
+        x = np.empty(6)
+        _encoders(self._s, self._res_t, x)
         q, qd = x[:3], x[3:]
         if self.sensor == "ideal":
-            tau_h = np.array(self._ext_acted)
+            tau_h = self._ext_acted.copy()
         else:
             amps = self.tau_motor / ow.TORQUE_PER_AMP + self.rng.normal(0.0, self.current_noise, 3)
             tau_h = amps * ow.TORQUE_PER_AMP - self.gravity(q)

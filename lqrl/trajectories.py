@@ -11,6 +11,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 
 
 class Trajectory(ABC):
@@ -89,6 +90,45 @@ def stirring() -> LinearRegression:
     return LinearRegression(stirring_basis, n_joints=2, n_params=4)
 
 
+@njit("void(float64[:], float64, float64[::1])", cache=True)
+def _wrist_state(theta, t, out):
+    """``WristFamily.state`` into ``out`` (compiled: it runs twice per controller tick)."""
+    a, b, c, d, e, f, g = theta[0], theta[1], theta[2], theta[3], theta[4], theta[5], theta[6]
+    cf, sf = math.cos(f), math.sin(f)
+    cg, sg = math.cos(g * t), math.sin(g * t)
+    px, py = a * cg, b * sg
+    vx, vy = -a * g * sg, b * g * cg
+    out[0] = c
+    out[1] = cf * px - sf * py + d
+    out[2] = sf * px + cf * py + e
+    out[3] = 0.0
+    out[4] = cf * vx - sf * vy
+    out[5] = sf * vx + cf * vy
+
+
+@njit("void(float64[:], float64, float64[:, ::1])", cache=True)
+def _wrist_jacobian(theta, t, J):
+    """``WristFamily.jacobian`` into the zeroed 6 × 7 array ``J``: rows q_PS, q_FE, q_RU, then
+    their velocities; columns a, b, c, d, e, f, g."""
+    a, b, f, g = theta[0], theta[1], theta[5], theta[6]
+    cf, sf = math.cos(f), math.sin(f)
+    cg, sg = math.cos(g * t), math.sin(g * t)
+    px, py = a * cg, b * sg
+    vx, vy = -a * g * sg, b * g * cg
+    # d/dg of the unrotated position and velocity
+    pgx, pgy = -a * t * sg, b * t * cg
+    vgx, vgy = -a * sg - a * g * t * cg, b * cg - b * g * t * sg
+    J[0, 2] = 1.0
+    J[1, 0], J[1, 1], J[1, 3] = cf * cg, -sf * sg, 1.0
+    J[1, 5], J[1, 6] = -sf * px - cf * py, cf * pgx - sf * pgy
+    J[2, 0], J[2, 1], J[2, 4] = sf * cg, cf * sg, 1.0
+    J[2, 5], J[2, 6] = cf * px - sf * py, sf * pgx + cf * pgy
+    J[4, 0], J[4, 1] = -cf * g * sg, -sf * g * cg
+    J[4, 5], J[4, 6] = -sf * vx - cf * vy, cf * vgx - sf * vgy
+    J[5, 0], J[5, 1] = -sf * g * sg, cf * g * cg
+    J[5, 5], J[5, 6] = cf * vx - sf * vy, sf * vgx + cf * vgy
+
+
 class WristFamily(Trajectory):
     """The 7-parameter family of the authors' OpenWrist study, θ = (a, b, c, d, e, f, g).
 
@@ -101,32 +141,11 @@ class WristFamily(Trajectory):
     rate_index = 6
 
     def state(self, theta, t):
-        # Python floats (tolist) instead of numpy scalars: the same IEEE operations, 2× faster
-        a, b, c, d, e, f, g = theta.tolist() if isinstance(theta, np.ndarray) else theta
-        cf, sf = math.cos(f), math.sin(f)
-        cg, sg = math.cos(g * t), math.sin(g * t)
-        px, py = a * cg, b * sg
-        vx, vy = -a * g * sg, b * g * cg
-        return np.array(
-            [c, cf * px - sf * py + d, sf * px + cf * py + e,
-             0.0, cf * vx - sf * vy, sf * vx + cf * vy]
-        )
+        out = np.empty(6)
+        _wrist_state(np.asarray(theta, dtype=float), float(t), out)
+        return out
 
     def jacobian(self, theta, t):
-        a, b, _c, _d, _e, f, g = theta.tolist() if isinstance(theta, np.ndarray) else theta
-        cf, sf = math.cos(f), math.sin(f)
-        cg, sg = math.cos(g * t), math.sin(g * t)
-        px, py = a * cg, b * sg
-        vx, vy = -a * g * sg, b * g * cg
-        # d/dg of the unrotated position and velocity
-        pgx, pgy = -a * t * sg, b * t * cg
-        vgx, vgy = -a * sg - a * g * t * cg, b * cg - b * g * t * sg
-        # rows: q_PS, q_FE, q_RU, then their velocities; columns: a, b, c, d, e, f, g
-        return np.array([
-            0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
-            cf * cg, -sf * sg, 0.0, 1.0, 0.0, -sf * px - cf * py, cf * pgx - sf * pgy,
-            sf * cg, cf * sg, 0.0, 0.0, 1.0, cf * px - sf * py, sf * pgx + cf * pgy,
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-            -cf * g * sg, -sf * g * cg, 0.0, 0.0, 0.0, -sf * vx - cf * vy, cf * vgx - sf * vgy,
-            -sf * g * sg, cf * g * cg, 0.0, 0.0, 0.0, cf * vx - sf * vy, sf * vgx + cf * vgy,
-        ]).reshape(6, 7)
+        J = np.zeros((6, 7))
+        _wrist_jacobian(np.asarray(theta, dtype=float), float(t), J)
+        return J

@@ -10,6 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from numba import njit, types
 
 from lqrl.errors import InputError
 from lqrl.strategies.base import Strategy
@@ -27,13 +28,25 @@ def deformation_shape(N: int) -> np.ndarray:
     return H
 
 
+@njit(types.void(types.float64[:, ::1], types.int64,
+                 types.Array(types.float64, 1, "C", readonly=True), types.float64[:],
+                 types.float64), cache=True)
+def _deform_window(buffer, start, H, u_h, mu):
+    """The window buffer[:, start:start + N] moves by (u_h Hᵀ)·μ, each element as
+    (u_h[j]·H[i])·μ, in one compiled pass (it runs every tick of a push)."""
+    for j in range(buffer.shape[0]):
+        u = u_h[j]
+        for i in range(H.shape[0]):
+            buffer[j, start + i] += u * H[i] * mu
+
+
 class Deform(Strategy):
     """Tracks the deformed window with Eq. 12; velocity from the window's first two samples.
 
-    The window is kept joint-major (n × N, so each numpy operation runs over N samples) in a
-    buffer of twice its length: shifting it moves its start by one (the buffer is compacted
-    once every N ticks), and the deformation goes through a preallocated array. The same
-    operations on the same numbers as a window of N samples shifted every tick.
+    The window is kept joint-major (n × N) in a buffer of twice its length: shifting it moves
+    its start by one (the buffer is compacted once every N ticks), and the deformation is one
+    compiled pass over it. The same operations on the same numbers as a window of N samples
+    shifted every tick.
     """
 
     name = "deform"
@@ -45,7 +58,6 @@ class Deform(Strategy):
         self.N = max(2, int(round(window / dt)))
         self.mu = float(mu)
         self.H = deformation_shape(self.N)
-        self._deformation = np.empty((family.n_joints, self.N))
         super().__init__(family, theta0, gain)
 
     @property
@@ -66,10 +78,7 @@ class Deform(Strategy):
         self._check_finite(x, u_h)
         n, N, start, B = self.family.n_joints, self.N, self._start, self._buffer
         if any(u_h.tolist()):  # (Python's any on floats: cheaper than ndarray.any)
-            d = self._deformation
-            np.multiply(u_h[:, None], self.H, out=d)  # the outer product H u_hᵀ, transposed
-            d *= self.mu
-            B[:, start:start + N] += d
+            _deform_window(B, start, self.H, u_h, self.mu)
         now = B[:, start:start + 2].tolist()  # each joint's first two samples
         xi = np.array([w0 for w0, _ in now] + [(w1 - w0) / self.dt for w0, w1 in now])
         # shift the window by one sample and append the next original point
