@@ -11,9 +11,65 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit, types
 
 from lqrl.errors import InputError
 from lqrl.trajectories import Trajectory
+
+_F64 = types.float64
+_VEC, _MAT = types.float64[:], types.float64[:, :]
+_OUT = types.float64[::1]
+
+# ``eq9``'s scalar options, packed in one float array (``LearningRule.arrays``)
+_LAMBDA1, _LAMBDA2, _SPARSE, _RATE, _G_STEP, _G_LO, _G_HI = range(7)
+
+
+@njit(_F64(_MAT, _VEC, _VEC, _VEC, _VEC, _VEC, _VEC, _F64, _F64, _OUT), cache=True)
+def eq9(J, u_h, theta, alpha, lower, upper, options, tau, dt, out):
+    """One tick of Eq. 9 into ``out``: θ + dt·α Jᵀ[λ1 I; λ2 I] u_h, then the options; returns
+    the trajectory clock τ (rescaled when the timing rule moved g).
+
+    J: ∂ξ/∂θ at (θ, τ), 2n × m. ``options``: λ1, λ2; ``sparse`` (keep the that-many largest
+    |gradient| entries, 0 = all); the rate parameter's index (−1: no timing rule), its step and
+    bounds. lower, upper: bounds on θ (±inf where there are none).
+    Compiled by numba: it runs every tick of a push in the 1 kHz loop.
+    """
+    n, m = u_h.shape[0], J.shape[1]
+    lambda1, lambda2 = options[_LAMBDA1], options[_LAMBDA2]
+    grad = np.empty(m)
+    for i in range(m):
+        g = 0.0
+        for j in range(n):
+            g += u_h[j] * J[j, i]
+        if lambda2 != 0.0:
+            v = 0.0
+            for j in range(n):
+                v += u_h[j] * J[n + j, i]
+            g = lambda1 * g + lambda2 * v
+        else:
+            g = lambda1 * g
+        grad[i] = g
+    keep = int(options[_SPARSE])
+    if 0 < keep < m:  # Section 4.3: update only the parameters with the largest gradient
+        order = np.argsort(np.abs(grad), kind="mergesort")
+        for i in order[: m - keep]:
+            grad[i] = 0.0
+    for i in range(m):
+        out[i] = alpha[i] * grad[i] * dt
+    r = int(options[_RATE])
+    if r >= 0:  # the timing rule: g moves by a fixed step in the sign of its update
+        g, d = theta[r], out[r]
+        dg = 0.0 if d == 0.0 else math.copysign(options[_G_STEP], d)
+        g_new = g + dg
+        lo, hi = options[_G_LO], options[_G_HI]
+        g_new = lo if g_new < lo else (hi if g_new > hi else g_new)
+        out[r] = g_new - g
+        if g_new != g:
+            tau = tau * g / g_new  # the phase g·τ stays continuous
+    for i in range(m):
+        v = theta[i] + out[i]
+        out[i] = lower[i] if v < lower[i] else (upper[i] if v > upper[i] else v)
+    return tau
 
 
 @dataclass
@@ -48,7 +104,8 @@ class LearningRule:
     upper: np.ndarray | None = None
     timing: TimingRule | None = None
     _alpha: np.ndarray = field(init=False, repr=False, default=None)
-    _unit: bool = field(init=False, repr=False, default=False)
+    _bounds: tuple = field(init=False, repr=False, default=None)
+    _options: tuple = field(init=False, repr=False, default=(None, None))
 
     def __post_init__(self):
         if self.lambda1 < 0 or self.lambda2 < 0:
@@ -63,49 +120,39 @@ class LearningRule:
             if np.any(alpha < 0):
                 raise InputError("learning rule: alpha must be >= 0 for every parameter")
             self._alpha = alpha
-            self._unit = bool(np.all(alpha == 1.0))  # 1.0 * v is v: the product can be skipped
+            self._bounds = tuple(
+                np.broadcast_to(np.asarray(b if b is not None else fill, float),
+                                (n_params,)).copy()
+                for b, fill in ((self.lower, -np.inf), (self.upper, np.inf)))
         return self._alpha
 
-    def theta_dot(self, J: np.ndarray, u_h: np.ndarray) -> np.ndarray:
-        """Eq. 9: θ̇ = α Jᵀ [λ1 I; λ2 I] u_h, for a Jacobian J of shape (2n, m)."""
-        n = u_h.shape[0]
-        m = J.shape[1]
-        grad = u_h.dot(J[:n])  # (ndarray.dot: the BLAS call of @ with less overhead)
-        if self.lambda1 != 1.0:  # (1.0 * v is v: skipping it changes no bit)
-            grad = self.lambda1 * grad
-        if self.lambda2:
-            grad = grad + self.lambda2 * (u_h @ J[n:])
-        if self.sparse is not None and self.sparse < m:
-            drop = np.argsort(np.abs(grad))[: m - self.sparse]
-            grad[drop] = 0.0
-        alpha = self.rates(m)
-        return grad if self._unit else alpha * grad
+    def arrays(self, family: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``eq9``'s (alpha, lower, upper, options) for ``family``, built at the first use: the
+        rule's fields are fixed from then on. ``options`` packs λ1, λ2, sparse (0 = off), the
+        rate parameter's index (−1 = no timing rule), its step and its bounds."""
+        alpha = self.rates(family.n_params)
+        rate, options = self._options
+        if options is None or rate != family.rate_index:
+            r = family.rate_index if self.timing is not None else None
+            step, (lo, hi) = (0.0, (0.0, 0.0)) if r is None else (self.timing.step,
+                                                                  self.timing.bounds)
+            options = np.array([self.lambda1, self.lambda2, self.sparse or 0,
+                                -1 if r is None else r, step, lo, hi], dtype=float)
+            self._options = (family.rate_index, options)
+        return (alpha, *self._bounds, options)
 
     def update(
         self, family: Trajectory, theta: np.ndarray, tau: float, u_h: np.ndarray, dt: float,
         J: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
-        """One tick of learning: returns the new θ and the (possibly rescaled) clock τ.
+        """One tick of learning (``eq9``): returns the new θ and the (possibly rescaled) clock τ.
 
         J: the Jacobian at (θ, τ) if the caller already has it (else it is evaluated here).
         """
         if J is None:
             J = family.jacobian(theta, tau)
-        dtheta = self.theta_dot(J, u_h)  # a new array: scaled in place (dt·v is v·dt)
-        dtheta *= dt
-        r = family.rate_index if self.timing is not None else None
-        if r is not None:
-            g, d = float(theta[r]), float(dtheta[r])  # Python floats: same values, faster
-            dg = 0.0 if d == 0.0 else math.copysign(self.timing.step, d)
-            lo, hi = self.timing.bounds
-            g_new = g + dg  # kept in [lo, hi] (conditionals: cheaper than min/max calls)
-            g_new = lo if g_new < lo else (hi if g_new > hi else g_new)
-            dtheta[r] = g_new - g
-            if g_new != g:
-                tau = tau * g / g_new
-        new = theta + dtheta
-        if self.lower is not None or self.upper is not None:
-            np.clip(new, self.lower, self.upper, out=new)
+        new = np.empty(family.n_params)
+        tau = eq9(J, u_h, theta, *self.arrays(family), float(tau), float(dt), new)
         return new, tau
 
 

@@ -59,30 +59,23 @@ class LinearRegression(Trajectory):
         return self.basis(t)
 
 
+@njit("void(float64, float64[:, ::1])", cache=True)
+def _stirring_basis(t, P):
+    s, c = math.sin(t), math.cos(t)
+    P[0, 0], P[0, 1], P[0, 2] = t, s, 1.0
+    P[1, 1], P[1, 3] = c, 1.0
+    P[2, 0], P[2, 1] = 1.0, c
+    P[3, 1] = -s
+
+
 def stirring_basis(t: float) -> np.ndarray:
     """Eq. 13's basis with its velocity rows: positions [t, sin t, 1, 0; 0, cos t, 0, 1].
 
     The ``t`` column is the spurious offset the robot should learn to ignore (Section 6.1).
     """
-    s, c = math.sin(t), math.cos(t)
-    # filled into a template: the same values as the nested list, in half the time
-    P = _STIRRING_TEMPLATE.copy()
-    P[0, 0] = t
-    P[0, 1] = s
-    P[1, 1] = c
-    P[2, 1] = c
-    P[3, 1] = -s
+    P = np.zeros((4, 4))
+    _stirring_basis(float(t), P)
     return P
-
-
-_STIRRING_TEMPLATE = np.array(
-    [
-        [0.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-        [1.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0],
-    ]
-)
 
 
 def stirring() -> LinearRegression:

@@ -6,9 +6,21 @@ import math
 from abc import ABC, abstractmethod
 
 import numpy as np
+from numba import njit, types
 
 from lqrl.errors import InputError
 from lqrl.trajectories import Trajectory
+
+
+@njit(types.void(types.float64[:, :], types.float64[:], types.float64[:], types.float64[::1]),
+      cache=True)
+def eq12(K, xi, x, out):
+    """Eq. 12 into ``out``: u_r = −K (x − ξ), written K (ξ − x) (compiled: it runs every tick)."""
+    for i in range(K.shape[0]):
+        u = 0.0
+        for k in range(K.shape[1]):
+            u += K[i, k] * (xi[k] - x[k])
+        out[i] = u
 
 
 class Strategy(ABC):
@@ -60,5 +72,7 @@ class Strategy(ABC):
             raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
 
     def _track(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """Eq. 12: u_r = −K (x − ξ)."""
-        return self.gain @ (xi - x)
+        """Eq. 12: u_r = −K (x − ξ) (``eq12``)."""
+        u_r = np.empty(self.gain.shape[0])
+        eq12(self.gain, xi, x, u_r)
+        return u_r

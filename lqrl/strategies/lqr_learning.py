@@ -2,17 +2,38 @@
 
 from __future__ import annotations
 
-from lqrl.learning import LearningRule
-from lqrl.strategies.base import Strategy
+import numpy as np
+from numba import njit, types
+
+from lqrl.learning import LearningRule, eq9
+from lqrl.strategies.base import Strategy, eq12
+
+_F64, _VEC, _MAT, _OUT = types.float64, types.float64[:], types.float64[:, :], types.float64[::1]
+
+
+@njit(_F64(_MAT, _VEC, _VEC, _VEC, _VEC, _VEC, _VEC, _F64, _F64, _VEC, _MAT, _OUT, _OUT, _OUT),
+      cache=True)
+def _linear_step(J, u_h, theta, alpha, lower, upper, options, tau, dt, x, K, theta_out, xi,
+                 u_r):
+    """A push's tick for a linear family ξ = Φ(τ) θ (J = Φ): θ by ``eq9``, ξ = Φ θ, u_r by
+    ``eq12``, in one compiled call. Returns τ (a linear family has no rate parameter, so it
+    is unchanged)."""
+    tau = eq9(J, u_h, theta, alpha, lower, upper, options, tau, dt, theta_out)
+    for i in range(J.shape[0]):
+        v = 0.0
+        for k in range(J.shape[1]):
+            v += J[i, k] * theta_out[k]
+        xi[i] = v
+    eq12(K, xi, x, u_r)
+    return tau
 
 
 class LQRLearning(Strategy):
     """Each tick: θ ← θ + dt·α Jᵀ[λ1 I; λ2 I] u_h (Eq. 9), then u_r = −K(x − ξ(θ, τ)) (Eq. 12).
 
     With no interaction (u_h exactly zero) θ̇ is exactly zero, so the Jacobian is not evaluated.
-    For a linear family (ξ = Φ(τ) θ) the state is Φ(τ) θ from the Jacobian the rule used; the
-    checks run on Python floats. Both keep every result bit for bit and halve the step's time
-    (see ``lqrl-study bench``).
+    For a linear family (ξ = Φ(τ) θ) the state is Φ(τ) θ from the Jacobian the rule used, and
+    the whole tick is one compiled call (``_linear_step``).
     """
 
     name = "lqrl"
@@ -20,18 +41,25 @@ class LQRLearning(Strategy):
     def __init__(self, family, theta0, gain, rule: LearningRule | None = None):
         self.rule = rule if rule is not None else LearningRule()
         super().__init__(family, theta0, gain)
+        if family.linear and family.rate_index is not None:
+            raise ValueError("a linear trajectory family cannot have a rate parameter")
+        self._rule_arrays = self.rule.arrays(family)  # the rule's fields are fixed from here on
 
     def step(self, t, x, u_h, dt):
         self._check_finite(x, u_h)
         family, tau = self.family, self.tau
-        if any(u_h.tolist()):
-            J = family.jacobian(self.theta, tau)
-            self.theta, self.tau = self.rule.update(family, self.theta, tau, u_h, dt, J=J)
-            if family.linear and self.tau == tau:
-                xi = J.dot(self.theta)
-            else:
-                xi = family.state(self.theta, self.tau)
-        else:
+        if not any(u_h.tolist()):
             xi = family.state(self.theta, tau)
+        elif family.linear:
+            J = family.jacobian(self.theta, tau)
+            theta, xi, u_r = np.empty(J.shape[1]), np.empty(J.shape[0]), np.empty(x.shape[0] // 2)
+            _linear_step(J, u_h, self.theta, *self._rule_arrays, tau, dt, x, self.gain, theta,
+                         xi, u_r)
+            self.theta = theta
+            self.tau = tau + dt
+            return u_r, xi
+        else:
+            self.theta, self.tau = self.rule.update(family, self.theta, tau, u_h, dt)
+            xi = family.state(self.theta, self.tau)
         self.tau += dt
-        return self.gain.dot(xi - x), xi  # ndarray.dot: same BLAS call as @, less overhead
+        return self._track(x, xi), xi

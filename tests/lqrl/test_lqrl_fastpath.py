@@ -1,4 +1,6 @@
-"""The optimised LQR+L step gives bit-for-bit the results of the plain formulas (Eq. 9, 12)."""
+"""The compiled LQR+L step gives the results of the plain numpy formulas (Eq. 9, 12) to the last
+bits: the compiled sums run in index order, numpy's BLAS in its own (and may fuse multiply-adds),
+so the two may differ by an ulp or so, never more."""
 
 import numpy as np
 import pytest
@@ -34,7 +36,7 @@ def reference_run(family, theta0, gain, rule, inputs, dt=1e-3):
 
 
 @pytest.mark.parametrize("case", ["stirring", "wrist", "wrist-timing"])
-def test_fast_step_equals_the_plain_formulas_bit_for_bit(case):
+def test_fast_step_equals_the_plain_formulas_to_rounding(case):
     rng = np.random.default_rng(3)
     if case == "stirring":
         family, theta0 = stirring(), [0.0, 0.3, 0.0, 0.0]
@@ -53,9 +55,8 @@ def test_fast_step_equals_the_plain_formulas_bit_for_bit(case):
     s = LQRLearning(family, theta0, gain, rule=rule)
     for k, (x, u_h) in enumerate(inputs):
         u_r, xi = s.step(k * 1e-3, x, u_h, 1e-3)
-        np.testing.assert_array_equal(u_r, expected[k][0])
-        np.testing.assert_array_equal(xi, expected[k][1])
-        np.testing.assert_array_equal(s.theta, expected[k][2])
+        for got, want in zip((u_r, xi, s.theta), expected[k], strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
 
 
 def test_wrist_family_float_path_equals_numpy_scalar_arithmetic_bit_for_bit():
