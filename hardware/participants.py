@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, types
 
 from lqrl.errors import InputError
 
@@ -124,6 +124,68 @@ class Traits:
         )
 
 
+# ``_realistic_torque``'s scalar traits (one float array) and its ring/state counters (int64)
+_DELAY, _RELEASE, _ENGAGE, _LAG, _GAIN, _NOISE, _NOISE_REL = range(7)
+_HEAD, _COUNT, _HOLDING, _DRAW = range(4)
+_V, _M = types.float64[:], types.float64[:, ::1]
+
+
+@njit(types.void(types.float64, _V, _V, types.float64[::1], _M, types.float64[::1],
+                 types.int64[::1], _V, _V, _V, _V, types.float64[::1], types.float64[::1], _M,
+                 types.float64[::1]), cache=True)
+def _realistic_torque(t, x, xi_star, seen_t, seen_x, seen_d, state, p, kp, kv, strength, u,
+                      noise, draws, out):
+    """One tick of ``RealisticParticipant`` into ``out`` (compiled: it runs every tick).
+
+    seen_t, seen_x, seen_d: a ring of what the person saw (time, ξ*(t), ‖ξ*_p − q‖) with head
+    and count in ``state``; the oldest entry is dropped if the ring is full. u, noise: the
+    lagged push and noise. draws: standard normals, one row per holding tick (``state[_DRAW]``
+    is the next row; the caller refills before it runs out).
+    """
+    n = kp.shape[0]
+    cap = seen_t.shape[0]
+    head, count = state[_HEAD], state[_COUNT]
+    if count == cap:
+        head, count = (head + 1) % cap, count - 1
+    k = (head + count) % cap
+    dist_now = 0.0
+    for j in range(n):
+        d = xi_star[j] - x[j]
+        dist_now += d * d
+    seen_t[k] = t
+    seen_x[k, :] = xi_star
+    seen_d[k] = math.sqrt(dist_now)
+    count += 1
+    # what they saw ``delay`` ago: the newest observation at least that old
+    then = t - p[_DELAY] + 1e-9
+    while count > 1 and seen_t[(head + 1) % cap] <= then:
+        head, count = (head + 1) % cap, count - 1
+    state[_HEAD], state[_COUNT] = head, count
+    if seen_t[head] <= then:
+        if state[_HOLDING] and seen_d[head] < p[_RELEASE]:
+            state[_HOLDING] = 0
+        elif not state[_HOLDING] and seen_d[head] > p[_ENGAGE]:
+            state[_HOLDING] = 1
+    a = p[_LAG]
+    if state[_HOLDING]:
+        w = draws[state[_DRAW]]
+        state[_DRAW] += 1
+        gain, noise0, noise_rel = p[_GAIN], p[_NOISE], p[_NOISE_REL]
+        for j in range(n):
+            f = kp[j] * (seen_x[head, j] - x[j]) + kv[j] * seen_x[head, n + j]
+            f = strength[j] if f > strength[j] else (-strength[j] if f < -strength[j] else f)
+            u[j] = u[j] + a * (f - u[j])
+            sigma = noise0 + noise_rel * abs(u[j])
+            noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
+            out[j] = u[j] + -kv[j] * x[n + j] + noise[j]  # push, the arm's viscosity, noise
+        return
+    # letting go: the push fades with the muscle's lag
+    for j in range(n):
+        u[j] -= a * u[j]
+        noise[j] -= a * noise[j]
+        out[j] = u[j] + noise[j]
+
+
 class RealisticParticipant(Participant):
     """A person who pushes the robot towards where it should be, the way people do.
 
@@ -153,76 +215,41 @@ class RealisticParticipant(Participant):
             raise InputError("participant: delay must be >= 0 s and muscle > 0 s")
         self.dt = float(dt)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-        self._kp, self._kv, self._max = (np.asarray(v, float).tolist()
+        self._kp, self._kv, self._max = (np.array(v, dtype=float).reshape(-1)
                                          for v in (tr.kp, tr.kv, tr.strength))
         # per-person constants of the tick: the muscle's lag a per tick, and the gain that gives
         # the lagged noise a stationary σ
-        self._a = a = min(1.0, self.dt / tr.muscle)
-        self._gain = math.sqrt((2.0 - a) / a)
+        a = min(1.0, self.dt / tr.muscle)
+        self._p = np.array([tr.delay, tr.release, tr.engage, a, math.sqrt((2.0 - a) / a),
+                            tr.noise, tr.noise_rel])
+        # room for 4× the observations of one delay at the nominal period
+        self._capacity = 4 * int(math.ceil(tr.delay / self.dt)) + 16
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
-        self._seen: deque[tuple[float, list, float]] = deque()
-        self.holding = False
-        n = len(self._kp)
-        self._u = [0.0] * n
-        self._noise = [0.0] * n
-        self._draws: list[list[float]] = []
-        self._k = 0
+        n, cap = len(self._kp), self._capacity
+        self._seen_t, self._seen_x, self._seen_d = np.zeros(cap), np.zeros((cap, 2 * n)), \
+            np.zeros(cap)
+        self._state = np.zeros(4, dtype=np.int64)  # ring head, count, holding, next draw
+        self._u, self._noise = np.zeros(n), np.zeros(n)
+        self._draws = np.zeros((0, n))
 
-    def _normal(self) -> list[float]:
-        """One standard-normal draw per joint (drawn 1000 at a time: cheap per tick)."""
-        if self._k >= len(self._draws):
-            self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp))).tolist()
-            self._k = 0
-        self._k += 1
-        return self._draws[self._k - 1]
+    @property
+    def holding(self) -> bool:
+        """Whether the person has hold of the handle (pushing)."""
+        return bool(self._state[_HOLDING])
 
     def torque(self, t, x, xi, xi_star):
-        # Python floats throughout: the same IEEE operations as on arrays, without numpy's
-        # per-call cost on three-element vectors (this runs every tick)
-        tr = self.traits
-        n = len(self._kp)
-        xs = xi_star.tolist()
-        xl = x.tolist()
-        seen = self._seen
-        dist_now = 0.0
-        for j in range(n):
-            d = xs[j] - xl[j]
-            dist_now += d * d
-        seen.append((t, xs, math.sqrt(dist_now)))
-        # what they saw ``delay`` ago: the newest observation at least that old
-        then = t - tr.delay + 1e-9
-        while len(seen) > 1 and seen[1][0] <= then:
-            seen.popleft()
-        seen_t, target, dist = seen[0]
-        if seen_t <= then:
-            if self.holding and dist < tr.release:
-                self.holding = False
-            elif not self.holding and dist > tr.engage:
-                self.holding = True
-        a = self._a
-        u, noise = self._u, self._noise
-        if self.holding:
-            kp, kv, mx = self._kp, self._kv, self._max
-            w = self._normal()
-            gain, noise0, noise_rel = self._gain, tr.noise, tr.noise_rel
-            out = [0.0] * n
-            for j in range(n):
-                f = kp[j] * (target[j] - xl[j]) + kv[j] * target[n + j]
-                f = mx[j] if f > mx[j] else (-mx[j] if f < -mx[j] else f)
-                uj = u[j] = u[j] + a * (f - u[j])
-                sigma = noise0 + noise_rel * abs(uj)
-                nj = noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
-                out[j] = uj + -kv[j] * xl[n + j] + nj  # push, the arm's viscosity, noise
-            return np.array(out)
-        # letting go: the push fades with the muscle's lag
-        for j in range(n):
-            u[j] -= a * u[j]
-            noise[j] -= a * noise[j]
-        return np.array([u[j] + noise[j] for j in range(n)])
+        if self._state[_DRAW] >= len(self._draws):  # standard normals, 1000 ticks at a time
+            self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp)))
+            self._state[_DRAW] = 0
+        out = np.empty(len(self._kp))
+        _realistic_torque(float(t), x, xi_star, self._seen_t, self._seen_x, self._seen_d,
+                          self._state, self._p, self._kp, self._kv, self._max, self._u,
+                          self._noise, self._draws, out)
+        return out
 
 
 class VirtualSpringParticipant(Participant):
