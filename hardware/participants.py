@@ -138,15 +138,13 @@ def _realistic_torque(t, x, xi_star, seen_t, seen_x, seen_d, state, p, kp, kv, s
     """One tick of ``RealisticParticipant`` into ``out`` (compiled: it runs every tick).
 
     seen_t, seen_x, seen_d: a ring of what the person saw (time, ξ*(t), ‖ξ*_p − q‖) with head
-    and count in ``state``; the oldest entry is dropped if the ring is full. u, noise: the
+    and count in ``state``, with room for one more (the caller grows it). u, noise: the
     lagged push and noise. draws: standard normals, one row per holding tick (``state[_DRAW]``
     is the next row; the caller refills before it runs out).
     """
     n = kp.shape[0]
     cap = seen_t.shape[0]
     head, count = state[_HEAD], state[_COUNT]
-    if count == cap:
-        head, count = (head + 1) % cap, count - 1
     k = (head + count) % cap
     dist_now = 0.0
     for j in range(n):
@@ -222,14 +220,13 @@ class RealisticParticipant(Participant):
         a = min(1.0, self.dt / tr.muscle)
         self._p = np.array([tr.delay, tr.release, tr.engage, a, math.sqrt((2.0 - a) / a),
                             tr.noise, tr.noise_rel])
-        # room for 4× the observations of one delay at the nominal period
-        self._capacity = 4 * int(math.ceil(tr.delay / self.dt)) + 16
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
-        n, cap = len(self._kp), self._capacity
+        n = len(self._kp)
+        cap = 2 * int(math.ceil(self.traits.delay / self.dt)) + 16  # grown if ticks come faster
         self._seen_t, self._seen_x, self._seen_d = np.zeros(cap), np.zeros((cap, 2 * n)), \
             np.zeros(cap)
         self._state = np.zeros(4, dtype=np.int64)  # ring head, count, holding, next draw
@@ -245,11 +242,25 @@ class RealisticParticipant(Participant):
         if self._state[_DRAW] >= len(self._draws):  # standard normals, 1000 ticks at a time
             self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp)))
             self._state[_DRAW] = 0
+        if self._state[_COUNT] == len(self._seen_t):
+            self._grow_delay_line()
         out = np.empty(len(self._kp))
         _realistic_torque(float(t), x, xi_star, self._seen_t, self._seen_x, self._seen_d,
                           self._state, self._p, self._kp, self._kv, self._max, self._u,
                           self._noise, self._draws, out)
         return out
+
+
+    def _grow_delay_line(self) -> None:
+        """Twice the room, the observations in order from the start (ticks came faster than
+        the nominal period: more of them fit in one delay)."""
+        order = (self._state[_HEAD] + np.arange(self._state[_COUNT])) % len(self._seen_t)
+        for name in ("_seen_t", "_seen_x", "_seen_d"):
+            old = getattr(self, name)
+            new = np.zeros((2 * old.shape[0],) + old.shape[1:])
+            new[: len(order)] = old[order]
+            setattr(self, name, new)
+        self._state[_HEAD] = 0
 
 
 class VirtualSpringParticipant(Participant):

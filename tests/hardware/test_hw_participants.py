@@ -33,6 +33,18 @@ def test_reaction_delay_then_a_push_towards_the_correct_point():
     assert u[400, 1] > 0.3 and u[400, 2] < -0.3 and u[400, 0] == 0.0
 
 
+def test_the_delay_holds_when_ticks_come_faster_than_the_nominal_period():
+    # the delay line starts with room for two delays at the nominal period and grows: at a
+    # tenth of the period the person still reacts exactly one delay after the step
+    for period in (1e-3, 0.1e-3):
+        p = RealisticParticipant(traits=_traits(), dt=1e-3)
+        u = _drive(p, lambda t: np.array([0.0, 0.2, 0.0]) if t >= 0.1 else np.zeros(3),
+                   seconds=0.6, dt=period)
+        first = np.flatnonzero(u[:, 1] != 0.0)[0] * period
+        assert first == pytest.approx(0.3, abs=1.5 * period)
+        assert u[-1, 1] > 0.3
+
+
 def test_strength_is_limited():
     p = RealisticParticipant(traits=_traits(strength=np.array([0.5, 0.5, 0.2])))
     u = _drive(p, lambda t: np.array([2.0, -2.0, 2.0]))

@@ -1,0 +1,31 @@
+"""Every numba kernel is compiled when its module is imported (explicit signatures, on-disk
+cache), never on a first call: a compilation takes seconds, and a first call may come in the
+middle of the 1 kHz loop (a push, a trial start)."""
+
+import importlib
+import pkgutil
+
+from numba.core.registry import CPUDispatcher
+
+PACKAGES = ("lqrl", "hardware", "study", "analysis", "app")
+
+
+def _kernels():
+    found = {}
+    for pkg_name in PACKAGES:
+        pkg = importlib.import_module(pkg_name)
+        for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{pkg_name}."):
+            module = importlib.import_module(info.name)
+            for name, obj in vars(module).items():
+                if isinstance(obj, CPUDispatcher) and obj.__module__ == module.__name__:
+                    found[f"{module.__name__}.{name}"] = obj
+    return found
+
+
+def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
+    kernels = _kernels()
+    assert {"hardware.twin._advance", "lqrl.learning.eq9", "lqrl.strategies.base.eq12",
+            "hardware.participants._realistic_torque"} <= set(kernels)
+    for name, kernel in kernels.items():
+        assert kernel.signatures, f"{name}: no signature given (it would compile on first call)"
+        assert not kernel._can_compile, f"{name}: may still compile lazily"
