@@ -132,7 +132,7 @@ _V, _M = types.float64[:], types.float64[:, ::1]
 
 @njit(types.void(types.float64, _V, _V, types.float64[::1], _M, types.float64[::1],
                  types.int64[::1], _V, _V, _V, _V, types.float64[::1], types.float64[::1], _M,
-                 types.float64[::1]), cache=True)
+                 types.float64[::1]), cache=True, boundscheck=True)
 def _realistic_torque(t, x, xi_star, seen_t, seen_x, seen_d, state, p, kp, kv, strength, u,
                       noise, draws, out):
     """One tick of ``RealisticParticipant`` into ``out`` (compiled: it runs every tick).

@@ -116,7 +116,7 @@ def coriolis(q2: float, q3: float, v1: float, v2: float, v3: float):
     return mdv1, mdv2 - 0.5 * e2, mdv3 - 0.5 * e3
 
 
-@njit("UniTuple(float64, 3)(float64, float64, float64)", cache=True)
+@njit("UniTuple(float64, 3)(float64, float64, float64)", cache=True, boundscheck=True)
 def gravity_torque(q1: float, q2: float, q3: float):
     """τ_g(q), the generalised gravity force on each joint (N·m), as a tuple.
 
@@ -169,7 +169,8 @@ _M11_2 = _B2 + _B3
 
 
 @njit("Tuple((UniTuple(float64, 6), UniTuple(float64, 3)))"
-      "(float64, float64, float64, float64, float64, float64)", cache=True)
+      "(float64, float64, float64, float64, float64, float64)", cache=True,
+      boundscheck=True)
 def dynamics(q0: float, q1: float, q2: float, v0: float, v1: float, v2: float):
     """M(q) and the bias τ_g(q) − c(q, q̇) in one pass, the trigonometry shared and the zero
     terms dropped: the same numbers as ``mass_matrix``, ``gravity_torque`` and ``coriolis``
@@ -211,7 +212,7 @@ _B, _SLOPE, _FK, _LO, _HI, _KS, _BS, _PEAK, _CONT = 0, 3, 6, 9, 12, 15, 16, 17, 
 
 
 @njit("void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
-      "float64[::1], float64, float64, int64, float64)", cache=True)
+      "float64[::1], float64, float64, int64, float64)", cache=True, boundscheck=True)
 def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, substeps, i2t_tc):
     """One control period of the twin, in place on its state s = [q; q̇] and its i²t budget.
 
@@ -283,7 +284,7 @@ def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, subs
     s[0], s[1], s[2], s[3], s[4], s[5] = q0, q1, q2, v0, v1, v2
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True)
+@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, boundscheck=True)
 def _encoders(s, rad_per_count, out):
     """The reading of state s = [q; q̇] into ``out``: whole encoder counts (floor(x + 0.5)
     rounds to the nearest), and the hardware velocity to one count per second."""
@@ -292,7 +293,7 @@ def _encoders(s, rad_per_count, out):
         out[j] = np.floor(s[j] / r + 0.5) * r
 
 
-@njit("void(float64[:], float64[::1])", cache=True)
+@njit("void(float64[:], float64[::1])", cache=True, boundscheck=True)
 def _compensation(q, out):
     """−τ_g(q) into ``out``: the torque that holds the robot still at q."""
     t1, t2, t3 = gravity_torque(q[0], q[1], q[2])

@@ -24,7 +24,8 @@ _OUT = types.float64[::1]
 _LAMBDA1, _LAMBDA2, _SPARSE, _RATE, _G_STEP, _G_LO, _G_HI = range(7)
 
 
-@njit(_F64(_MAT, _VEC, _VEC, _VEC, _VEC, _VEC, _VEC, _F64, _F64, _OUT), cache=True)
+@njit(_F64(_MAT, _VEC, _VEC, _VEC, _VEC, _VEC, _VEC, _F64, _F64, _OUT), cache=True,
+      boundscheck=True)
 def eq9(J, u_h, theta, alpha, lower, upper, options, tau, dt, out):
     """One tick of Eq. 9 into ``out``: θ + dt·α Jᵀ[λ1 I; λ2 I] u_h, then the options; returns
     the trajectory clock τ (rescaled when the timing rule moved g).

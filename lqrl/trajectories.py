@@ -59,7 +59,7 @@ class LinearRegression(Trajectory):
         return self.basis(t)
 
 
-@njit("void(float64, float64[:, ::1])", cache=True)
+@njit("void(float64, float64[:, ::1])", cache=True, boundscheck=True)
 def _stirring_basis(t, P):
     s, c = math.sin(t), math.cos(t)
     P[0, 0], P[0, 1], P[0, 2] = t, s, 1.0
@@ -83,7 +83,7 @@ def stirring() -> LinearRegression:
     return LinearRegression(stirring_basis, n_joints=2, n_params=4)
 
 
-@njit("void(float64[:], float64, float64[::1])", cache=True)
+@njit("void(float64[:], float64, float64[::1])", cache=True, boundscheck=True)
 def _wrist_state(theta, t, out):
     """``WristFamily.state`` into ``out`` (compiled: it runs twice per controller tick)."""
     a, b, c, d, e, f, g = theta[0], theta[1], theta[2], theta[3], theta[4], theta[5], theta[6]
@@ -99,7 +99,7 @@ def _wrist_state(theta, t, out):
     out[5] = sf * vx + cf * vy
 
 
-@njit("void(float64[:], float64, float64[:, ::1])", cache=True)
+@njit("void(float64[:], float64, float64[:, ::1])", cache=True, boundscheck=True)
 def _wrist_jacobian(theta, t, J):
     """``WristFamily.jacobian`` into the zeroed 6 × 7 array ``J``: rows q_PS, q_FE, q_RU, then
     their velocities; columns a, b, c, d, e, f, g."""

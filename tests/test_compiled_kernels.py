@@ -1,10 +1,13 @@
 """Every numba kernel is compiled when its module is imported (explicit signatures, on-disk
 cache), never on a first call: a compilation takes seconds, and a first call may come in the
-middle of the 1 kHz loop (a push, a trial start)."""
+middle of the 1 kHz loop (a push, a trial start). And every kernel checks its indices: an array
+of the wrong size raises IndexError instead of reading or writing past its end."""
 
 import importlib
 import pkgutil
 
+import numpy as np
+import pytest
 from numba.core.registry import CPUDispatcher
 
 PACKAGES = ("lqrl", "hardware", "study", "analysis", "app")
@@ -29,3 +32,11 @@ def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
     for name, kernel in kernels.items():
         assert kernel.signatures, f"{name}: no signature given (it would compile on first call)"
         assert not kernel._can_compile, f"{name}: may still compile lazily"
+        assert kernel.targetoptions.get("boundscheck"), f"{name}: compiled without boundscheck"
+
+
+def test_a_short_array_is_an_index_error_not_a_read_past_its_end():
+    from lqrl.strategies.base import eq12
+
+    with pytest.raises(IndexError):
+        eq12(np.ones((3, 6)), np.zeros(6), np.zeros(4), np.empty(3))

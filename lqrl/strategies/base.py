@@ -13,7 +13,7 @@ from lqrl.trajectories import Trajectory
 
 
 @njit(types.void(types.float64[:, :], types.float64[:], types.float64[:], types.float64[::1]),
-      cache=True)
+      cache=True, boundscheck=True)
 def eq12(K, xi, x, out):
     """Eq. 12 into ``out``: u_r = −K (x − ξ), written K (ξ − x) (compiled: it runs every tick)."""
     for i in range(K.shape[0]):
@@ -65,10 +65,17 @@ class Strategy(ABC):
         learned trajectory ξ(θ) (for Share, Deform and Impedance the initial one)."""
         return self.family.sample(self.theta, times)[:, : self.family.n_joints]
 
-    def _check_finite(self, x: np.ndarray, u_h: np.ndarray) -> None:
+    def _check_inputs(self, x: np.ndarray, u_h: np.ndarray) -> None:
+        """x must be the 2n state and u_h the n torques (the compiled kernels do not check
+        bounds), all finite."""
+        xs, us = x.tolist(), u_h.tolist()
+        n = self.family.n_joints
+        if len(xs) != 2 * n or len(us) != n:
+            raise InputError(f"{self.name}: need a state of {2 * n} and a human torque of {n} "
+                             f"values, got {len(xs)} and {len(us)}")
         # one sum catches NaN and ±inf in either input (inf − inf is NaN too); on Python floats,
         # cheaper than numpy's reductions for a few elements
-        if not math.isfinite(sum(x.tolist()) + sum(u_h.tolist())):
+        if not math.isfinite(sum(xs) + sum(us)):
             raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
 
     def _track(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:

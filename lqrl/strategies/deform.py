@@ -30,7 +30,7 @@ def deformation_shape(N: int) -> np.ndarray:
 
 @njit(types.void(types.float64[:, ::1], types.int64,
                  types.Array(types.float64, 1, "C", readonly=True), types.float64[:],
-                 types.float64), cache=True)
+                 types.float64), cache=True, boundscheck=True)
 def _deform_window(buffer, start, H, u_h, mu):
     """The window buffer[:, start:start + N] moves by (u_h Hᵀ)·μ, each element as
     (u_h[j]·H[i])·μ, in one compiled pass (it runs every tick of a push)."""
@@ -75,7 +75,7 @@ class Deform(Strategy):
         self._next = t0 + self.dt * N
 
     def step(self, t, x, u_h, dt):
-        self._check_finite(x, u_h)
+        self._check_inputs(x, u_h)
         n, N, start, B = self.family.n_joints, self.N, self._start, self._buffer
         if any(u_h.tolist()):  # (Python's any on floats: cheaper than ndarray.any)
             _deform_window(B, start, self.H, u_h, self.mu)

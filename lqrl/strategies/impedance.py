@@ -11,7 +11,7 @@ class Impedance(Strategy):
     name = "impedance"
 
     def step(self, t, x, u_h, dt):
-        self._check_finite(x, u_h)
+        self._check_inputs(x, u_h)
         xi = self.family.state(self.theta, self.tau)
         self.tau += dt
         return self._track(x, xi), xi

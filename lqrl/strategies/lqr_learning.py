@@ -12,7 +12,7 @@ _F64, _VEC, _MAT, _OUT = types.float64, types.float64[:], types.float64[:, :], t
 
 
 @njit(_F64(_MAT, _VEC, _VEC, _VEC, _VEC, _VEC, _VEC, _F64, _F64, _VEC, _MAT, _OUT, _OUT, _OUT),
-      cache=True)
+      cache=True, boundscheck=True)
 def _linear_step(J, u_h, theta, alpha, lower, upper, options, tau, dt, x, K, theta_out, xi,
                  u_r):
     """A push's tick for a linear family ξ = Φ(τ) θ (J = Φ): θ by ``eq9``, ξ = Φ θ, u_r by
@@ -46,7 +46,7 @@ class LQRLearning(Strategy):
         self._rule_arrays = self.rule.arrays(family)  # the rule's fields are fixed from here on
 
     def step(self, t, x, u_h, dt):
-        self._check_finite(x, u_h)
+        self._check_inputs(x, u_h)
         family, tau = self.family, self.tau
         if not any(u_h.tolist()):
             xi = family.state(self.theta, tau)

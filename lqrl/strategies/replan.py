@@ -201,7 +201,7 @@ class Replan(Strategy):
 
     # -- the Strategy interface ------------------------------------------------------------
     def step(self, t, x, u_h, dt):
-        self._check_finite(x, u_h)
+        self._check_inputs(x, u_h)
         if self._pending is not None and t >= self._pending[0]:
             self._install()
         n = self.family.n_joints

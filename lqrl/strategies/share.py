@@ -30,7 +30,7 @@ class Share(Strategy):
         return self.scale == 0.0
 
     def step(self, t, x, u_h, dt):
-        self._check_finite(x, u_h)
+        self._check_inputs(x, u_h)
         if float(u_h.dot(u_h)) > self.threshold**2:  # ndarray.dot: np.dot's BLAS call, cheaper
             self.last_interaction = t
             self.scale = 0.0

@@ -75,6 +75,16 @@ def test_every_strategy_refuses_nan_and_inf(name):
         s.step(0.0, np.zeros(6), np.array([np.inf, 0, 0]), 1e-3)
 
 
+@pytest.mark.parametrize("name", ["lqrl", "share", "deform", "impedance"])
+def test_every_strategy_refuses_inputs_of_the_wrong_size(name):
+    # the compiled kernels index without bounds checks: a short state must never reach them
+    s = make_strategy(name, WristFamily(), THETA0, GAIN)
+    with pytest.raises(InputError, match="state of 6 and a human torque of 3"):
+        s.step(0.0, np.zeros(4), np.ones(3), 1e-3)
+    with pytest.raises(InputError, match="state of 6 and a human torque of 3"):
+        s.step(0.0, np.zeros(6), np.ones(2), 1e-3)
+
+
 def test_unknown_strategy_is_an_input_error():
     with pytest.raises(InputError, match="unknown strategy"):
         make_strategy("teleport", WristFamily(), THETA0, GAIN)
