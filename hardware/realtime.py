@@ -415,8 +415,11 @@ class ControllerProcess:
         self._finalizer = None
 
     # -- life ------------------------------------------------------------------------------
-    def start(self, timeout: float = 20.0) -> None:
-        """Spawn the loop and wait until it ticks (InputError with its reason if it cannot)."""
+    def start(self, timeout: float = 60.0) -> None:
+        """Spawn the loop and wait until it ticks (InputError with its reason if it cannot).
+
+        The first start after an install may compile the numba kernels in the child (a few
+        seconds, more on a loaded machine): the timeout leaves room for that."""
         from multiprocessing import shared_memory
 
         if self._proc is not None:
