@@ -119,6 +119,18 @@ def _print_table(title: str, head, rows) -> None:
 
 
 # -- figures (the paper's style: one panel per quantity, strategies by colour) -----------------
+def _error_panels(runs, error_ax, other_ax, other):
+    """Each run's trajectory error ‖ξ(θ*) − ξ‖ over time on ``error_ax`` (with the legend), and
+    ``other(run)`` over time on ``other_ax``, in the strategy's colour."""
+    for name, r in runs.items():
+        t, c = r.samples["t"], labels.COLORS[name]
+        err = np.linalg.norm((r.samples["xi_star"] - r.samples["xi"])[:, :2], axis=1)
+        error_ax.plot(t, err, color=c, label=labels.strategy(name))
+        other_ax.plot(t, other(r), color=c)
+    error_ax.set(xlabel="time (s)", ylabel="‖ξ(θ*) − ξ‖ (rad)", title="Trajectory error")
+    error_ax.legend(fontsize=7, frameon=False)
+
+
 def figure_best_case(runs):
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.9))
     first = next(iter(runs.values()))
@@ -133,14 +145,7 @@ def figure_best_case(runs):
     ax.set(xlabel="q1 (rad)", ylabel="q2 (rad)", title="Learned trajectory (joint space)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
-    for name, r in runs.items():
-        s = r.samples
-        c = labels.COLORS[name]
-        err = np.linalg.norm((s["xi_star"] - s["xi"])[:, :2], axis=1)
-        axes[1].plot(s["t"], err, color=c, label=labels.strategy(name))
-        axes[2].plot(s["t"], np.linalg.norm(s["u_h"], axis=1), color=c)
-    axes[1].set(xlabel="time (s)", ylabel="‖ξ(θ*) − ξ‖ (rad)", title="Trajectory error")
-    axes[1].legend(fontsize=7, frameon=False)
+    _error_panels(runs, axes[1], axes[2], lambda r: np.linalg.norm(r.samples["u_h"], axis=1))
     axes[2].set(xlabel="time (s)", ylabel="‖u_h‖ (N·m)", title="Human effort")
     names = list(runs)
     med = [float(np.median(runs[n].extras["update_seconds"])) * 1e3 for n in names]
@@ -180,14 +185,8 @@ def figure_learning(runs):
     ax.set(xlabel="x (m)", ylabel="y (m)", title="Hand path and pushes (LQR+L)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
-    for name, r in runs.items():
-        rs = r.samples
-        c = labels.COLORS[name]
-        axes[1].plot(rs["t"], np.linalg.norm((rs["xi_star"] - rs["xi"])[:, :2], axis=1), color=c,
-                     label=labels.strategy(name))
-        axes[2].plot(rs["t"], np.linalg.norm(rs["theta"] - r.theta_star, axis=1), color=c)
-    axes[1].set(xlabel="time (s)", ylabel="‖ξ(θ*) − ξ‖ (rad)", title="Trajectory error")
-    axes[1].legend(fontsize=7, frameon=False)
+    _error_panels(runs, axes[1], axes[2],
+                  lambda r: np.linalg.norm(r.samples["theta"] - r.theta_star, axis=1))
     axes[2].set(xlabel="time (s)", ylabel="‖θ − θ*‖", title="Parameter error")
     fig.subplots_adjust(left=0.06, right=0.99, bottom=0.3, top=0.9, wspace=0.32)
     return fig

@@ -17,6 +17,17 @@ from study.store import Store
 HERE = Path(__file__).parent
 
 
+def _kill_group(child) -> float:
+    """SIGKILL the child's process group (if it still runs) and reap it; the time of the kill."""
+    killed_at = time.time()
+    if child.poll() is None:
+        os.killpg(child.pid, signal.SIGKILL)
+    child.wait(timeout=10)
+    if child.stdout is not None:
+        child.stdout.close()
+    return killed_at
+
+
 def test_kill_9_mid_trial_loses_at_most_the_last_batch(tmp_path):
     raw = tiny_dict(duration=5.0, ramp=0.5)
     proto = tmp_path / "crash.toml"
@@ -30,13 +41,8 @@ def test_kill_9_mid_trial_loses_at_most_the_last_batch(tmp_path):
         assert line.startswith("t0 "), line
         t0 = float(line.split()[1])
         time.sleep(random.uniform(1.2, 1.8))  # somewhere between two commits
-        killed_at = time.time()
-        os.killpg(child.pid, signal.SIGKILL)
     finally:
-        if child.poll() is None:
-            os.killpg(child.pid, signal.SIGKILL)
-        child.wait(timeout=10)
-        child.stdout.close()
+        killed_at = _kill_group(child)
 
     produced = (killed_at - t0) * 1000  # samples the ring had handed out by the kill
     with Store(path) as store:
@@ -76,12 +82,8 @@ def test_kill_9_of_a_serve_like_process_with_the_realtime_controller(tmp_path):
         assert child.poll() is None and time.time() < deadline, (
             "the 1 kHz loop never ran 1 s of a trial without a safety stop on this machine")
         time.sleep(random.uniform(0.2, 0.6))
-        killed_at = time.time()
-        os.killpg(child.pid, signal.SIGKILL)
     finally:
-        if child.poll() is None:
-            os.killpg(child.pid, signal.SIGKILL)
-        child.wait(timeout=10)
+        killed_at = _kill_group(child)
 
     last = [line.split() for line in log.read_text().splitlines() if len(line.split()) == 3][-1]
     attempt = int(last[0])
