@@ -21,7 +21,7 @@ from hardware.samples import (
     SAFE,
     SATURATED,
     from_rows,
-    row_slices,
+    record,
     row_width,
     sample_dtype,
 )
@@ -96,11 +96,6 @@ class Controller:
         self.dtype = sample_dtype(n, self.m)
         self.width = row_width(n, self.m)
         self.row = np.zeros(self.width)  # the last tick's record, as a flat row
-        sl = row_slices(n, self.m)
-        assert sl["q"].stop == sl["qd"].start, "q and q̇ are adjacent: the row takes x at once"
-        self._sl = (slice(sl["q"].start, sl["qd"].stop),) + tuple(
-            sl[k] for k in ("u_h", "u_r", "xi", "xi_star", "theta"))
-        self._i_flags, self._i_late = sl["flags"].start, sl["late"].start
         self.reading = None  # the last tick's reading
         self._zeros = np.zeros(n)
         self.start()
@@ -135,7 +130,7 @@ class Controller:
         else:
             robot.advance(dt)
         r = self.reading = robot.read()
-        x = np.concatenate((r.q, r.qd))  # one call: cheaper than filling a buffer in two
+        x = r.x
         flags = 0
         ok = True if sup is None else sup.check(t, r)
         ramping = t < self.ramp
@@ -182,16 +177,7 @@ class Controller:
 
         robot.write(tau)
 
-        s_x, s_uh, s_ur, s_xi, s_xs, s_th = self._sl
-        row[0] = t
-        row[s_x] = x
-        row[s_uh] = u_h
-        row[s_ur] = tau - gravity
-        row[s_xi] = self.xi
-        row[s_xs] = xi_star
-        row[s_th] = self.strategy.theta
-        row[self._i_flags] = flags
-        row[self._i_late] = 0.0
+        record(row, t, x, u_h, tau, gravity, self.xi, xi_star, self.strategy.theta, flags)
         return row
 
     @property

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,13 +30,31 @@ class Reading:
     """One read of the robot: time (s), q (rad), q̇ (rad/s) and the measured human torque (N·m).
 
     ``tau_h`` is the robot's own estimate of the human's torque (current sense on the OpenWrist,
-    the applied torque on a simulation); None when the robot cannot measure it.
+    the applied torque on a simulation); None when the robot cannot measure it. ``x`` is the
+    state [q; q̇] the controller works on.
     """
 
     t: float
     q: np.ndarray
     qd: np.ndarray
     tau_h: np.ndarray | None = None
+    _x: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    @classmethod
+    def of_state(cls, t: float, x: np.ndarray, tau_h: np.ndarray | None = None) -> Reading:
+        """A reading of the state x = [q; q̇] (q and q̇ are views of it): for a robot that
+        measures the whole state into one array, so that ``x`` costs nothing."""
+        n = x.shape[0] // 2
+        r = cls(t, x[:n], x[n:], tau_h)
+        r._x = x
+        return r
+
+    @property
+    def x(self) -> np.ndarray:
+        """[q; q̇] (a robot that reads q and q̇ separately pays one concatenation here)."""
+        if self._x is None:
+            self._x = np.concatenate((self.q, self.qd))
+        return self._x
 
 
 class Robot(ABC):

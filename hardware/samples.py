@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, types
 
 # bits of the ``flags`` field
 INTERACTING = 1 << 0  # the participant's torque is above the interaction threshold
@@ -59,3 +60,32 @@ def from_rows(rows: np.ndarray, n_joints: int, n_params: int) -> np.ndarray:
         col = rows[:, sl]
         out[name] = col[:, 0] if out[name].ndim == 1 else col
     return out
+
+
+_V, _OUT = types.float64[:], types.float64[::1]
+
+
+@njit(types.void(_OUT, types.float64, _V, _V, _V, _V, _V, _V, _V, types.float64), cache=True,
+      boundscheck=True)
+def record(row, t, x, u_h, tau, gravity, xi, xi_star, theta, flags):
+    """One tick's flat row (the ``sample_dtype`` order) in one compiled call: t, x = [q; q̇],
+    u_h, u_r = tau − gravity (what the motors were asked beyond the compensation), ξ(θ),
+    ξ(θ*), θ, flags, and lateness 0 (the real-time loop fills it in)."""
+    n, m = u_h.shape[0], theta.shape[0]
+    row[0] = t
+    k = 1
+    for i in range(2 * n):
+        row[k + i] = x[i]
+    k += 2 * n
+    for i in range(n):
+        row[k + i] = u_h[i]
+        row[k + n + i] = tau[i] - gravity[i]
+    k += 2 * n
+    for i in range(2 * n):
+        row[k + i] = xi[i]
+        row[k + 2 * n + i] = xi_star[i]
+    k += 4 * n
+    for i in range(m):
+        row[k + i] = theta[i]
+    row[k + m] = flags
+    row[k + m + 1] = 0.0

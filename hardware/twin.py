@@ -414,13 +414,12 @@ class OpenWristTwin(SimulatedRobot):
     def read(self) -> Reading:
         x = np.empty(6)
         _encoders(self._s, self._res_t, x)
-        q, qd = x[:3], x[3:]
         if self.sensor == "ideal":
             tau_h = self._ext_acted.copy()
         else:
             amps = self.tau_motor / ow.TORQUE_PER_AMP + self.rng.normal(0.0, self.current_noise, 3)
-            tau_h = amps * ow.TORQUE_PER_AMP - self.gravity(q)
-        r = Reading(self.t, q, qd, tau_h)
+            tau_h = amps * ow.TORQUE_PER_AMP - self.gravity(x[:3])
+        r = Reading.of_state(self.t, x, tau_h)
         return r if self.reading_fault is None else self.reading_fault(r)
 
     def make_estimator(self):

@@ -99,6 +99,13 @@ def _wrist_state(theta, t, out):
     out[5] = sf * vx + cf * vy
 
 
+@njit("void(float64[:], float64[:], float64[:, ::1])", cache=True, boundscheck=True)
+def _wrist_states(theta, times, out):
+    """``WristFamily.sample`` into ``out`` (len(times) × 6): ``_wrist_state`` at each time."""
+    for k in range(times.shape[0]):
+        _wrist_state(theta, times[k], out[k])
+
+
 @njit("void(float64[:], float64, float64[:, ::1])", cache=True, boundscheck=True)
 def _wrist_jacobian(theta, t, J):
     """``WristFamily.jacobian`` into the zeroed 6 × 7 array ``J``: rows q_PS, q_FE, q_RU, then
@@ -136,6 +143,12 @@ class WristFamily(Trajectory):
     def state(self, theta, t):
         out = np.empty(6)
         _wrist_state(np.asarray(theta, dtype=float), float(t), out)
+        return out
+
+    def sample(self, theta, times):
+        times = np.asarray(times, dtype=float).reshape(-1)
+        out = np.empty((times.shape[0], 6))
+        _wrist_states(np.asarray(theta, dtype=float), times, out)
         return out
 
     def jacobian(self, theta, t):

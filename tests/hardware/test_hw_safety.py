@@ -11,7 +11,7 @@ from hardware import owparams as ow
 from hardware.controller import Controller
 from hardware.robot import RobotState
 from hardware.safety import Supervisor
-from hardware.samples import SAFE, SATURATED
+from hardware.samples import SAFE, SATURATED, row_slices
 from hardware.trial import TrialSpec, build_family, build_strategy
 from hardware.twin import OpenWristTwin
 from lqrl.errors import InputError
@@ -48,7 +48,7 @@ def _ticks(c, k0, k1, clock=None):
 
 
 def _flags(c, rows):
-    return rows[:, c._i_flags].astype(int)
+    return rows[:, row_slices(c.n, c.m)["flags"].start].astype(int)
 
 
 def _assert_safe_now(tw, sup, cause, c):
@@ -74,7 +74,7 @@ def test_bad_readings_trip_within_the_tick(fault, cause):
     assert not np.any(_flags(c, rows) & SAFE)
     tw.reading_fault = fault
     row = c.tick(0.2)
-    assert int(row[c._i_flags]) & SAFE
+    assert int(row[row_slices(c.n, c.m)["flags"].start]) & SAFE
     _assert_safe_now(tw, sup, cause, c)
     assert np.all(np.isfinite(tw.tau_cmd))
     # the fault goes away: the robot stays safe until someone re-enables it
@@ -187,7 +187,7 @@ def test_torque_is_saturated_not_tripped():
     big = tuple(tuple(100.0 * v for v in row) for row in GAIN)
     tw, sup, c = _setup(gain=big, robot=OpenWristTwin(q0=[0.3, -0.2, 0.1]))
     row = c.tick(0.0)
-    assert int(row[c._i_flags]) & SATURATED and not sup.safe
+    assert int(row[row_slices(c.n, c.m)["flags"].start]) & SATURATED and not sup.safe
     assert np.all(np.abs(tw.tau_cmd) <= ow.TAU_PEAK + 1e-12)
 
 
