@@ -11,12 +11,13 @@ same ``tick`` at 1 kHz in its own process.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hardware.participants import Participant
 from hardware.robot import Robot, RobotState
 from hardware.samples import (
-    INTERACTING,
     RAMP,
     SAFE,
     SATURATED,
@@ -89,7 +90,7 @@ class Controller:
         self.estimator = estimator if estimator is not None else robot.make_estimator()
         self.supervisor = supervisor
         self.ramp = float(ramp)
-        self.threshold = float(interaction_threshold)
+        self._push = float(interaction_threshold) ** 2  # ‖u_h‖² that counts as interaction
         self.dt = float(dt)
         self.n = n
         self.m = strategy.family.n_params
@@ -132,6 +133,7 @@ class Controller:
         r = self.reading = robot.read()
         x = r.x
         flags = 0
+        push = math.inf  # ‖u_h‖² above which the tick counts as interaction (none if not ok)
         ok = True if sup is None else sup.check(t, r)
         ramping = t < self.ramp
         xi_star = self.correct.state(self.theta_star, t)
@@ -158,8 +160,7 @@ class Controller:
                 flags |= RAMP
             else:
                 u_r, xi = self.strategy.step(t, x, u_h, dt)
-                if float(u_h.dot(u_h)) > self.threshold**2:  # ndarray.dot: np.dot, cheaper
-                    flags |= INTERACTING
+                push = self._push
             self.xi = xi
             tau = u_r + gravity
             if sup is not None:
@@ -177,7 +178,7 @@ class Controller:
 
         robot.write(tau)
 
-        record(row, t, x, u_h, tau, gravity, self.xi, xi_star, self.strategy.theta, flags)
+        record(row, t, x, u_h, tau, gravity, self.xi, xi_star, self.strategy.theta, flags, push)
         return row
 
     @property

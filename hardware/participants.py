@@ -124,64 +124,75 @@ class Traits:
         )
 
 
-# ``_realistic_torque``'s scalar traits (one float array) and its ring/state counters (int64)
+# ``_realistic_torque``'s packed arguments: the scalar traits (one float array), the per-joint
+# gains (rows of one matrix), the ring/state counters (int64), the columns of a seen row
 _DELAY, _RELEASE, _ENGAGE, _LAG, _GAIN, _NOISE, _NOISE_REL = range(7)
+_KP, _KV, _STRENGTH = range(3)
 _HEAD, _COUNT, _HOLDING, _DRAW = range(4)
+_SEEN_T, _SEEN_D, _SEEN_X = 0, 1, 2
+NEED_DRAWS, NEED_ROOM = 1, 2  # what ``_realistic_torque`` returns when it cannot run yet
 _V, _M = types.float64[:], types.float64[:, ::1]
 
 
-@njit(types.void(types.float64, _V, _V, types.float64[::1], _M, types.float64[::1],
-                 types.int64[::1], _V, _V, _V, _V, types.float64[::1], types.float64[::1], _M,
-                 types.float64[::1]), cache=True, boundscheck=True)
-def _realistic_torque(t, x, xi_star, seen_t, seen_x, seen_d, state, p, kp, kv, strength, u,
-                      noise, draws, out):
+@njit(types.int64(types.float64, _V, _V, _M, types.int64[::1], _V, _M, _M, _M,
+                  types.float64[::1]), cache=True, boundscheck=True)
+def _realistic_torque(t, x, xi_star, seen, state, p, gains, lag, draws, out):
     """One tick of ``RealisticParticipant`` into ``out`` (compiled: it runs every tick).
 
-    seen_t, seen_x, seen_d: a ring of what the person saw (time, ξ*(t), ‖ξ*_p − q‖) with head
-    and count in ``state``, with room for one more (the caller grows it). u, noise: the
-    lagged push and noise. draws: standard normals, one row per holding tick (``state[_DRAW]``
-    is the next row; the caller refills before it runs out).
+    seen: a ring of what the person saw, one row per tick (time, ‖ξ*_p − q‖, ξ*(t)), with head
+    and count in ``state``. gains: rows kp, kv, strength. lag: rows u (the lagged push) and
+    the lagged noise. draws: standard normals, one row per holding tick (``state[_DRAW]`` is
+    the next row). Returns 0; or, having changed nothing, NEED_ROOM when the ring is full or
+    NEED_DRAWS when the draws are used up (the caller grows or refills and calls again).
     """
-    n = kp.shape[0]
-    cap = seen_t.shape[0]
+    n = gains.shape[1]
+    cap = seen.shape[0]
     head, count = state[_HEAD], state[_COUNT]
+    if count == cap:
+        return NEED_ROOM
+    if state[_DRAW] >= draws.shape[0]:
+        return NEED_DRAWS
     k = (head + count) % cap
     dist_now = 0.0
     for j in range(n):
         d = xi_star[j] - x[j]
         dist_now += d * d
-    seen_t[k] = t
-    seen_x[k, :] = xi_star
-    seen_d[k] = math.sqrt(dist_now)
+    seen[k, _SEEN_T] = t
+    seen[k, _SEEN_D] = math.sqrt(dist_now)
+    for j in range(2 * n):
+        seen[k, _SEEN_X + j] = xi_star[j]
     count += 1
     # what they saw ``delay`` ago: the newest observation at least that old
     then = t - p[_DELAY] + 1e-9
-    while count > 1 and seen_t[(head + 1) % cap] <= then:
+    while count > 1 and seen[(head + 1) % cap, _SEEN_T] <= then:
         head, count = (head + 1) % cap, count - 1
     state[_HEAD], state[_COUNT] = head, count
-    if seen_t[head] <= then:
-        if state[_HOLDING] and seen_d[head] < p[_RELEASE]:
+    if seen[head, _SEEN_T] <= then:
+        if state[_HOLDING] and seen[head, _SEEN_D] < p[_RELEASE]:
             state[_HOLDING] = 0
-        elif not state[_HOLDING] and seen_d[head] > p[_ENGAGE]:
+        elif not state[_HOLDING] and seen[head, _SEEN_D] > p[_ENGAGE]:
             state[_HOLDING] = 1
     a = p[_LAG]
+    u, noise = lag[0], lag[1]
     if state[_HOLDING]:
         w = draws[state[_DRAW]]
         state[_DRAW] += 1
         gain, noise0, noise_rel = p[_GAIN], p[_NOISE], p[_NOISE_REL]
         for j in range(n):
-            f = kp[j] * (seen_x[head, j] - x[j]) + kv[j] * seen_x[head, n + j]
-            f = strength[j] if f > strength[j] else (-strength[j] if f < -strength[j] else f)
+            kv, strength = gains[_KV, j], gains[_STRENGTH, j]
+            f = gains[_KP, j] * (seen[head, _SEEN_X + j] - x[j]) + kv * seen[head, _SEEN_X + n + j]
+            f = strength if f > strength else (-strength if f < -strength else f)
             u[j] = u[j] + a * (f - u[j])
             sigma = noise0 + noise_rel * abs(u[j])
             noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
-            out[j] = u[j] + -kv[j] * x[n + j] + noise[j]  # push, the arm's viscosity, noise
-        return
+            out[j] = u[j] + -kv * x[n + j] + noise[j]  # push, the arm's viscosity, noise
+        return 0
     # letting go: the push fades with the muscle's lag
     for j in range(n):
         u[j] -= a * u[j]
         noise[j] -= a * noise[j]
         out[j] = u[j] + noise[j]
+    return 0
 
 
 class RealisticParticipant(Participant):
@@ -213,8 +224,9 @@ class RealisticParticipant(Participant):
             raise InputError("participant: delay must be >= 0 s and muscle > 0 s")
         self.dt = float(dt)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-        self._kp, self._kv, self._max = (np.array(v, dtype=float).reshape(-1)
-                                         for v in (tr.kp, tr.kv, tr.strength))
+        self._gains = np.array([np.array(v, dtype=float).reshape(-1)
+                                for v in (tr.kp, tr.kv, tr.strength)])  # rows kp, kv, strength
+        self.n = self._gains.shape[1]
         # per-person constants of the tick: the muscle's lag a per tick, and the gain that gives
         # the lagged noise a stationary σ
         a = min(1.0, self.dt / tr.muscle)
@@ -225,13 +237,11 @@ class RealisticParticipant(Participant):
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
-        n = len(self._kp)
         cap = 2 * int(math.ceil(self.traits.delay / self.dt)) + 16  # grown if ticks come faster
-        self._seen_t, self._seen_x, self._seen_d = np.zeros(cap), np.zeros((cap, 2 * n)), \
-            np.zeros(cap)
+        self._seen = np.zeros((cap, 2 + 2 * self.n))  # one row per tick: t, ‖ξ*_p − q‖, ξ*
         self._state = np.zeros(4, dtype=np.int64)  # ring head, count, holding, next draw
-        self._u, self._noise = np.zeros(n), np.zeros(n)
-        self._draws = np.zeros((0, n))
+        self._lag = np.zeros((2, self.n))  # the lagged push and noise
+        self._draws = np.zeros((0, self.n))
 
     @property
     def holding(self) -> bool:
@@ -239,27 +249,23 @@ class RealisticParticipant(Participant):
         return bool(self._state[_HOLDING])
 
     def torque(self, t, x, xi, xi_star):
-        if self._state[_DRAW] >= len(self._draws):  # standard normals, 1000 ticks at a time
-            self._draws = self._rng.normal(0.0, 1.0, (1000, len(self._kp)))
-            self._state[_DRAW] = 0
-        if self._state[_COUNT] == len(self._seen_t):
-            self._grow_delay_line()
-        out = np.empty(len(self._kp))
-        _realistic_torque(float(t), x, xi_star, self._seen_t, self._seen_x, self._seen_d,
-                          self._state, self._p, self._kp, self._kv, self._max, self._u,
-                          self._noise, self._draws, out)
+        out = np.empty(self.n)
+        while need := _realistic_torque(float(t), x, xi_star, self._seen, self._state, self._p,
+                                        self._gains, self._lag, self._draws, out):
+            if need == NEED_DRAWS:  # standard normals, 1000 ticks at a time
+                self._draws = self._rng.normal(0.0, 1.0, (1000, self.n))
+                self._state[_DRAW] = 0
+            else:
+                self._grow_delay_line()
         return out
-
 
     def _grow_delay_line(self) -> None:
         """Twice the room, the observations in order from the start (ticks came faster than
         the nominal period: more of them fit in one delay)."""
-        order = (self._state[_HEAD] + np.arange(self._state[_COUNT])) % len(self._seen_t)
-        for name in ("_seen_t", "_seen_x", "_seen_d"):
-            old = getattr(self, name)
-            new = np.zeros((2 * old.shape[0],) + old.shape[1:])
-            new[: len(order)] = old[order]
-            setattr(self, name, new)
+        seen, head, count = self._seen, self._state[_HEAD], self._state[_COUNT]
+        grown = np.zeros((2 * seen.shape[0], seen.shape[1]))
+        grown[:count] = seen[(head + np.arange(count)) % seen.shape[0]]
+        self._seen = grown
         self._state[_HEAD] = 0
 
 

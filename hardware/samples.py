@@ -65,21 +65,25 @@ def from_rows(rows: np.ndarray, n_joints: int, n_params: int) -> np.ndarray:
 _V, _OUT = types.float64[:], types.float64[::1]
 
 
-@njit(types.void(_OUT, types.float64, _V, _V, _V, _V, _V, _V, _V, types.float64), cache=True,
-      boundscheck=True)
-def record(row, t, x, u_h, tau, gravity, xi, xi_star, theta, flags):
+@njit(types.void(_OUT, types.float64, _V, _V, _V, _V, _V, _V, _V, types.int64, types.float64),
+      cache=True, boundscheck=True)
+def record(row, t, x, u_h, tau, gravity, xi, xi_star, theta, flags, push):
     """One tick's flat row (the ``sample_dtype`` order) in one compiled call: t, x = [q; q̇],
     u_h, u_r = tau − gravity (what the motors were asked beyond the compensation), ξ(θ),
-    ξ(θ*), θ, flags, and lateness 0 (the real-time loop fills it in)."""
+    ξ(θ*), θ, the flags — with INTERACTING added when ‖u_h‖² > ``push`` (the squared
+    interaction threshold; inf where a tick cannot count as one) — and lateness 0 (the
+    real-time loop fills it in)."""
     n, m = u_h.shape[0], theta.shape[0]
     row[0] = t
     k = 1
     for i in range(2 * n):
         row[k + i] = x[i]
     k += 2 * n
+    size = 0.0
     for i in range(n):
         row[k + i] = u_h[i]
         row[k + n + i] = tau[i] - gravity[i]
+        size += u_h[i] * u_h[i]
     k += 2 * n
     for i in range(2 * n):
         row[k + i] = xi[i]
@@ -87,5 +91,5 @@ def record(row, t, x, u_h, tau, gravity, xi, xi_star, theta, flags):
     k += 4 * n
     for i in range(m):
         row[k + i] = theta[i]
-    row[k + m] = flags
+    row[k + m] = flags | INTERACTING if size > push else flags
     row[k + m + 1] = 0.0

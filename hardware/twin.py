@@ -284,20 +284,23 @@ def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, subs
     s[0], s[1], s[2], s[3], s[4], s[5] = q0, q1, q2, v0, v1, v2
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, boundscheck=True)
-def _encoders(s, rad_per_count, out):
-    """The reading of state s = [q; q̇] into ``out``: whole encoder counts (floor(x + 0.5)
-    rounds to the nearest), and the hardware velocity to one count per second."""
-    for j in range(6):
-        r = rad_per_count[j % 3]
-        out[j] = np.floor(s[j] / r + 0.5) * r
-
-
 @njit("void(float64[:], float64[::1])", cache=True, boundscheck=True)
 def _compensation(q, out):
     """−τ_g(q) into ``out``: the torque that holds the robot still at q."""
     t1, t2, t3 = gravity_torque(q[0], q[1], q[2])
     out[0], out[1], out[2] = -t1, -t2, -t3
+
+
+@njit("void(float64[::1], float64[::1], float64[::1], float64[::1])", cache=True,
+      boundscheck=True)
+def _encoders(s, rad_per_count, out, compensation):
+    """The reading of state s = [q; q̇] into ``out``: whole encoder counts (floor(x + 0.5)
+    rounds to the nearest), and the hardware velocity to one count per second; and the
+    gravity compensation at the read q into ``compensation`` (``_compensation``)."""
+    for j in range(6):
+        r = rad_per_count[j % 3]
+        out[j] = np.floor(s[j] / r + 0.5) * r
+    _compensation(out[:3], compensation)
 
 
 class OpenWristTwin(SimulatedRobot):
@@ -339,6 +342,7 @@ class OpenWristTwin(SimulatedRobot):
         self.i2t_time_constant = 2.0  # s
         self._tau_m = np.zeros(3)
         self._ext_acted = np.zeros(3)  # the external torque that acted over the last step
+        self._read_q = self._read_g = None  # the last reading's q and the compensation there
 
         self._res_t = np.array(ow.RAD_PER_COUNT, dtype=float)
         self._p = np.concatenate((self._b, [10.0 * f for f in self._fk], self._fk, self._qmin,
@@ -349,7 +353,10 @@ class OpenWristTwin(SimulatedRobot):
 
     # -- model -----------------------------------------------------------------------------
     def gravity(self, q) -> np.ndarray:
-        """The compensation torque −τ_g(q) that holds the robot still at q."""
+        """The compensation torque −τ_g(q) that holds the robot still at q (for the last
+        reading's q, the one ``read`` computed with it: do not modify it)."""
+        if q is self._read_q:
+            return self._read_g
         out = np.empty(3)
         _compensation(np.asarray(q, dtype=float), out)
         return out
@@ -412,14 +419,15 @@ class OpenWristTwin(SimulatedRobot):
         return np.array(self._tau_m)
 
     def read(self) -> Reading:
-        x = np.empty(6)
-        _encoders(self._s, self._res_t, x)
+        x, g = np.empty(6), np.empty(3)
+        _encoders(self._s, self._res_t, x, g)
         if self.sensor == "ideal":
             tau_h = self._ext_acted.copy()
         else:
             amps = self.tau_motor / ow.TORQUE_PER_AMP + self.rng.normal(0.0, self.current_noise, 3)
-            tau_h = amps * ow.TORQUE_PER_AMP - self.gravity(x[:3])
+            tau_h = amps * ow.TORQUE_PER_AMP - g
         r = Reading.of_state(self.t, x, tau_h)
+        self._read_q, self._read_g = r.q, g
         return r if self.reading_fault is None else self.reading_fault(r)
 
     def make_estimator(self):

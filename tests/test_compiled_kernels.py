@@ -39,4 +39,4 @@ def test_a_short_array_is_an_index_error_not_a_read_past_its_end():
     from lqrl.strategies.base import eq12
 
     with pytest.raises(IndexError):
-        eq12(np.ones((3, 6)), np.zeros(6), np.zeros(4), np.empty(3))
+        eq12(np.ones((3, 6)), np.zeros(6), np.zeros(4), 1.0, np.empty(3))

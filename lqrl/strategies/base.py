@@ -12,15 +12,17 @@ from lqrl.errors import InputError
 from lqrl.trajectories import Trajectory
 
 
-@njit(types.void(types.float64[:, :], types.float64[:], types.float64[:], types.float64[::1]),
-      cache=True, boundscheck=True)
-def eq12(K, xi, x, out):
-    """Eq. 12 into ``out``: u_r = −K (x − ξ), written K (ξ − x) (compiled: it runs every tick)."""
+@njit(types.void(types.float64[:, :], types.float64[:], types.float64[:], types.float64,
+                 types.float64[::1]), cache=True, boundscheck=True)
+def eq12(K, xi, x, scale, out):
+    """Eq. 12 into ``out``: u_r = −K (x − ξ), written K (ξ − x), times ``scale`` (1 for every
+    strategy but Share, whose gains fall to 0 while the person pushes). Compiled: it runs
+    every tick."""
     for i in range(K.shape[0]):
         u = 0.0
         for k in range(K.shape[1]):
             u += K[i, k] * (xi[k] - x[k])
-        out[i] = u
+        out[i] = scale * u
 
 
 class Strategy(ABC):
@@ -78,8 +80,8 @@ class Strategy(ABC):
         if not math.isfinite(sum(xs) + sum(us)):
             raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
 
-    def _track(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """Eq. 12: u_r = −K (x − ξ) (``eq12``)."""
+    def _track(self, x: np.ndarray, xi: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """Eq. 12: u_r = −K (x − ξ), the gains scaled by ``scale`` (``eq12``)."""
         u_r = np.empty(self.gain.shape[0])
-        eq12(self.gain, xi, x, u_r)
+        eq12(self.gain, xi, x, scale, u_r)
         return u_r

@@ -59,7 +59,7 @@ def _deform_step(buffer, pos, H, u_h, mu, dt, ahead, K, x, xi, u_r):
         w0, w1 = buffer[j, start], buffer[j, start + 1]
         xi[j] = w0
         xi[n + j] = (w1 - w0) / dt
-    eq12(K, xi, x, u_r)
+    eq12(K, xi, x, 1.0, u_r)
     start += 1
     if start > N:  # no room after the window: move it to the buffer's start
         for j in range(n):

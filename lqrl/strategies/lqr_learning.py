@@ -24,7 +24,7 @@ def _linear_step(J, u_h, theta, alpha, lower, upper, options, tau, dt, x, K, the
         for k in range(J.shape[1]):
             v += J[i, k] * theta_out[k]
         xi[i] = v
-    eq12(K, xi, x, u_r)
+    eq12(K, xi, x, 1.0, u_r)
     return tau
 
 

@@ -39,4 +39,4 @@ class Share(Strategy):
             self.scale = 1.0 if since >= self.ramp else max(0.0, since / self.ramp)
         xi = self.family.state(self.theta, self.tau)
         self.tau += dt
-        return self.scale * self._track(x, xi), xi
+        return self._track(x, xi, self.scale), xi
