@@ -116,12 +116,14 @@ class Controller:
         #: simulated world move over their dt (set False to continue another controller's run)
         self.fresh = True
 
-    def tick(self, t: float, dt: float | None = None, out=None):
+    def tick(self, t: float, dt: float | None = None, out=None, xi_star=None):
         """One control tick at trial time t (s); dt (default: the nominal period) is the time
         since the previous tick, over which a simulated robot moves before it is read.
 
         Writes the tick's record as a flat row (``hardware.samples.row_slices``) into ``out``
         or ``self.row`` and returns it; ``sample`` gives it as a structured record.
+        xi_star: ξ(θ*, t) when the caller has it already (``run`` samples a whole trial at
+        once); else it is evaluated here.
         """
         dt = self.dt if dt is None else dt
         robot, sup = self.robot, self.supervisor
@@ -136,7 +138,8 @@ class Controller:
         push = math.inf  # ‖u_h‖² above which the tick counts as interaction (none if not ok)
         ok = True if sup is None else sup.check(t, r)
         ramping = t < self.ramp
-        xi_star = self.correct.state(self.theta_star, t)
+        if xi_star is None:
+            xi_star = self.correct.state(self.theta_star, t)
 
         pushed = None
         if self.participant is not None:
@@ -193,8 +196,9 @@ class Controller:
         steps = int(round(duration / self.dt))
         rows = np.zeros((steps, self.width))
         dt = self.dt
+        xi_star = self.correct.sample(self.theta_star, np.arange(steps) * dt)  # at each k·dt
         for k in range(steps):
-            self.tick(k * dt, dt, rows[k])
+            self.tick(k * dt, dt, rows[k], xi_star[k])
         return from_rows(rows, self.n, self.m)
 
 

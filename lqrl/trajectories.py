@@ -39,6 +39,42 @@ class Trajectory(ABC):
         return np.array([self.state(theta, float(t)) for t in np.asarray(times)])
 
 
+class Lookahead:
+    """ξ(θ, τ) of a fixed θ along a clock that advances by dt per tick, sampled ``chunk`` ticks
+    ahead with ``family.sample`` (one compiled call for a family that has one, instead of a
+    call per tick).
+
+    ``at(τ)`` is ξ(θ, τ): a row of the sampled block when τ is the clock's next time (τ0, then
+    each previous time plus dt, in that order of additions), else ``family.state`` directly (a
+    clock on measured periods, as in the real-time loop). The same numbers either way. The row
+    is shared: read it, do not modify it.
+    """
+
+    def __init__(self, family: Trajectory, theta, t0: float, dt: float, chunk: int = 100):
+        self.family, self.theta = family, np.array(theta, dtype=float)
+        self.dt, self.chunk = float(dt), int(chunk)
+        self._fill(float(t0))
+
+    def _fill(self, t0: float) -> None:
+        times = np.full(self.chunk, self.dt)
+        times[0] = t0
+        times = np.add.accumulate(times)  # sequential: τ, τ + dt, (τ + dt) + dt, …
+        self._rows = np.ascontiguousarray(self.family.sample(self.theta, times))
+        self._times = times.tolist()
+        self._after = self._times[-1] + self.dt  # where the next block starts
+        self._k = 0
+
+    def at(self, tau: float) -> np.ndarray:
+        k = self._k
+        if k == self.chunk and tau == self._after:
+            self._fill(tau)
+            k = 0
+        if k < self.chunk and self._times[k] == tau:
+            self._k = k + 1
+            return self._rows[k]
+        return self.family.state(self.theta, tau)
+
+
 class LinearRegression(Trajectory):
     """ξ(θ, t) = Φ(t) θ (Section 4.3); the learning rule becomes Eq. 10.
 

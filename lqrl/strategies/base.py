@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit, types
 
 from lqrl.errors import InputError
-from lqrl.trajectories import Trajectory
+from lqrl.trajectories import Lookahead, Trajectory
 
 
 @njit(types.void(types.float64[:, :], types.float64[:], types.float64[:], types.float64,
@@ -57,6 +57,7 @@ class Strategy(ABC):
         """Start a new trial at time t0 with θ = θ0."""
         self.theta = self.theta0.copy()
         self.tau = t0
+        self._path = None  # ξ(θ0) sampled ahead (``_fixed_state``), from the first step's dt
 
     @abstractmethod
     def step(self, t: float, x: np.ndarray, u_h: np.ndarray, dt: float):
@@ -79,6 +80,12 @@ class Strategy(ABC):
         # cheaper than numpy's reductions for a few elements
         if not math.isfinite(sum(xs) + sum(us)):
             raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
+
+    def _fixed_state(self, dt: float) -> np.ndarray:
+        """ξ(θ0, τ) now, for a strategy that never changes θ (sampled ahead: ``Lookahead``)."""
+        if self._path is None:
+            self._path = Lookahead(self.family, self.theta0, self.tau, dt)
+        return self._path.at(self.tau)
 
     def _track(self, x: np.ndarray, xi: np.ndarray, scale: float = 1.0) -> np.ndarray:
         """Eq. 12: u_r = −K (x − ξ), the gains scaled by ``scale`` (``eq12``)."""

@@ -14,6 +14,7 @@ from numba import njit, types
 
 from lqrl.errors import InputError
 from lqrl.strategies.base import Strategy, eq12
+from lqrl.trajectories import Lookahead
 
 
 @lru_cache(maxsize=8)
@@ -31,22 +32,19 @@ def deformation_shape(N: int) -> np.ndarray:
 _F64, _VEC, _OUT = types.float64, types.float64[:], types.float64[::1]
 
 
-@njit(types.void(types.float64[:, ::1], types.int64[::1],
-                 types.Array(types.float64, 1, "C", readonly=True), _VEC, _F64, _F64,
-                 types.float64[:, ::1], types.float64[:, :], _VEC, _OUT, _OUT),
-      cache=True, boundscheck=True)
-def _deform_step(buffer, pos, H, u_h, mu, dt, ahead, K, x, xi, u_r):
-    """One tick of Deform in one compiled pass (it runs every tick).
+@njit(types.int64(types.float64[:, ::1], types.int64,
+                  types.Array(types.float64, 1, "C", readonly=True), _VEC, _F64, _F64, _VEC,
+                  types.float64[:, :], _VEC, _OUT, _OUT), cache=True, boundscheck=True)
+def _deform_step(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r):
+    """One tick of Deform in one compiled pass (it runs every tick); returns the new start.
 
-    buffer: the window, joint-major, at columns pos[0] … pos[0] + N − 1 of a buffer twice its
+    buffer: the window, joint-major, at columns start … start + N − 1 of a buffer twice its
     length. A push moves the window by (u_h Hᵀ)·μ, each element as (u_h[j]·H[i])·μ. The desired
     state ξ is the window's first sample and the velocity of its first two; u_r by ``eq12``.
     Then the window shifts one sample (compacted to the buffer's start once there is no room
-    after it) and takes the next original point, row pos[1] of ``ahead`` (ξ(θ0) at the coming
-    times, which the caller refills when it runs out).
+    after it) and takes in ``new_point``, the next original point ξ(θ0).
     """
     n, N = buffer.shape[0], H.shape[0]
-    start = pos[0]
     pushing = False
     for j in range(n):
         pushing = pushing or u_h[j] != 0.0
@@ -66,10 +64,9 @@ def _deform_step(buffer, pos, H, u_h, mu, dt, ahead, K, x, xi, u_r):
             for i in range(N - 1):
                 buffer[j, i] = buffer[j, start + i]
         start = 0
-    k = pos[1]
     for j in range(n):
-        buffer[j, start + N - 1] = ahead[k, j]
-    pos[0], pos[1] = start, k + 1
+        buffer[j, start + N - 1] = new_point[j]
+    return start
 
 
 class Deform(Strategy):
@@ -77,8 +74,9 @@ class Deform(Strategy):
 
     The window is kept joint-major (n × N) in a buffer of twice its length: shifting it moves
     its start by one (the buffer is compacted once every N ticks), and the whole tick is one
-    compiled pass (``_deform_step``). The original points the window takes in are sampled N at
-    a time. The same operations on the same numbers as a window of N samples shifted every tick.
+    compiled pass (``_deform_step``). The original points the window takes in are sampled
+    ahead (``Lookahead``). The same operations on the same numbers as a window of N samples
+    shifted every tick.
     """
 
     name = "deform"
@@ -95,33 +93,22 @@ class Deform(Strategy):
     @property
     def window(self) -> np.ndarray:
         """The next N desired positions, N × n (a view; the first row is the current one)."""
-        start = self._pos[0]
-        return self._buffer[:, start:start + self.N].T
+        return self._buffer[:, self._start:self._start + self.N].T
 
     def reset(self, t0: float = 0.0) -> None:
         super().reset(t0)
         n, N = self.family.n_joints, self.N
         self._buffer = np.empty((n, 2 * N))
         self._buffer[:, :N] = self.family.sample(self.theta, t0 + self.dt * np.arange(N))[:, :n].T
-        self._pos = np.zeros(2, dtype=np.int64)  # the window's start, the next row of ahead
+        self._start = 0
         self._next = t0 + self.dt * N  # the time of the next original point
-        self._refill()
-
-    def _refill(self) -> None:
-        """ξ(θ0) at the next N times the window takes in, each the previous plus dt."""
-        times = np.full(self.N, self.dt)
-        times[0] = self._next
-        times = np.add.accumulate(times)  # in order, as the clock advances tick by tick
-        self._ahead = np.ascontiguousarray(self.family.sample(self.theta, times))
-        self._next = times[-1] + self.dt
-        self._pos[1] = 0
+        self._original = Lookahead(self.family, self.theta, self._next, self.dt)
 
     def step(self, t, x, u_h, dt):
         self._check_inputs(x, u_h)
-        if self._pos[1] == self.N:
-            self._refill()
         xi, u_r = np.empty(x.shape[0]), np.empty(self.gain.shape[0])
-        _deform_step(self._buffer, self._pos, self.H, u_h, self.mu, self.dt, self._ahead,
-                     self.gain, x, xi, u_r)
+        self._start = _deform_step(self._buffer, self._start, self.H, u_h, self.mu, self.dt,
+                                   self._original.at(self._next), self.gain, x, xi, u_r)
+        self._next += self.dt
         self.tau += dt
         return u_r, xi

@@ -12,6 +12,6 @@ class Impedance(Strategy):
 
     def step(self, t, x, u_h, dt):
         self._check_inputs(x, u_h)
-        xi = self.family.state(self.theta, self.tau)
+        xi = self._fixed_state(dt)
         self.tau += dt
         return self._track(x, xi), xi

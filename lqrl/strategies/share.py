@@ -37,6 +37,6 @@ class Share(Strategy):
         else:
             since = t - self.last_interaction - self.quiet
             self.scale = 1.0 if since >= self.ramp else max(0.0, since / self.ramp)
-        xi = self.family.state(self.theta, self.tau)
+        xi = self._fixed_state(dt)
         self.tau += dt
         return self._track(x, xi, self.scale), xi
