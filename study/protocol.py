@@ -7,6 +7,7 @@ what is wrong. ``Protocol.trial_spec(strategy, task)`` is what the controller ru
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -87,6 +88,10 @@ class Protocol:
 
     def gain(self) -> np.ndarray:
         """The LQR gain K (n × 2n) of Eq. 12 on the linearised plant, from this protocol's Q, R."""
+        return self._gain.copy()
+
+    @functools.cached_property
+    def _gain(self) -> np.ndarray:  # solved once per protocol: every trial spec needs it
         A, B = joint_space_model(self.inertia, self.damping)
         K, _, _ = lqr(A, B, self.Q, self.R)
         return K

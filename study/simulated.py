@@ -199,7 +199,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
         p.unlink(missing_ok=True)
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
-    store = Store(partial, create=True, protocol=protocol, durable=False)
+    store = Store(partial, create=True, protocol=protocol, durable=False, scratch=True)
     plant = (protocol.inertia, protocol.damping, protocol.dt)
     try:
         managers, queues, jobs, extra = {}, {}, [], {}

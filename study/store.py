@@ -107,6 +107,11 @@ CREATE INDEX events_trial ON events (trial_id);
 """
 
 
+#: 64 KiB pages: a trial's samples are BLOBs of tens to hundreds of kB, which then span a few
+#: pages rather than dozens (fewer page writes per commit, faster reads)
+PAGE_SIZE = 65536
+
+
 def _utc(series: pd.Series) -> pd.Series:
     return pd.to_datetime(series, unit="s", utc=True)
 
@@ -117,13 +122,19 @@ class Store:
     ``readonly=True`` only reads (analysis, export), also from an archive in a read-only folder.
 
     Safe to share between threads (one lock around the connection).
+
+    ``scratch=True`` is for a file that is built whole under a temporary name and only then
+    becomes a study (``simulate study``): while it is open the rollback journal stays in memory
+    instead of the write-ahead log, so each page is written once, not twice (a crash leaves a
+    file to delete, which its builder does); closing turns it into WAL like every study.
     """
 
     def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
                  protocol: Protocol | None = None, durable: bool = True,
-                 readonly: bool = False):
+                 readonly: bool = False, scratch: bool = False):
         self.path = Path(path)
         self.readonly = readonly
+        self.scratch = scratch and not readonly
         self._lock = threading.RLock()
         self._batches: dict[int, int] = {}
         exists = self.path.exists()
@@ -167,6 +178,7 @@ class Store:
         tmp.unlink(missing_ok=True)
         con = sqlite3.connect(tmp, isolation_level=None)
         try:
+            con.execute(f"PRAGMA page_size = {PAGE_SIZE}")  # before the first table
             con.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             con.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
@@ -205,11 +217,15 @@ class Store:
             )
         self.schema_version = version
         self._protocol = protocol_from_json(meta["protocol"], f"{self.path} (stored protocol)")
+        if self.scratch:
+            con.execute("PRAGMA journal_mode = MEMORY")
         self._con = con
 
     def close(self) -> None:
         with self._lock:
             if getattr(self, "_con", None) is not None:
+                if self.scratch:
+                    self._con.execute("PRAGMA journal_mode = WAL")
                 self._con.close()
                 self._con = None
 
