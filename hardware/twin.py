@@ -207,14 +207,42 @@ def dynamics(q0: float, q1: float, q2: float, v0: float, v1: float, v2: float):
 
 # ``_advance``'s per-step constants, packed in one float array (``OpenWristTwin._p``):
 # damping b, tanh-friction slope 10·F_k, Coulomb F_k, lower and upper joint limits (3 each),
-# hard-stop stiffness and damping, peak and continuous joint torques (3 each)
-_B, _SLOPE, _FK, _LO, _HI, _KS, _BS, _PEAK, _CONT = 0, 3, 6, 9, 12, 15, 16, 17, 20
+# hard-stop stiffness and damping, peak and continuous joint torques, encoder resolution (3 each)
+_B, _SLOPE, _FK, _LO, _HI, _KS, _BS, _PEAK, _CONT, _RES = 0, 3, 6, 9, 12, 15, 16, 17, 20, 23
+# the twin's variables, packed in one float array (``OpenWristTwin._w``): the state [q; q̇],
+# the i²t budget, the motors' torque and the external torque that acted over the last step,
+# the commanded and the external torque for the next (3 each)
+_S, _I2T, _TAU_M, _ACTED, _CMD, _EXT, _W = 0, 6, 9, 12, 15, 18, 21
+# a reading, in one float array: [q; q̇] from the encoders, the compensation there, tau_h
+_X, _G, _TAU_H, _R = 0, 6, 9, 12
 
 
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
-      "float64[::1], float64, float64, int64, float64)", cache=True, boundscheck=True)
-def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, substeps, i2t_tc):
-    """One control period of the twin, in place on its state s = [q; q̇] and its i²t budget.
+@njit("void(float64[:], float64[:])", cache=True, boundscheck=True)
+def _compensation(q, out):
+    """−τ_g(q) into ``out``: the torque that holds the robot still at q."""
+    t1, t2, t3 = gravity_torque(q[0], q[1], q[2])
+    out[0], out[1], out[2] = -t1, -t2, -t3
+
+
+@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, boundscheck=True)
+def _read(w, p, out):
+    """The reading of the state into ``out``: whole encoder counts (floor(x + 0.5) rounds to
+    the nearest), the hardware velocity to one count per second, the gravity compensation at
+    the read q (``_compensation``), and the external torque that acted (an ideal sensor's
+    tau_h)."""
+    for j in range(6):
+        r = p[_RES + j % 3]
+        out[_X + j] = np.floor(w[_S + j] / r + 0.5) * r
+    _compensation(out[_X:_X + 3], out[_G:_G + 3])
+    for j in range(3):
+        out[_TAU_H + j] = w[_ACTED + j]
+
+
+@njit("void(float64[::1], float64[::1], float64[::1], float64, float64, int64, float64)",
+      cache=True, boundscheck=True)
+def _advance(w, p, reading, dt, nominal_dt, substeps, i2t_tc):
+    """One control period of the twin, in place on its variables w (the state s = [q; q̇], the
+    i²t budget, …), then its new reading into ``reading`` (``_read``).
 
     Motors: the command saturated at the peak torque, or at the continuous one once the i²t
     budget is used; the budget low-passes (τ/τ_cont)² with time constant ``i2t_tc``. Then
@@ -224,18 +252,18 @@ def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, subs
     """
     k = dt / i2t_tc
     for j in range(3):
-        lim = p[_CONT + j] if i2t[j] >= 1.0 else p[_PEAK + j]
-        u = tau_cmd[j]
+        lim = p[_CONT + j] if w[_I2T + j] >= 1.0 else p[_PEAK + j]
+        u = w[_CMD + j]
         u = lim if u > lim else (-lim if u < -lim else u)
         r = u / p[_CONT + j]
-        i2t[j] += k * (r * r - i2t[j])
-        tau_m[j] = u
-        ext_acted[j] = tau_ext[j]
-    q0, q1, q2, v0, v1, v2 = s[0], s[1], s[2], s[3], s[4], s[5]
+        w[_I2T + j] += k * (r * r - w[_I2T + j])
+        w[_TAU_M + j] = u
+        w[_ACTED + j] = w[_EXT + j]
+    q0, q1, q2, v0, v1, v2 = w[0], w[1], w[2], w[3], w[4], w[5]
     (m11, m22, m33, m12, m13, m23), (k0, k1, k2) = dynamics(q0, q1, q2, v0, v1, v2)
-    d0 = tau_m[0] + tau_ext[0] + k0
-    d1 = tau_m[1] + tau_ext[1] + k1
-    d2 = tau_m[2] + tau_ext[2] + k2
+    d0 = w[_TAU_M] + w[_EXT] + k0
+    d1 = w[_TAU_M + 1] + w[_EXT + 1] + k1
+    d2 = w[_TAU_M + 2] + w[_EXT + 2] + k2
     steps = substeps if dt <= nominal_dt * 1.001 else \
         substeps * math.ceil(dt / nominal_dt - 1e-9)
     h = dt / steps
@@ -281,26 +309,8 @@ def _advance(s, i2t, tau_m, ext_acted, tau_cmd, tau_ext, p, dt, nominal_dt, subs
         v0 += h * a0
         v1 += h * a1
         v2 += h * a2
-    s[0], s[1], s[2], s[3], s[4], s[5] = q0, q1, q2, v0, v1, v2
-
-
-@njit("void(float64[:], float64[::1])", cache=True, boundscheck=True)
-def _compensation(q, out):
-    """−τ_g(q) into ``out``: the torque that holds the robot still at q."""
-    t1, t2, t3 = gravity_torque(q[0], q[1], q[2])
-    out[0], out[1], out[2] = -t1, -t2, -t3
-
-
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1])", cache=True,
-      boundscheck=True)
-def _encoders(s, rad_per_count, out, compensation):
-    """The reading of state s = [q; q̇] into ``out``: whole encoder counts (floor(x + 0.5)
-    rounds to the nearest), and the hardware velocity to one count per second; and the
-    gravity compensation at the read q into ``compensation`` (``_compensation``)."""
-    for j in range(6):
-        r = rad_per_count[j % 3]
-        out[j] = np.floor(s[j] / r + 0.5) * r
-    _compensation(out[:3], compensation)
+    w[0], w[1], w[2], w[3], w[4], w[5] = q0, q1, q2, v0, v1, v2
+    _read(w, p, reading)
 
 
 class OpenWristTwin(SimulatedRobot):
@@ -318,8 +328,11 @@ class OpenWristTwin(SimulatedRobot):
         current_noise: float = 0.01,
         q0=None,
     ):
-        self._s = np.zeros(6)  # q, q̇ (rad, rad/s)
+        self._w = np.zeros(_W)  # the twin's variables (see ``_W``), q and q̇ first
+        self._s = self._w[_S:_S + 6]  # q, q̇ (rad, rad/s)
         super().__init__(3, ow.LIMITS, dt)
+        # the command and the external torque the base class keeps live in ``_w`` too
+        self.tau_cmd, self.tau_ext = self._w[_CMD:_CMD + 3], self._w[_EXT:_EXT + 3]
         if int(substeps) < 1:
             raise InputError(f"twin substeps must be >= 1, got {substeps}")
         if sensor not in ("ideal", "current"):
@@ -338,16 +351,15 @@ class OpenWristTwin(SimulatedRobot):
         self._qmax = tuple(float(v) for v in ow.Q_MAX)
         self._peak = tuple(float(v) for v in ow.TAU_PEAK)
         self._cont = tuple(float(v) for v in ow.TAU_CONT)
-        self._i2t = np.zeros(3)  # low-passed (τ/τ_cont)²: >= 1 means the budget is used
+        self._i2t = self._w[_I2T:_I2T + 3]  # low-passed (τ/τ_cont)²: >= 1: budget used
         self.i2t_time_constant = 2.0  # s
-        self._tau_m = np.zeros(3)
-        self._ext_acted = np.zeros(3)  # the external torque that acted over the last step
+        self._tau_m = self._w[_TAU_M:_TAU_M + 3]
         self._read_q = self._read_g = None  # the last reading's q and the compensation there
-
-        self._res_t = np.array(ow.RAD_PER_COUNT, dtype=float)
         self._p = np.concatenate((self._b, [10.0 * f for f in self._fk], self._fk, self._qmin,
-                                  self._qmax, hard_stop, self._peak, self._cont)).astype(float)
-        assert self._p.shape == (_CONT + 3,)
+                                  self._qmax, hard_stop, self._peak, self._cont,
+                                  ow.RAD_PER_COUNT)).astype(float)
+        assert self._p.shape == (_RES + 3,)
+        self._reading = None  # the reading the last advance left (None: read the state now)
         if q0 is not None:
             self.set_state(q0)
 
@@ -393,6 +405,7 @@ class OpenWristTwin(SimulatedRobot):
     @q.setter
     def q(self, value) -> None:
         self._s[:3] = value
+        self._reading = None
 
     @property
     def qd(self) -> np.ndarray:
@@ -401,6 +414,7 @@ class OpenWristTwin(SimulatedRobot):
     @qd.setter
     def qd(self, value) -> None:
         self._s[3:] = value
+        self._reading = None
 
     def set_state(self, q, qd=None) -> None:
         self.q = q
@@ -409,8 +423,9 @@ class OpenWristTwin(SimulatedRobot):
 
     def advance(self, dt: float | None = None) -> None:
         dt = self.dt if dt is None else float(dt)
-        _advance(self._s, self._i2t, self._tau_m, self._ext_acted, self.tau_cmd, self.tau_ext,
-                 self._p, dt, self.dt, self.substeps, self.i2t_time_constant)
+        self._reading = np.empty(_R)
+        _advance(self._w, self._p, self._reading, dt, self.dt, self.substeps,
+                 self.i2t_time_constant)
         self.t += dt
 
     @property
@@ -419,10 +434,13 @@ class OpenWristTwin(SimulatedRobot):
         return np.array(self._tau_m)
 
     def read(self) -> Reading:
-        x, g = np.empty(6), np.empty(3)
-        _encoders(self._s, self._res_t, x, g)
+        buf = self._reading
+        if buf is None:  # nothing advanced since the state was set
+            buf = self._reading = np.empty(_R)
+            _read(self._w, self._p, buf)
+        x, g = buf[_X:_X + 6], buf[_G:_G + 3]
         if self.sensor == "ideal":
-            tau_h = self._ext_acted.copy()
+            tau_h = buf[_TAU_H:_TAU_H + 3]
         else:
             amps = self.tau_motor / ow.TORQUE_PER_AMP + self.rng.normal(0.0, self.current_noise, 3)
             tau_h = amps * ow.TORQUE_PER_AMP - g
