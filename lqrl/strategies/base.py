@@ -25,6 +25,22 @@ def eq12(K, xi, x, scale, out):
         out[i] = scale * u
 
 
+@njit(types.int64(types.float64[:], types.float64[:], types.int64), cache=True,
+      boundscheck=True)
+def input_problem(x, u_h, n):
+    """0 if x is a state of 2n values and u_h a torque of n, all finite; else 1 (a wrong size)
+    or 2 (NaN or ±inf). Compiled ticks call it before they change anything."""
+    if x.shape[0] != 2 * n or u_h.shape[0] != n:
+        return 1
+    for v in x:
+        if not math.isfinite(v):
+            return 2
+    for v in u_h:
+        if not math.isfinite(v):
+            return 2
+    return 0
+
+
 class Strategy(ABC):
     """A controller that tracks a desired trajectory and reacts to the human torque u_h.
 
@@ -69,17 +85,17 @@ class Strategy(ABC):
         return self.family.sample(self.theta, times)[:, : self.family.n_joints]
 
     def _check_inputs(self, x: np.ndarray, u_h: np.ndarray) -> None:
-        """x must be the 2n state and u_h the n torques (the compiled kernels do not check
-        bounds), all finite."""
-        xs, us = x.tolist(), u_h.tolist()
+        """x must be the 2n state and u_h the n torques, all finite (``input_problem``)."""
+        if input_problem(x, u_h, self.family.n_joints):
+            self._reject(x, u_h)
+
+    def _reject(self, x: np.ndarray, u_h: np.ndarray):
+        """Raise the InputError for inputs that ``input_problem`` refused."""
         n = self.family.n_joints
-        if len(xs) != 2 * n or len(us) != n:
+        if input_problem(x, u_h, n) == 1:
             raise InputError(f"{self.name}: need a state of {2 * n} and a human torque of {n} "
-                             f"values, got {len(xs)} and {len(us)}")
-        # one sum catches NaN and ±inf in either input (inf − inf is NaN too); on Python floats,
-        # cheaper than numpy's reductions for a few elements
-        if not math.isfinite(sum(xs) + sum(us)):
-            raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
+                             f"values, got {len(x)} and {len(u_h)}")
+        raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
 
     def _fixed_state(self, dt: float) -> np.ndarray:
         """ξ(θ0, τ) now, for a strategy that never changes θ (sampled ahead: ``Lookahead``)."""

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, types
 
 from lqrl.errors import InputError
-from lqrl.strategies.base import Strategy, eq12
+from lqrl.strategies.base import Strategy, eq12, input_problem
 from lqrl.trajectories import Lookahead
 
 
@@ -42,9 +42,12 @@ def _deform_step(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r):
     length. A push moves the window by (u_h Hᵀ)·μ, each element as (u_h[j]·H[i])·μ. The desired
     state ξ is the window's first sample and the velocity of its first two; u_r by ``eq12``.
     Then the window shifts one sample (compacted to the buffer's start once there is no room
-    after it) and takes in ``new_point``, the next original point ξ(θ0).
+    after it) and takes in ``new_point``, the next original point ξ(θ0). Returns −1, having
+    changed nothing, if x or u_h is refused by ``input_problem``.
     """
     n, N = buffer.shape[0], H.shape[0]
+    if input_problem(x, u_h, n):
+        return -1
     pushing = False
     for j in range(n):
         pushing = pushing or u_h[j] != 0.0
@@ -105,10 +108,12 @@ class Deform(Strategy):
         self._original = Lookahead(self.family, self.theta, self._next, self.dt)
 
     def step(self, t, x, u_h, dt):
-        self._check_inputs(x, u_h)
-        xi, u_r = np.empty(x.shape[0]), np.empty(self.gain.shape[0])
-        self._start = _deform_step(self._buffer, self._start, self.H, u_h, self.mu, self.dt,
-                                   self._original.at(self._next), self.gain, x, xi, u_r)
+        xi, u_r = np.empty(2 * self.family.n_joints), np.empty(self.gain.shape[0])
+        start = _deform_step(self._buffer, self._start, self.H, u_h, self.mu, self.dt,
+                             self._original.at(self._next), self.gain, x, xi, u_r)
+        if start < 0:
+            self._reject(x, u_h)
+        self._start = start
         self._next += self.dt
         self.tau += dt
         return u_r, xi
