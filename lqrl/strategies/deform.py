@@ -54,8 +54,9 @@ def _deform_step(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r):
     if pushing:
         for j in range(n):
             u = u_h[j]
+            window = buffer[j, start:start + N]  # a 1-D view: one index check per element
             for i in range(N):
-                buffer[j, start + i] += u * H[i] * mu
+                window[i] += u * H[i] * mu
     for j in range(n):
         w0, w1 = buffer[j, start], buffer[j, start + 1]
         xi[j] = w0
