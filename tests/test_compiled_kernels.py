@@ -4,6 +4,8 @@ middle of the 1 kHz loop (a push, a trial start). And every kernel checks its in
 of the wrong size raises IndexError instead of reading or writing past its end."""
 
 import importlib
+import io
+import pickle
 import pkgutil
 
 import numpy as np
@@ -40,3 +42,21 @@ def test_a_short_array_is_an_index_error_not_a_read_past_its_end():
 
     with pytest.raises(IndexError):
         eq12(np.ones((3, 6)), np.zeros(6), np.zeros(4), 1.0, np.empty(3))
+
+
+@pytest.mark.parametrize("name", ["lqrl", "share", "deform"])
+def test_a_strategy_goes_to_the_controller_process_without_a_kernel(name):
+    # the controller process receives its strategy pickled; a kernel pickled along with it
+    # would be rebuilt there and compiled anew, seconds inside the 1 kHz loop
+    from hardware.trial import build_strategy
+    from study.protocol import load_protocol
+
+    class NoKernels(pickle.Pickler):
+        def reducer_override(self, obj):
+            if isinstance(obj, CPUDispatcher):
+                raise AssertionError(f"{name}: the pickled strategy holds kernel {obj}")
+            return NotImplemented
+
+    strategy = build_strategy(load_protocol().trial_spec(name, "global"))
+    strategy.step(0.0, np.zeros(6), np.array([0.5, 0.2, 0.1]), 1e-3)
+    NoKernels(io.BytesIO()).dump(strategy)

@@ -75,15 +75,17 @@ class LQRLearning(Strategy):
         if family.linear and family.rate_index is not None:
             raise ValueError("a linear trajectory family cannot have a rate parameter")
         self._rule_arrays = self.rule.arrays(family)  # the rule's fields are fixed from here on
-        self._compiled_tick = _COMPILED_TICKS.get(type(family))
 
     def step(self, t, x, u_h, dt):
         family, tau = self.family, self.tau
-        if self._compiled_tick is not None:
+        # looked up, not kept: a strategy is pickled to the controller process, where a
+        # pickled kernel is rebuilt and compiled anew (seconds, inside the 1 kHz loop)
+        compiled_tick = _COMPILED_TICKS.get(type(family))
+        if compiled_tick is not None:
             theta, xi, u_r = np.empty(self.theta.shape[0]), np.empty(2 * family.n_joints), \
                 np.empty(self.gain.shape[0])
-            tau = self._compiled_tick(u_h, self.theta, *self._rule_arrays, tau, dt, x,
-                                      self.gain, theta, xi, u_r)
+            tau = compiled_tick(u_h, self.theta, *self._rule_arrays, tau, dt, x, self.gain,
+                                theta, xi, u_r)
             if tau != tau:  # NaN: the inputs were refused
                 self._reject(x, u_h)
             self.theta = theta
