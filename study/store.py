@@ -107,9 +107,10 @@ CREATE INDEX events_trial ON events (trial_id);
 """
 
 
-#: 64 KiB pages: a trial's samples are BLOBs of tens to hundreds of kB, which then span a few
-#: pages rather than dozens (fewer page writes per commit, faster reads)
-PAGE_SIZE = 65536
+#: the page size of a file built whole (``scratch``): its sample BLOBs are whole seconds
+#: (264 kB), which then span 5 pages instead of 65 (half the CPU to write). A recorded session
+#: keeps SQLite's 4 KiB: its 100 ms commits (26 kB) take 0.3 ms instead of 0.9 ms with 64 KiB.
+SCRATCH_PAGE_SIZE = 65536
 
 
 def _utc(series: pd.Series) -> pd.Series:
@@ -126,7 +127,8 @@ class Store:
     ``scratch=True`` is for a file that is built whole under a temporary name and only then
     becomes a study (``simulate study``): while it is open the rollback journal stays in memory
     instead of the write-ahead log, so each page is written once, not twice (a crash leaves a
-    file to delete, which its builder does); closing turns it into WAL like every study.
+    file to delete, which its builder does); closing turns it into WAL like every study. It is
+    created with larger pages (``SCRATCH_PAGE_SIZE``).
     """
 
     def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
@@ -178,7 +180,8 @@ class Store:
         tmp.unlink(missing_ok=True)
         con = sqlite3.connect(tmp, isolation_level=None)
         try:
-            con.execute(f"PRAGMA page_size = {PAGE_SIZE}")  # before the first table
+            if self.scratch:  # before the first table
+                con.execute(f"PRAGMA page_size = {SCRATCH_PAGE_SIZE}")
             con.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             con.executescript("BEGIN;" + _SCHEMA + "COMMIT;")

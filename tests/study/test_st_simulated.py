@@ -1,6 +1,7 @@
 """Simulated studies end to end: a real study file, synthetic answers, export, the CLI."""
 
 import csv
+import sqlite3
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from hardware.samples import INTERACTING, RAMP, sample_dtype
 from lqrl.trajectories import WristFamily
 from study.protocol import load_protocol
 from study.simulated import Experience, experience, synthetic_answers
-from study.store import Store, find_studies
+from study.store import SCRATCH_PAGE_SIZE, Store, find_studies
 
 
 def test_the_toml_helper_round_trips_the_tiny_protocol(tiny_toml, tiny_protocol):
@@ -47,6 +48,11 @@ def test_simulated_study_is_a_complete_synthetic_study(simulated):
         assert answers["value"].between(1, 7).all()
         assert store.integrity_check() == "ok"
     assert not list((root / "data").glob("*.partial*"))
+    # built with its journal in memory, it ends a study like any other: WAL, 64 KiB pages
+    con = sqlite3.connect(path)
+    assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert con.execute("PRAGMA page_size").fetchone()[0] == SCRATCH_PAGE_SIZE == 65536
+    con.close()
 
 
 def test_the_same_seed_gives_the_same_study(simulated, tmp_path):
