@@ -170,7 +170,17 @@ class _Loop:
         self.ctrl_t0 = now
         self.mode = mode
         self.trial_end = math.inf
+        # the state first: a reader never sees the trial over while the state says running
+        self.status.v[STATE] = self._state(0.0)
         self.status.v[TRIAL_RUNNING] = 0.0
+
+    def _state(self, t: float) -> int:
+        """The status's state code (``STATES``) at trial time t."""
+        if self.sup.safe:
+            return 5 if self.robot.state is RobotState.FAULT else 4
+        if self.mode == "trial":
+            return 1 if t < self.ctrl.ramp else 2
+        return 3 if self.mode == "done" else 0
 
     # -- commands --------------------------------------------------------------------------
     def _command(self, msg, now: float) -> None:
@@ -272,19 +282,12 @@ class _Loop:
                 self._end_trial(start, "idle")
             # -- status
             if self.sup.safe:
-                state = 5 if robot_fault else 4
                 if self.sup.fault != fault_shown:
                     fault_shown = self.sup.fault
                     self.status.set_fault(fault_shown)
-            elif self.mode == "trial":
-                state = 1 if t < self.ctrl.ramp else 2
-            elif self.mode == "done":
-                state = 3
             else:
-                state = 0
-            if not self.sup.safe:
                 fault_shown = None
-            v[STATE] = state
+            v[STATE] = self._state(t)
             v[T] = t
             v[Q:Q + 3] = row[self.s_q]
             v[QD:QD + 3] = row[self.s_qd]
@@ -553,6 +556,8 @@ class ControllerProcess:
         beat = v[LOOP_BEAT]
         alive = bool(self._proc is not None and self._proc.is_alive()
                      and v[STARTED] == 1.0 and time.monotonic() - beat < 0.5)
+        # the trial flag before the state: the loop ends a trial by writing the state first
+        trial_running = bool(v[TRIAL_RUNNING]) and alive
         state = STATES[int(v[STATE])]
         if not alive and v[STARTED] != 0:
             state = "fault"
@@ -563,7 +568,7 @@ class ControllerProcess:
             "rate_hz": float(rate), "late_p50_us": float(p50), "late_p99_us": float(p99),
             "late_max_us": lmax, "missed": int(v[MISSED]), "state": state,
             "fault": fault if state in ("safe", "fault") else None,
-            "trial_running": bool(v[TRIAL_RUNNING]) and alive, "t": float(v[T]),
+            "trial_running": trial_running, "t": float(v[T]),
             "alive": alive, "q": v[Q:Q + 3].copy(), "qd": v[QD:QD + 3].copy(),
             "u_h": v[U_H:U_H + 3].copy(), "ticks": int(v[TICKS]), "dt": float(v[DT]),
             "trials_started": int(v[TRIAL_SEQ]), "lost": self.lost,
