@@ -46,8 +46,8 @@ def test_lookahead_gives_the_state_at_every_tick_of_the_clock_and_off_it():
     for _ in range(30):  # the clock a strategy keeps: each time the previous plus dt
         np.testing.assert_array_equal(ahead.at(tau), family.state(theta, tau))
         tau += dt
-    # a measured period off the grid: the state at that time all the same, then the grid again
-    for tau in (tau + 0.37 * dt, tau + 2.01 * dt, tau + 5 * dt):
-        np.testing.assert_array_equal(ahead.at(tau), family.state(theta, tau))
+    # measured periods off the grid: the state at those times all the same
+    for late in (tau + 0.37 * dt, tau + 2.01 * dt, tau + 5 * dt):
+        np.testing.assert_array_equal(ahead.at(late), family.state(theta, late))
     np.testing.assert_array_equal(family.sample(theta, [0.0, 0.5]),
                                   [family.state(theta, 0.0), family.state(theta, 0.5)])
