@@ -103,10 +103,7 @@ class LQRLearning(Strategy):
             self.tau = tau + dt
             return u_r, xi
         else:
-            J = family.jacobian(self.theta, tau)
-            theta = np.empty(J.shape[1])
-            self.tau = eq9(J, u_h, self.theta, *self._rule_arrays, tau, dt, theta)
-            self.theta = theta
-            xi = family.state(theta, self.tau)
+            self.theta, self.tau = self.rule.update(family, self.theta, tau, u_h, dt)
+            xi = family.state(self.theta, self.tau)
         self.tau += dt
         return self._track(x, xi), xi
