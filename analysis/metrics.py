@@ -1,7 +1,8 @@
 """The paper's objective measures of one trial (Section 7.2), from its recorded samples.
 
 Every function takes the structured sample array of ``hardware.samples.sample_dtype(n, m)``
-(fields t, q, qd, u_h, u_r, xi, xi_star, theta, flags, late) as the store returns it.
+(fields t, q, qd, u_h, u_r, xi, xi_star, theta, flags, late) as the store returns it. The cost
+(Eqs. 2-3) has its own module, ``analysis.cost``.
 """
 
 from __future__ import annotations
@@ -10,43 +11,12 @@ import math
 
 import numpy as np
 
+from analysis.cost import require_samples, total_cost
 from analysis.smoothness import sparc
 from lqrl.trajectories import Trajectory
 
 #: the per-trial measures, in the order of trials.csv
 MEASURES = ("cost", "interaction_time", "smoothness", "final_parameter_error")
-
-
-def _check(samples: np.ndarray, need: int = 2) -> None:
-    if samples.dtype.names is None or "t" not in samples.dtype.names:
-        raise ValueError("expected a structured sample array (hardware.samples.sample_dtype)")
-    if samples.shape[0] < need:
-        raise ValueError(f"a trial needs at least {need} samples, got {samples.shape[0]}")
-
-
-def state(samples: np.ndarray) -> np.ndarray:
-    """The robot's state x = [q; q̇] per sample, shape (N, 2n)."""
-    return np.concatenate([samples["q"], samples["qd"]], axis=1)
-
-
-def _quadratic(e: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """eᵀ W e per row (elementwise for a diagonal W; no BLAS threads for these tiny sizes)."""
-    W = np.asarray(W, dtype=float)
-    if np.count_nonzero(W - np.diag(np.diag(W))) == 0:
-        return np.einsum("ni,ni,i->n", e, e, np.diag(W))
-    return np.einsum("ni,ij,nj->n", e, W, e)
-
-
-def loss(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Eq. 3 per sample: ‖x − ξ(θ*)‖²_Q + ‖u_r‖²_R, shape (N,)."""
-    e = state(samples) - samples["xi_star"]
-    return _quadratic(e, Q) + _quadratic(np.ascontiguousarray(samples["u_r"]), R)
-
-
-def total_cost(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
-    """Eq. 2: J(θ*) = ∫ L dt over the whole trial, trapezoidal in the recorded sample times."""
-    _check(samples)
-    return float(np.trapezoid(loss(samples, Q, R), samples["t"]))
 
 
 def _norm(a: np.ndarray) -> np.ndarray:
@@ -63,7 +33,7 @@ def _durations(t: np.ndarray) -> np.ndarray:
 
 def interaction_time(samples: np.ndarray, threshold: float) -> float:
     """Time (s) during which the participant's torque ‖u_h‖ exceeded ``threshold`` (N·m)."""
-    _check(samples)
+    require_samples(samples)
     above = _norm(samples["u_h"]) > threshold
     return float(_durations(samples["t"])[above].sum())
 
@@ -75,7 +45,7 @@ def speed(samples: np.ndarray) -> np.ndarray:
 
 def sample_rate(samples: np.ndarray) -> float:
     """The recording rate (Hz) from the median sample interval."""
-    _check(samples)
+    require_samples(samples)
     dt = float(np.median(np.diff(samples["t"])))
     if not dt > 0:
         raise ValueError("sample times do not increase")
@@ -89,7 +59,7 @@ def smoothness(samples: np.ndarray) -> float:
 
 def final_theta(samples: np.ndarray) -> np.ndarray:
     """θ at the end of the trial."""
-    _check(samples, need=1)
+    require_samples(samples, need=1)
     return np.array(samples["theta"][-1], dtype=float)
 
 
@@ -126,12 +96,12 @@ def period(family: Trajectory, theta) -> float:
 
 def corrections(samples: np.ndarray, threshold: float) -> int:
     """How many separate corrections: onsets of ‖u_h‖ > ``threshold`` (N·m) (Section 6.3)."""
-    _check(samples, need=1)
+    require_samples(samples, need=1)
     above = np.linalg.norm(samples["u_h"], axis=1) > threshold
     return int(above[0]) + int(np.count_nonzero(above[1:] & ~above[:-1]))
 
 
 def human_effort(samples: np.ndarray) -> float:
     """The person's effort ∫‖u_h‖ dt (N·m·s) over the trial (Section 6.1)."""
-    _check(samples)
+    require_samples(samples)
     return float(np.trapezoid(np.linalg.norm(samples["u_h"], axis=1), samples["t"]))

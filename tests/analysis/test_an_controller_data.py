@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from analysis import metrics
+from analysis import cost, metrics
 from hardware.controller import run_trial
 from hardware.participants import ActualParticipant
 from hardware.samples import INTERACTING, RAMP
@@ -47,5 +47,5 @@ def test_cost_speed_and_learning_on_recorded_samples(recorded):
     k = len(s) // 2
     x = np.concatenate([s["q"][k], s["qd"][k]])
     e = x - s["xi_star"][k]
-    assert metrics.loss(s[k:k + 1], protocol.Q, protocol.R)[0] == pytest.approx(
+    assert cost.loss(s[k:k + 1], protocol.Q, protocol.R)[0] == pytest.approx(
         e @ protocol.Q @ e + s["u_r"][k] @ protocol.R @ s["u_r"][k])

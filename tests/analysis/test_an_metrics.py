@@ -10,32 +10,6 @@ Q = np.diag([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
 R = np.diag([0.5, 0.5, 0.25])
 
 
-def test_total_cost_is_eq2_with_eq3(samples):
-    s = samples(duration=10.0)
-    e = np.array([0.1, -0.2, 0.05, 0.0, 0.3, 0.0])
-    s["xi_star"] = np.array([0.2, 0.1, 0.0, 0.0, 0.0, 0.0])
-    x = s["xi_star"] + e
-    s["q"], s["qd"] = x[:, :3], x[:, 3:]
-    s["u_r"] = [0.2, -0.4, 1.0]
-    per_second = e @ Q @ e + np.array([0.2, -0.4, 1.0]) @ R @ np.array([0.2, -0.4, 1.0])
-    T = s["t"][-1] - s["t"][0]
-    assert metrics.total_cost(s, Q, R) == pytest.approx(per_second * T, rel=1e-12)
-
-
-def test_total_cost_integrates_a_time_varying_error(samples):
-    s = samples(duration=2.0)
-    s["q"][:, 1] = s["t"]  # error in FE grows linearly: ∫ 2 t² dt over [0, T] = 2 T³ / 3
-    T = s["t"][-1]
-    assert metrics.total_cost(s, Q, R) == pytest.approx(2 * T**3 / 3, rel=1e-5)
-
-
-def test_perfect_tracking_without_effort_costs_nothing(samples):
-    s = samples()
-    s["xi_star"][:, 1] = np.sin(s["t"])
-    s["q"][:, 1] = np.sin(s["t"])
-    assert metrics.total_cost(s, Q, R) == 0.0
-
-
 def test_interaction_time_counts_the_time_above_the_threshold(samples):
     s = samples(duration=10.0)
     s["u_h"][2000:4500] = [0.008, 0.008, 0.008]  # each joint below 0.01 but ‖u_h‖ = 0.0139
@@ -76,5 +50,8 @@ def test_final_parameter_error_and_learned_trajectory(samples):
 
 
 def test_measures_refuse_a_trial_without_samples(samples):
-    with pytest.raises(ValueError):
-        metrics.total_cost(samples(duration=0.0), Q, R)
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        metrics.interaction_time(samples(duration=0.0), 0.01)
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        metrics.trial_measures(samples(duration=0.001), Q=Q, R=R, threshold=0.01,
+                               theta_star=np.zeros(7))
