@@ -1,0 +1,405 @@
+"""Power analysis of the study's design: how many participants a lab needs (issue 14).
+
+For each number of participants N, ``sims`` datasets are drawn from a source of effects and
+every test that ``lqrl-study analyze`` reports is run on each of them by the vectorised code of
+``analysis.power_anova`` (tested equal to ``analysis.stats``); a test's power is the fraction of
+datasets in which ``analyze`` would report it significant, with its Monte Carlo standard error
+√(p̂ (1 − p̂) / K).
+
+The decision rule is ``stats.analyze_measure``'s, applied per dataset:
+
+- the two-way RM-ANOVA effects (strategy, task, strategy:task): significant by their
+  Greenhouse-Geisser corrected p < α (``correction="none"``: the uncorrected p);
+- only when the interaction is significant: the simple effects of strategy within each task
+  (one-way RM-ANOVAs, GG-corrected) and the paired t-tests within each task, Holm-corrected
+  over that task's pairs — so their power is P(interaction and the test significant);
+- otherwise (task "all"): the paired t-tests of the strategies' means over the tasks,
+  Holm-corrected over those pairs.
+
+A test counts as significant whatever the sign of its difference, as in ``analyze``. The same
+seed gives the same datasets, and datasets at one N do not depend on the other N asked for.
+
+Sources of the effects:
+
+- ``design_source``: cell means, SDs and correlations of one measure (as Superpower's
+  ``ANOVA_design``), multivariate normal;
+- ``study_source``: a pilot or finished study folder read by ``analysis.load`` (the same
+  exclusions as ``analyze``): per measure the observed cell means and covariance
+  (multivariate normal), or with ``resample`` a bootstrap of whole participants;
+- ``simulated_source``: simulated participants run through the protocol's recorded trials on
+  the twin (one engine task each), reduced to the per-cell measures, then bootstrapped.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from analysis import metrics, stats
+from analysis.pipeline import ANOVA_MEASURES
+from analysis.power_anova import MeasureTests, measure_tests
+from lqrl.errors import InputError
+
+#: datasets per chunk of work (one progress step; one engine task when run on the engine)
+CHUNK = 250
+MIN_N = 3  # the RM-ANOVA's Mauchly test needs N − 1 >= 2 (analysis.load.MIN_PARTICIPANTS)
+CORRECTIONS = ("gg", "none")
+IN_PROCESS = {"scheduler": "in-process", "workers": 1}
+
+
+# --- sources of the effects -----------------------------------------------------------------
+
+
+@dataclass
+class Normal:
+    """Multivariate normal cells: per measure a mean (T, S) and a covariance (T·S, T·S),
+    cells task-major."""
+
+    strategies: list[str]
+    tasks: list[str]
+    means: dict[str, np.ndarray]
+    covs: dict[str, np.ndarray]
+    about: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self._factors = {m: _factor(c, m) for m, c in self.covs.items()}
+
+    @property
+    def measures(self) -> list[str]:
+        return list(self.means)
+
+    def draw(self, rng: np.random.Generator, k: int, n: int) -> dict[str, np.ndarray]:
+        t, s = len(self.tasks), len(self.strategies)
+        out = {}
+        for m in self.measures:
+            z = rng.standard_normal((k, n, t * s))
+            out[m] = (z @ self._factors[m].T).reshape(k, n, t, s) + self.means[m]
+        return out
+
+
+def _factor(cov: np.ndarray, what: str) -> np.ndarray:
+    """L with L Lᵀ = cov, for a positive semi-definite cov (eigen-decomposition: a singular
+    covariance, e.g. from fewer participants than cells, is allowed)."""
+    w, v = np.linalg.eigh(cov)
+    if w.min() < -1e-9 * max(w.max(), 1e-300):
+        raise InputError(f"{what}: the covariance (sd and r) is not positive semi-definite; "
+                         "check the correlation matrix r")
+    return v * np.sqrt(np.clip(w, 0.0, None))
+
+
+@dataclass
+class Bootstrap:
+    """Whole participants drawn with replacement from a pool: per measure (P, T, S)."""
+
+    strategies: list[str]
+    tasks: list[str]
+    pool: dict[str, np.ndarray]
+    about: dict = field(default_factory=dict)
+
+    @property
+    def measures(self) -> list[str]:
+        return list(self.pool)
+
+    def draw(self, rng: np.random.Generator, k: int, n: int) -> dict[str, np.ndarray]:
+        size = next(iter(self.pool.values())).shape[0]
+        idx = rng.integers(0, size, size=(k, n))  # one draw of people for every measure
+        return {m: cells[idx] for m, cells in self.pool.items()}
+
+
+def _names(raw: dict, key: str, where: str) -> list[str]:
+    names = raw.get(key)
+    if (not isinstance(names, list) or len(names) < 2
+            or not all(isinstance(x, str) and x for x in names) or len(set(names)) != len(names)):
+        raise InputError(f"{where}: {key} must be a list of at least 2 distinct names, "
+                         f"got {names!r}")
+    return names
+
+
+def _numbers(value, count: int, what: str) -> np.ndarray:
+    ok = (isinstance(value, list) and len(value) == count
+          and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value))
+    if not ok or not np.all(np.isfinite(np.asarray(value, dtype=float))):
+        raise InputError(f"{what}: expected {count} finite numbers, got {value!r}")
+    return np.asarray(value, dtype=float)
+
+
+def _per_task(raw, tasks, strategies, what: str) -> np.ndarray:
+    """A table with one row per task (values in the order of strategies): shape (T, S)."""
+    if not isinstance(raw, dict) or set(raw) != set(tasks):
+        have = sorted(raw) if isinstance(raw, dict) else raw
+        raise InputError(f"{what}: needs one row per task ({', '.join(tasks)}), got {have!r}")
+    return np.stack([_numbers(raw[t], len(strategies),
+                              f"{what}.{t} (one per strategy: {', '.join(strategies)})")
+                     for t in tasks])
+
+
+def design_source(path: str | Path) -> Normal:
+    """A design file (TOML, as Superpower's ``ANOVA_design``): measure, strategies, tasks,
+    ``sd`` (a number, or a [sd] table like [means]), ``r`` (a number, or a T·S × T·S matrix
+    in task-major cell order) and [means] (one row per task, in the order of strategies)."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: design file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the design file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    extra = set(raw) - {"measure", "strategies", "tasks", "sd", "r", "means"}
+    if extra:
+        raise InputError(f"{path}: unknown key(s) {', '.join(sorted(extra))}; a design has "
+                         "measure, strategies, tasks, sd, r and [means]")
+    measure = raw.get("measure", "measure")
+    if not isinstance(measure, str) or not measure:
+        raise InputError(f"{path}: measure must be a name, got {measure!r}")
+    strategies = _names(raw, "strategies", str(path))
+    tasks = _names(raw, "tasks", str(path))
+    cells = len(tasks) * len(strategies)
+    means = _per_task(raw.get("means"), tasks, strategies, f"{path}: means")
+    sd_raw = raw.get("sd")
+    if isinstance(sd_raw, dict):
+        sd = _per_task(sd_raw, tasks, strategies, f"{path}: sd").ravel()
+    else:
+        sd = np.full(cells, _numbers([sd_raw], 1, f"{path}: sd (a number or a [sd] table)")[0])
+    if not np.all(sd > 0):
+        raise InputError(f"{path}: sd must be > 0, got {sd_raw!r}")
+    r_raw = raw.get("r")
+    if isinstance(r_raw, list):
+        if len(r_raw) != cells:
+            raise InputError(f"{path}: r as a matrix needs {cells} rows of {cells} (cells "
+                             f"task-major), got {len(r_raw)} rows")
+        r = np.stack([_numbers(row, cells, f"{path}: r row {i + 1}")
+                      for i, row in enumerate(r_raw)])
+        if not (np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0)):
+            raise InputError(f"{path}: r must be symmetric with ones on the diagonal")
+    else:
+        rho = _numbers([r_raw], 1, f"{path}: r (a number or a {cells}x{cells} matrix)")[0]
+        r = np.full((cells, cells), rho)
+        np.fill_diagonal(r, 1.0)
+    if np.any(np.abs(r) > 1):
+        raise InputError(f"{path}: correlations must be within [-1, 1]")
+    cov = r * np.outer(sd, sd)
+    return Normal(strategies, tasks, {measure: means}, {measure: cov},
+                  about={"kind": "design", "file": str(path), "model": "multivariate normal"})
+
+
+def _cells(trials, measure: str, strategies, tasks) -> np.ndarray:
+    """(P, T, S) per-participant cells of one measure from a trials table."""
+    wide = trials.pivot(index="participant", columns=["task", "strategy"], values=measure)
+    cols = [(t, s) for t in tasks for s in strategies]
+    return wide[cols].to_numpy(float).reshape(len(wide), len(tasks), len(strategies))
+
+
+def study_source(data_dir: str | Path, resample: bool = False) -> Normal | Bootstrap:
+    """The effects observed in a study folder (``analysis.load``: same files, attempts and
+    listwise exclusions as ``analyze``)."""
+    from analysis.load import load_study
+
+    study = load_study(data_dir)
+    pool = {m: _cells(study.trials, m, study.strategies, study.tasks) for m in ANOVA_MEASURES}
+    about = {"kind": "study", "folder": str(data_dir),
+             "participants": len(study.participants), "excluded": study.excluded,
+             "synthetic": study.synthetic,
+             "model": "bootstrap of whole participants" if resample
+             else "multivariate normal (observed cell means and covariance)"}
+    if resample:
+        return Bootstrap(study.strategies, study.tasks, pool, about)
+    flat = {m: c.reshape(len(c), -1) for m, c in pool.items()}
+    return Normal(study.strategies, study.tasks, {m: c.mean(axis=0) for m, c in pool.items()},
+                  {m: np.cov(f, rowvar=False) for m, f in flat.items()}, about)
+
+
+def pool_measures(job, *, Q, R, threshold: float, theta_star: dict) -> dict[str, dict]:
+    """Engine task: one simulated pool participant's recorded trials, reduced to the per-cell
+    measures {measure: {(task, strategy): value}} (``analysis.metrics``)."""
+    from study.simulated import run_pool_participant
+
+    out: dict[str, dict] = {m: {} for m in ANOVA_MEASURES}
+    for info, samples in run_pool_participant(job):
+        task, strategy = info["task"], info["strategy"]
+        m = metrics.trial_measures(samples, Q=Q, R=R, threshold=threshold,
+                                   theta_star=theta_star[task])
+        for name in ANOVA_MEASURES:
+            out[name][(task, strategy)] = m[name]
+    return out
+
+
+def simulated_source(protocol, pool: int, seed: int, engine,
+                     on_done: Callable[[int, int], None] | None = None) -> Bootstrap:
+    """A pool of ``pool`` simulated participants (the protocol's recorded trials on the twin),
+    one engine task each; those with an undefined measure are excluded, as ``analyze`` does."""
+    from study.simulated import pool_jobs
+
+    strategies, tasks = list(protocol.strategies), list(protocol.recorded_tasks)
+    jobs = pool_jobs(protocol, pool, seed, robot="twin")
+    fn = functools.partial(
+        pool_measures, Q=np.asarray(protocol.Q), R=np.asarray(protocol.R),
+        threshold=float(protocol.interaction_threshold),
+        theta_star={t: tuple(protocol.tasks[t].theta_star) for t in tasks})
+    rows, done = {}, 0
+    for key, result in engine.map(fn, jobs, keys=list(range(len(jobs)))):
+        rows[key] = result
+        done += 1
+        if on_done is not None:
+            on_done(done, len(jobs))
+    people = []
+    for key in sorted(rows):
+        cells = np.array([[[rows[key][m].get((t, s), math.nan) for s in strategies]
+                           for t in tasks] for m in ANOVA_MEASURES])
+        people.append(cells)
+    cube = np.stack(people)  # (P, M, T, S)
+    keep = np.isfinite(cube).all(axis=(1, 2, 3))
+    if keep.sum() < MIN_N:
+        raise InputError(f"only {int(keep.sum())} of {pool} simulated participants have every "
+                         f"measure defined; at least {MIN_N} are needed (raise --pool)")
+    about = {"kind": "simulate", "protocol": protocol.name, "pool": pool, "seed": seed,
+             "excluded": int((~keep).sum()), "robot": "twin",
+             "model": "bootstrap of whole simulated participants"}
+    return Bootstrap(strategies, tasks,
+                     {m: cube[keep, i] for i, m in enumerate(ANOVA_MEASURES)}, about)
+
+
+# --- the decision rule and the power ---------------------------------------------------------
+
+
+@dataclass
+class Decisions:
+    """What ``analyze`` would report significant in each dataset (boolean arrays)."""
+
+    anova: dict[str, np.ndarray]  # effect -> (K,)
+    simple: np.ndarray  # (K, T)
+    within: np.ndarray  # (K, T, P)
+    marginal: np.ndarray  # (K, P)
+
+
+def decide(tests: MeasureTests, alpha: float = stats.ALPHA,
+           correction: str = "gg") -> Decisions:
+    """``stats.analyze_measure``'s rule (see the module docstring) on every dataset."""
+    def significant(ft) -> np.ndarray:
+        return (ft.p_gg if correction == "gg" else ft.p) < alpha
+
+    anova = {name: significant(ft) for name, ft in tests.anova.items()}
+    inter = anova["strategy:task"]
+    simple = np.stack([significant(ft) for ft in tests.simple], axis=1) & inter[:, None]
+    within = (tests.p_holm_within < alpha) & inter[:, None, None]
+    marginal = (tests.p_holm_marginal < alpha) & ~inter[:, None]
+    return Decisions(anova, simple, within, marginal)
+
+
+def pair_indices(strategies: list[str]) -> list[tuple[str, str, int, int]]:
+    """``stats.comparison_pairs`` (the same pairs, in the same order) with level indices."""
+    return [(a, b, strategies.index(a), strategies.index(b))
+            for a, b in stats.comparison_pairs(strategies)]
+
+
+def _seed(seed: int, n: int, chunk: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([seed, n, chunk]))
+
+
+def count_chunk(source, n: int, size: int, rng_seed: tuple[int, int, int], alpha: float,
+                correction: str) -> dict[str, dict[str, np.ndarray]]:
+    """One chunk of work: ``size`` datasets of ``n`` participants, tested and decided;
+    returns per measure the counts of significant datasets."""
+    seed, n_key, chunk = rng_seed
+    data = source.draw(_seed(seed, n_key, chunk), size, n)
+    pairs = [(i, j) for _, _, i, j in pair_indices(source.strategies)]
+    out = {}
+    for m, Y in data.items():
+        d = decide(measure_tests(Y, pairs), alpha, correction)
+        out[m] = {"anova": np.array([d.anova[e].sum() for e in ("strategy", "task",
+                                                                 "strategy:task")]),
+                  "simple": d.simple.sum(axis=0), "within": d.within.sum(axis=0),
+                  "marginal": d.marginal.sum(axis=0)}
+    return out
+
+
+def check_settings(participants, sims: int, alpha: float, target: float,
+                   correction: str) -> list[int]:
+    """The N to evaluate, sorted and distinct; InputError for a value a person got wrong."""
+    ns = sorted(set(int(n) for n in participants))
+    if not ns or ns[0] < MIN_N:
+        raise InputError(f"--participants: every N must be >= {MIN_N} (the RM-ANOVA's "
+                         f"sphericity test needs it), got {list(participants)}")
+    if sims < 1:
+        raise InputError(f"--sims must be >= 1, got {sims}")
+    if not 0 < alpha < 1:
+        raise InputError(f"--alpha must be between 0 and 1, got {alpha}")
+    if not 0 < target < 1:
+        raise InputError(f"--target must be between 0 and 1, got {target}")
+    if correction not in CORRECTIONS:
+        raise InputError(f"--correction must be one of {', '.join(CORRECTIONS)}")
+    return ns
+
+
+def power_analysis(source, participants, sims: int = 1000, seed: int = 0,
+                   alpha: float = stats.ALPHA, target: float = 0.8, correction: str = "gg",
+                   engine_info: dict | None = None,
+                   on_done: Callable[[int, int], None] | None = None) -> dict:
+    """The power of every test ``analyze`` reports, for each N: the power.json dict.
+
+    ``on_done(datasets_done, datasets_total)`` follows the finished chunks.
+    """
+    ns = check_settings(participants, sims, alpha, target, correction)
+    t0 = time.perf_counter()
+    chunks = [(n, c, min(CHUNK, sims - c * CHUNK)) for n in ns
+              for c in range(math.ceil(sims / CHUNK))]
+    totals: dict[int, dict] = {}
+    done = 0
+    for n, c, size in chunks:
+        counts = count_chunk(source, n, size, (seed, n, c), alpha, correction)
+        for m, parts in counts.items():
+            acc = totals.setdefault(n, {}).setdefault(m, {k: 0 for k in parts})
+            for k, v in parts.items():
+                acc[k] = acc[k] + v
+        done += size
+        if on_done is not None:
+            on_done(done, sims * len(ns))
+    seconds = time.perf_counter() - t0
+    res = {"participants": ns, "sims": sims, "seed": seed, "alpha": alpha, "target": target,
+           "correction": correction, "strategies": source.strategies, "tasks": source.tasks,
+           "source": source.about, "measures": {},
+           "engine": dict(engine_info or IN_PROCESS),
+           "seconds": seconds, "seconds_per_dataset": seconds / (sims * len(ns))}
+    for m in source.measures:
+        res["measures"][m] = _measure_result([totals[n][m] for n in ns], ns, sims, target,
+                                             source.strategies, source.tasks)
+    return res
+
+
+def _curve(counts, sims: int, ns: list[int], target: float) -> dict:
+    power = [float(c) / sims for c in counts]
+    return {"power": power, "mcse": [math.sqrt(p * (1 - p) / sims) for p in power],
+            "smallest_n": next((n for n, p in zip(ns, power, strict=True) if p >= target),
+                               None)}
+
+
+def _measure_result(per_n: list[dict], ns, sims, target, strategies, tasks) -> dict:
+    effects = ("strategy", "task", "strategy:task")
+    anova = {e: _curve([c["anova"][i] for c in per_n], sims, ns, target)
+             for i, e in enumerate(effects)}
+    simple = {t: _curve([c["simple"][i] for c in per_n], sims, ns, target)
+              for i, t in enumerate(tasks)}
+    posthoc = []
+    pairs = pair_indices(strategies)
+    for i, t in enumerate(tasks):
+        for j, (a, b, _, _) in enumerate(pairs):
+            posthoc.append({"task": t, "A": a, "B": b,
+                            **_curve([c["within"][i, j] for c in per_n], sims, ns, target)})
+    for j, (a, b, _, _) in enumerate(pairs):
+        posthoc.append({"task": "all", "A": a, "B": b,
+                        **_curve([c["marginal"][j] for c in per_n], sims, ns, target)})
+    return {"anova": {e: v["power"] for e, v in anova.items()},
+            "simple_effects": {t: v["power"] for t, v in simple.items()},
+            "posthoc": posthoc,
+            "anova_mcse": {e: v["mcse"] for e, v in anova.items()},
+            "simple_effects_mcse": {t: v["mcse"] for t, v in simple.items()},
+            "smallest_n": {"anova": {e: v["smallest_n"] for e, v in anova.items()},
+                           "simple_effects": {t: v["smallest_n"] for t, v in simple.items()}}}
