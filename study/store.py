@@ -5,7 +5,7 @@ version. Samples (1 kHz, ``hardware.samples.sample_dtype``) are stored as raw li
 record bytes, one BLOB per batch; each batch is its own transaction, so a crash loses at most
 the batch not yet written (the session manager writes one at least every 100 ms) and never
 corrupts the file. A trial is ``incomplete`` from its first sample until it is finished, so a
-crash leaves it marked so.
+crash leaves it marked so, until the next ``serve`` marks it aborted (``abort_interrupted``).
 
 Reading (the analysis and the app): ``trials()``, ``samples(trial_id)``, ``answers()``,
 ``events()``, ``participants()``, ``protocol()``. Writing: the session manager.
@@ -33,6 +33,8 @@ APPLICATION_ID = 0x4C515231  # "LQR1": marks the file as an lqrl-study store
 CODE_PATTERN = re.compile(r"^(?=.*[0-9])[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
 TRIAL_STATUSES = ("complete", "aborted", "incomplete")
 TRIAL_KINDS = ("practice", "recorded")
+#: the reason given to a trial found ``incomplete`` by the next ``serve`` (``abort_interrupted``)
+CRASH_REASON = "serve stopped unexpectedly (crash or kill)"
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -492,6 +494,41 @@ class Store:
                   for t, kind, detail in events]
         self._write(stmts)
         self._batches.pop(trial_id, None)
+
+    def abort_interrupted(self) -> list[dict]:
+        """Mark the trials a crash or kill -9 cut off (still ``incomplete``) ``aborted``.
+
+        For the folder's one writer only, when it opens the study (``serve``, which holds the
+        folder lock, so an incomplete trial belongs to a process that is gone). Each such trial
+        ends at the time of its last stored sample (its start + that sample's trial time; its
+        start if it has none) and gets a ``crash`` event saying so; its step has no complete
+        attempt, so the session's resume offers it again. Returns one dict per trial marked.
+        """
+        marked = []
+        with self._lock:
+            rows = self._q(
+                "SELECT t.trial_id, t.participant_id, p.code, t.step, t.started_at, t.n_joints, "
+                "t.n_params FROM trials t JOIN participants p USING (participant_id) "
+                "WHERE t.status = 'incomplete' ORDER BY t.trial_id").fetchall()
+            now = time.time()
+            for trial_id, pid, code, step, started, n, m in rows:
+                last = self._q("SELECT data FROM samples WHERE trial_id = ? "
+                               "ORDER BY batch DESC LIMIT 1", (trial_id,)).fetchone()
+                t_last = (float(np.frombuffer(last[0], dtype=sample_dtype(n, m))["t"][-1])
+                          if last is not None and last[0] else None)
+                ended = started + (t_last or 0.0)
+                clock = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(ended))
+                detail = (f"{CRASH_REASON}; last sample at t = {t_last:.3f} s ({clock})"
+                          if t_last is not None else f"{CRASH_REASON}; no sample stored")
+                self._write([
+                    ("UPDATE trials SET status = 'aborted', ended_at = ? WHERE trial_id = ? "
+                     "AND status = 'incomplete'", (ended, trial_id)),
+                    ("INSERT INTO events (participant_id, trial_id, t, wall, kind, detail) "
+                     "VALUES (?, ?, ?, ?, 'crash', ?)", (pid, trial_id, t_last, now, detail))])
+                self._batches.pop(trial_id, None)
+                marked.append({"trial_id": trial_id, "participant": code, "step": step,
+                               "ended_at": ended, "detail": detail})
+        return marked
 
     def add_event(self, kind: str, detail: str = "", *, participant_id: int | None = None,
                   trial_id: int | None = None, t: float | None = None) -> None:

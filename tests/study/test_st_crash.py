@@ -1,5 +1,5 @@
 """kill -9 during a trial: the file is intact, all but the last ~100 ms are kept, the trial is
-marked incomplete, and reopening resumes at that trial."""
+marked incomplete (until the next serve marks it aborted), and reopening resumes at that trial."""
 
 import os
 import random
@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from st_helpers import tiny_dict, to_toml
 
 from study.session import SessionManager
@@ -57,6 +58,12 @@ def test_kill_9_mid_trial_loses_at_most_the_last_batch(tmp_path):
         assert 0 <= lost_ms <= 150
         assert (samples["t"][1:] - samples["t"][:-1] > 0).all()
 
+        # the next serve marks it aborted at its last stored sample, and redoes the step
+        (marked,) = store.abort_interrupted()
+        trial = store.trials().iloc[0]
+        assert trial["status"] == "aborted" and "last sample at" in marked["detail"]
+        assert marked["ended_at"] == pytest.approx(
+            trial["started_at"].timestamp() + samples["t"][-1], abs=1e-5)
         sm = SessionManager(store)
         assert sm.open("P01").index == 0 and sm.state == "familiarisation"
         sm.start_trial()
