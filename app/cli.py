@@ -38,6 +38,20 @@ _seed = _number(int, 0, "seed")
 _positive_int = _number(int, 1, "the value")
 _positive_float = _number(float, 0, "the value", strict=True)
 
+#: a whole-protocol simulated participant is 21 trials: ~8.5 s of 2 cores and ~190 MB of samples
+#: (benchmarks/results/study.md: 12 in 102 s, 9.2 MB a trial); 1000 is ~2.5 h and ~190 GB
+MAX_SIMULATED_PARTICIPANTS = 1000
+
+
+def _participants(text: str) -> int:
+    n = _positive_int(text)
+    if n > MAX_SIMULATED_PARTICIPANTS:
+        raise argparse.ArgumentTypeError(
+            f"at most {MAX_SIMULATED_PARTICIPANTS} simulated participants per study, got {text} "
+            "(each takes ~9 s of 2 cores and ~190 MB of samples)")
+    return n
+
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="lqrl-study", description=__doc__.splitlines()[0])
@@ -58,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--out", default=None, help="output folder (default: data/simulations/)")
     m.add_argument("--seed", type=_seed, default=0)
     m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    m.add_argument("--participants", type=_positive_int, default=12, help="(study) how many")
+    m.add_argument("--participants", type=_participants, default=12,
+                   help=f"(study) how many, 1 to {MAX_SIMULATED_PARTICIPANTS}")
     m.add_argument("--data", default="data", help="(study) data folder")
     m.add_argument("--workers", type=_positive_int, default=2, help="(study) processes")
     m.add_argument("--protocol", default=None, help="(study) protocol TOML file")

@@ -23,6 +23,7 @@ from app.questionnaire_view import QuestionnaireDesk
 from app.runtime import StudyApp
 from app.servers import bind, check_free
 from lqrl.errors import InputError
+from study.folder_lock import FolderLock
 
 STUDY_FILE = "lqrl-study.sqlite"
 
@@ -42,7 +43,12 @@ def _open_store(data: Path, protocol):
     from study.store import Store
 
     path = data / STUDY_FILE
-    return Store(path, create=not path.exists(), protocol=protocol)
+    store = Store(path, create=not path.exists(), protocol=protocol)
+    # this serve holds the folder's lock: a trial still incomplete was cut off by a crash
+    for t in store.abort_interrupted():
+        print(f"{path}: {t['participant']} step {t['step'] + 1} was cut off ({t['detail']}): "
+              "marked aborted, it will be offered again", file=sys.stderr, flush=True)
+    return store
 
 
 class Served:
@@ -59,14 +65,15 @@ class Served:
         from study.protocol import load_protocol
 
         data = Path(args.data)
-        if data.exists() and not data.is_dir():
-            raise InputError(f"--data {data}: is a file, not a folder")
         protocol = load_protocol(args.protocol) if args.protocol else None
         self.store = self.app = self.publisher = self.console = None
         self.process = None
         self.servers = []
         self.urls = (f"http://{console_host}:{args.console_port}",
                      f"http://{args.participant_host}:{args.participant_port}")
+        # one process per data folder, for the whole run (checks --data: a folder whose parent
+        # exists); a second serve or simulate study on it is refused, naming this one
+        self.lock = FolderLock.acquire(data, "lqrl-study serve")
         try:
             self._build(args, make_process, console_host, SessionManager, data, protocol)
         except BaseException:
@@ -128,6 +135,7 @@ class Served:
                 server.stop()
         if self.store is not None:
             self.store.close()
+        self.lock.release()
 
 
 def run(args) -> int:
