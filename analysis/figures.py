@@ -18,11 +18,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from analysis import labels, stats  # noqa: E402
 from analysis.load import fork_workers  # noqa: E402
-from analysis.pipeline import ANOVA_MEASURES  # noqa: E402
+from analysis.pipeline import ANOVA_MEASURES, StudyResults, scales_of  # noqa: E402
+from analysis.stats import MeasureAnalysis  # noqa: E402
 
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
                      "axes.spines.right": False, "svg.hashsalt": "lqrl-study"})
@@ -39,21 +41,21 @@ def _bracket(ax, x1, x2, y, h, text, down=False):
             fontsize=10)
 
 
-def fig8(results: dict, synthetic: bool = False) -> Figure:
-    """Fig. 8: mean ± SEM per strategy × task for each measure, asterisks on the pairs that
-    differ (Holm-corrected p < .05 within the task; over all tasks when there is no
-    interaction, marked above the panel)."""
-    strategies, tasks = results["strategies"], results["tasks"]
+def fig8(descriptives: pd.DataFrame, measures: dict[str, MeasureAnalysis], strategies: list[str],
+         tasks: list[str], synthetic: bool = False) -> Figure:
+    """Fig. 8: mean ± SEM per strategy × task for each measure (``pipeline.descriptives``),
+    asterisks on the pairs that differ (the measures' post hoc tests: Holm-corrected p < .05
+    within the task; over all tasks when there is no interaction, marked above the panel)."""
     fig, axes = plt.subplots(1, len(ANOVA_MEASURES), figsize=(3.6 * len(ANOVA_MEASURES), 3.4))
     _margins(fig)
     width = 0.8 / len(strategies)
     for ax, m in zip(np.atleast_1d(axes), ANOVA_MEASURES, strict=True):
-        desc = results["descriptives"][m]
+        desc = descriptives[descriptives["measure"] == m].set_index(["task", "strategy"])
         offsets = {s: (k - (len(strategies) - 1) / 2) * width for k, s in enumerate(strategies)}
         tops = {}
         for k, s in enumerate(strategies):
-            means = np.array([desc[t][s]["mean"] for t in tasks])
-            sems = np.array([desc[t][s]["sem"] for t in tasks])
+            means = desc.loc[[(t, s) for t in tasks], "mean"].to_numpy()
+            sems = desc.loc[[(t, s) for t in tasks], "sem"].to_numpy()
             xs = np.arange(len(tasks)) + offsets[s]
             ax.bar(xs, means, width * 0.95, yerr=sems, capsize=2, label=labels.strategy(s),
                    color=labels.color(s, k), error_kw={"lw": 0.8})
@@ -66,22 +68,20 @@ def fig8(results: dict, synthetic: bool = False) -> Figure:
         # significance brackets, stacked beyond the bars of each task (below for SPARC < 0)
         lo, hi = ax.get_ylim()
         span = hi - lo
-        res = results["measures"][m]
+        posthoc = measures[m].posthoc
         down = all(mu <= 0 for _, mu, _ in tops.values())
         sign = -1.0 if down else 1.0
         for t in tasks:
             reach = max(sign * mu + se for _, mu, se in (tops[(t, s)] for s in strategies))
             level = max(reach, 0.0) + 0.04 * span
-            for r in res["posthoc"]:
-                if r.get("task") != t or not r.get("significant"):
-                    continue
-                _bracket(ax, tops[(t, r["A"])][0], tops[(t, r["B"])][0], sign * level,
+            for r in posthoc[(posthoc["task"] == t) & posthoc["significant"]].itertuples():
+                _bracket(ax, tops[(t, r.A)][0], tops[(t, r.B)][0], sign * level,
                          sign * 0.02 * span, "*", down)
                 level += 0.09 * span
-        marginal = [r for r in res["posthoc"] if r.get("task") == "all" and r["significant"]]
-        if marginal:
-            text = "; ".join(f"{labels.strategy(r['A'])} vs {labels.strategy(r['B'])}*"
-                             for r in marginal)
+        marginal = posthoc[(posthoc["task"] == "all") & posthoc["significant"]]
+        if len(marginal):
+            text = "; ".join(f"{labels.strategy(r.A)} vs {labels.strategy(r.B)}*"
+                             for r in marginal.itertuples())
             ax.text(0.5, 1.0, f"(all tasks) {text}", transform=ax.transAxes, ha="center",
                     va="bottom", fontsize=7)
         ax.relim()
@@ -135,28 +135,28 @@ def fig7(panels: list[dict], family: str, tasks: list[str], synthetic: bool = Fa
     return fig
 
 
-def table1_rows(results: dict, protocol) -> list[dict]:
+def table1_rows(results: StudyResults, protocol) -> list[dict]:
     """Table 1's rows: item text, α on the scale's first row, mean ± SD per strategy,
     post hoc p (LQR+L vs the k-th other strategy on the scale's k-th row)."""
-    items = {r["item"]: r for r in results.get("items", [])}
-    strategies = focus_first(results["strategies"])
+    q = results.questionnaire
+    items = results.items.set_index("item")
+    alpha = q.reliability.set_index("scale")["alpha"]
+    strategies = focus_first(results.strategies)
+    by_id = {it.id: it for it in protocol.questionnaire}
     rows = []
-    by_scale: dict[str, list] = {}
-    for it in protocol.questionnaire:
-        by_scale.setdefault(it.topic or it.id, []).append(it)
-    for scale, its in by_scale.items():
-        q = results["questionnaire"].get(scale, {})
-        posthoc = q.get("posthoc", [])
-        for k, it in enumerate(its):
-            r = items.get(it.id, {})
-            row = {"scale": scale, "item": it.id, "text": it.text, "reverse": it.reverse,
-                   "alpha": q.get("alpha") if k == 0 else None,
-                   "cells": {s: (r.get(f"{s}_mean"), r.get(f"{s}_sd")) for s in strategies},
+    for scale, ids in scales_of(protocol).items():
+        posthoc = list(q.posthoc[q.posthoc["scale"] == scale].itertuples())
+        for k, item in enumerate(ids):
+            it = by_id[item]
+            cells = {s: (items.at[item, f"{s}_mean"], items.at[item, f"{s}_sd"])
+                     if item in items.index else (None, None) for s in strategies}
+            row = {"scale": scale, "item": item, "text": it.text, "reverse": it.reverse,
+                   "alpha": alpha.get(scale) if k == 0 else None, "cells": cells,
                    "posthoc": None}
             if k < len(posthoc):
                 ph = posthoc[k]
-                row["posthoc"] = (f"{labels.strategy(ph['A'])} vs {labels.strategy(ph['B'])}: "
-                                  f"{labels.p_text(ph['p_holm'])}{labels.stars(ph['p_holm'])}")
+                row["posthoc"] = (f"{labels.strategy(ph.A)} vs {labels.strategy(ph.B)}: "
+                                  f"{labels.p_text(ph.p_holm)}{labels.stars(ph.p_holm)}")
             rows.append(row)
     return rows
 
@@ -167,9 +167,9 @@ def focus_first(strategies: list[str]) -> list[str]:
 
 
 def fmt_mean_sd(m, sd) -> str:
-    if m is None or (isinstance(m, float) and math.isnan(m)):
+    if labels.missing(m):
         return "–"
-    return f"{labels.apa(m, 1)} ± {labels.apa(sd, 2)}" if sd == sd else labels.apa(m, 1)
+    return labels.apa(m, 1) if labels.missing(sd) else f"{labels.apa(m, 1)} ± {labels.apa(sd, 2)}"
 
 
 def table1(rows: list[dict], strategies: list[str], synthetic: bool = False) -> Figure:

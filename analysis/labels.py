@@ -35,14 +35,19 @@ def color(name: str, k: int = 0) -> str:
     return COLORS.get(name, f"C{k}")
 
 
+def missing(x) -> bool:
+    """No number: None, or NaN (an undefined statistic in a results table)."""
+    return x is None or x != x
+
+
 def stars(p: float | None, alpha: float = 0.05) -> str:
     """The paper's marker: one asterisk for p < .05 (Fig. 8, Table 1)."""
-    return "*" if p is not None and p < alpha else ""
+    return "*" if not missing(p) and p < alpha else ""
 
 
 def apa(x: float | None, digits: int = 2) -> str:
     """A number without the leading zero below 1 (".42", "-.07", "1.38"); "–" for none."""
-    if x is None or x != x:
+    if missing(x):
         return "–"
     text = f"{x:.{digits}f}"
     if abs(x) < 1 and text.lstrip("-").startswith("0."):
@@ -52,7 +57,7 @@ def apa(x: float | None, digits: int = 2) -> str:
 
 def p_text(p: float | None) -> str:
     """APA-style p: "p < .001", "p = .042"."""
-    if p is None:
+    if missing(p):
         return "p = n/a"
     if p < 0.001:
         return "p < .001"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -14,21 +15,19 @@ from analysis.load import MIN_PARTICIPANTS, StudyData
 ANOVA_MEASURES = ("cost", "interaction_time", "smoothness")
 
 
-def descriptives(trials: pd.DataFrame, strategies, tasks) -> dict:
-    """measure -> task -> strategy -> {mean, sd, sem, n} over participants."""
-    out: dict = {}
+def descriptives(trials: pd.DataFrame, strategies, tasks) -> pd.DataFrame:
+    """Mean, SD, SEM (SD/√n) and n over participants: one row per measure × task × strategy,
+    in the order of ``metrics.MEASURES``, ``tasks`` and ``strategies``."""
+    cells = pd.MultiIndex.from_product([tasks, strategies], names=["task", "strategy"])
+    g = trials.groupby(["task", "strategy"])[list(metrics.MEASURES)]
+    agg = g.agg(["mean", "std", "count"]).reindex(cells)
+    tables = []
     for m in metrics.MEASURES:
-        g = trials.groupby(["task", "strategy"])[m]
-        agg = g.agg(["mean", "std", "count"])
-        out[m] = {
-            t: {s: {"mean": float(agg.loc[(t, s), "mean"]),
-                    "sd": float(agg.loc[(t, s), "std"]),
-                    "sem": float(agg.loc[(t, s), "std"] / math.sqrt(agg.loc[(t, s), "count"])),
-                    "n": int(agg.loc[(t, s), "count"])}
-                for s in strategies}
-            for t in tasks
-        }
-    return out
+        d = agg[m].rename(columns={"std": "sd", "count": "n"})
+        d["sem"] = d["sd"] / np.sqrt(d["n"])
+        tables.append(d.reset_index().assign(measure=m))
+    out = pd.concat(tables, ignore_index=True)
+    return out[["measure", "task", "strategy", "mean", "sd", "sem", "n"]].astype({"n": int})
 
 
 def scales_of(protocol) -> dict[str, list[str]]:
@@ -92,36 +91,59 @@ def trajectories(study: StudyData, n_points: int = 400) -> list[dict]:
     return panels
 
 
-def analyze(study: StudyData) -> dict:
-    """All results: a superset of results.json (``report.results_json`` picks its keys)."""
+@dataclass(frozen=True)
+class StudyResults:
+    """Everything ``analyze`` finds, a superset of results.json (``report.results_json``)."""
+
+    n_participants: int
+    participants: list[str]
+    excluded: list[dict]
+    synthetic: bool
+    strategies: list[str]
+    tasks: list[str]
+    #: ``descriptives``: measure, task, strategy, mean, sd, sem, n
+    descriptives: pd.DataFrame
+    #: per measure of ANOVA_MEASURES, its ``stats.analyze_measure``
+    measures: dict[str, stats.MeasureAnalysis]
+    n_questionnaire: int
+    #: ``stats.questionnaire`` (None when not analysed: see the notes)
+    questionnaire: stats.QuestionnaireAnalysis | None
+    #: ``stats.item_table`` (None when the questionnaire is not analysed)
+    items: pd.DataFrame | None
+    notes: list[str]
+
+
+def analyze(study: StudyData) -> StudyResults:
+    """The study's statistics (Section 7.5): descriptives, each measure's RM-ANOVA and its
+    follow-ups, and the questionnaire's (Table 1) when enough participants answered it."""
     trials = study.trials
-    res: dict = {
-        "n_participants": int(trials["participant"].nunique()),
-        "participants": study.participants,
-        "excluded": study.excluded,
-        "synthetic": study.synthetic,
-        "strategies": study.strategies,
-        "tasks": study.tasks,
-        "descriptives": descriptives(trials, study.strategies, study.tasks),
-        "measures": {},
-        "questionnaire": {},
-        "notes": list(study.notes),
-    }
-    for m in ANOVA_MEASURES:
-        res["measures"][m] = stats.analyze_measure(
-            trials, m, "strategy", "task", "participant",
-            factor_levels=study.strategies, by_levels=study.tasks)
+    measures = {m: stats.analyze_measure(trials, m, "strategy", "task", "participant",
+                                         factor_levels=study.strategies,
+                                         by_levels=study.tasks)
+                for m in ANOVA_MEASURES}
     answers = study.answers
     n_q = int(answers["participant"].nunique()) if len(answers) else 0
-    res["n_questionnaire"] = n_q
     scales = scales_of(study.protocol)
+    notes = list(study.notes)
+    questionnaire = items = None
     if n_q >= MIN_PARTICIPANTS and scales:
-        res["questionnaire"] = stats.questionnaire(answers, scales, study.strategies)
-        res["items"] = stats.item_table(
-            answers, study.strategies, [it.id for it in study.protocol.questionnaire]
-        ).to_dict(orient="records")
+        questionnaire = stats.questionnaire(answers, scales, study.strategies)
+        items = stats.item_table(answers, study.strategies,
+                                 [it.id for it in study.protocol.questionnaire])
     elif scales:
-        res["notes"].append(
-            f"questionnaire not analysed: {n_q} participant(s) answered every item "
-            f"(at least {MIN_PARTICIPANTS} needed)")
-    return res
+        notes.append(f"questionnaire not analysed: {n_q} participant(s) answered every item "
+                     f"(at least {MIN_PARTICIPANTS} needed)")
+    return StudyResults(
+        n_participants=int(trials["participant"].nunique()),
+        participants=study.participants,
+        excluded=study.excluded,
+        synthetic=study.synthetic,
+        strategies=study.strategies,
+        tasks=study.tasks,
+        descriptives=descriptives(trials, study.strategies, study.tasks),
+        measures=measures,
+        n_questionnaire=n_q,
+        questionnaire=questionnaire,
+        items=items,
+        notes=notes,
+    )

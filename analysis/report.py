@@ -26,32 +26,37 @@ OUTPUTS = {f"{fig}.{fmt}" for fig in ("fig7", "fig8", "table1") for fmt in ("png
     "trials.csv", "answers.csv", "results.json", "report.html"}
 
 
-def _anova_public(row: dict) -> dict:
-    return {k: row.get(k) for k in ANOVA_KEYS}
+def _records(frame: pd.DataFrame) -> list[dict]:
+    return frame.to_dict(orient="records")
 
 
-def results_json(res: dict) -> dict:
-    """results.json: exactly the keys the issue specifies (anova rows: ANOVA_KEYS)."""
-    out = {
-        "n_participants": res["n_participants"],
-        "excluded": res["excluded"],
-        "measures": {},
-        "questionnaire": {},
-    }
-    for m, r in res["measures"].items():
-        out["measures"][m] = {
-            "anova": [_anova_public(a) for a in r["anova"]],
-            "simple_effects": r["simple_effects"],
-            "posthoc": r["posthoc"],
-        }
-    for scale, q in res["questionnaire"].items():
-        out["questionnaire"][scale] = {
-            "alpha": q["alpha"],
-            "alpha_ci": q["alpha_ci"],
-            "anova": _anova_public(q["anova"]),
-            "posthoc": q["posthoc"],
-        }
+def measure_json(m: stats.MeasureAnalysis) -> dict:
+    """One measure's part of results.json: anova rows with ANOVA_KEYS, every column of the
+    simple effects and post hoc tables."""
+    return {"anova": _records(m.anova[list(ANOVA_KEYS)]),
+            "simple_effects": _records(m.simple_effects),
+            "posthoc": _records(m.posthoc)}
+
+
+def questionnaire_json(q: stats.QuestionnaireAnalysis) -> dict:
+    """The questionnaire's part of results.json: per scale alpha, alpha_ci, anova, posthoc."""
+    out = {}
+    for rel, anova in zip(q.reliability.itertuples(index=False), _records(q.anova), strict=True):
+        posthoc = q.posthoc[q.posthoc["scale"] == rel.scale].drop(columns="scale")
+        out[rel.scale] = {"alpha": rel.alpha, "alpha_ci": [rel.alpha_lo, rel.alpha_hi],
+                          "anova": {k: anova[k] for k in ANOVA_KEYS},
+                          "posthoc": _records(posthoc)}
     return out
+
+
+def results_json(res: pipeline.StudyResults) -> dict:
+    """results.json: exactly the keys the issue specifies (anova rows: ANOVA_KEYS)."""
+    return {
+        "n_participants": res.n_participants,
+        "excluded": res.excluded,
+        "measures": {m: measure_json(r) for m, r in res.measures.items()},
+        "questionnaire": {} if res.questionnaire is None else questionnaire_json(res.questionnaire),
+    }
 
 
 def methods_text(study: StudyData) -> str:
@@ -153,7 +158,7 @@ def _f(x, digits=2) -> str:
 
 
 def _p(p) -> str:
-    return labels.p_text(p).replace("p ", "", 1) if p is not None else "–"
+    return "–" if labels.missing(p) else labels.p_text(p).replace("p ", "", 1)
 
 
 def _table(head: list[str], rows: list[list], left: int = 1, sig_col: int | None = None,
@@ -173,31 +178,33 @@ def _table(head: list[str], rows: list[list], left: int = 1, sig_col: int | None
     return f"<table><thead><tr>{h}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
-def _anova_rows(rows: list[dict]) -> list[list]:
-    out = []
-    for a in rows:
-        out.append([
-            a["effect"].replace(":", " × "), _f(a["F"]),
-            f"{_f(a['df1'], 0)}, {_f(a['df2'], 0)}", _p(a["p"]), _f(a["eps"], 3),
-            f"{_f(a['df1_gg'])}, {_f(a['df2_gg'])}", _p(a["p_gg"]) + labels.stars(a["p_gg"]),
-            _f(a["mauchly_W"], 3), _p(a["mauchly_p"]), _f(a["effect_size"], 3),
-            _f(a["np2"], 3)])
-    return out
+def _anova_rows(table: pd.DataFrame) -> list[list]:
+    """The cells of an ANOVA table (``stats.ANOVA_COLUMNS``), one list per effect."""
+    return [[a.effect.replace(":", " × "), _f(a.F), f"{_f(a.df1, 0)}, {_f(a.df2, 0)}", _p(a.p),
+             _f(a.eps, 3), f"{_f(a.df1_gg)}, {_f(a.df2_gg)}", _p(a.p_gg) + labels.stars(a.p_gg),
+             _f(a.mauchly_W, 3), _p(a.mauchly_p), _f(a.effect_size, 3), _f(a.np2, 3)]
+            for a in table.itertuples(index=False)]
 
 
 _ANOVA_HEAD = ["Effect", "F", "df", "p", "ε (GG)", "df (GG)", "p (GG)", "Mauchly W",
                "Mauchly p", "η²_G", "η²_p"]
 
 
-def _posthoc_rows(rows: list[dict], by: str, tasks: list[str]) -> list[list]:
-    out = []
-    for r in rows:
-        lead = [labels.task(r[by], tasks) if r.get(by) != "all" else "all tasks"]
-        out.append(lead + [
-            f"{labels.strategy(r['A'])} vs {labels.strategy(r['B'])}",
-            _f(r["mean_A"], 3), _f(r["mean_B"], 3), _f(r["T"]), _f(r["dof"], 0), _p(r["p"]),
-            _p(r["p_holm"]) + labels.stars(r["p_holm"]), _f(r["effect_size"])])
-    return out
+def _posthoc_rows(table: pd.DataFrame, tasks: list[str]) -> list[list]:
+    """The cells of a post hoc table (``stats.PAIRED_COLUMNS`` led by the task)."""
+    return [[labels.task(r.task, tasks) if r.task != "all" else "all tasks",
+             f"{labels.strategy(r.A)} vs {labels.strategy(r.B)}", _f(r.mean_A, 3),
+             _f(r.mean_B, 3), _f(r.T), _f(r.dof, 0), _p(r.p),
+             _p(r.p_holm) + labels.stars(r.p_holm), _f(r.effect_size)]
+            for r in table.itertuples(index=False)]
+
+
+def _mean_sem_rows(desc: pd.DataFrame, measure: str, tasks, strategies) -> list[list]:
+    """"mean ± SEM" per task (rows) × strategy (columns) of one measure."""
+    d = desc[desc["measure"] == measure].set_index(["task", "strategy"])
+    return [[labels.task(t, tasks)] + [f"{_f(d.loc[(t, s), 'mean'], 3)} ± "
+                                       f"{_f(d.loc[(t, s), 'sem'], 3)}" for s in strategies]
+            for t in tasks]
 
 
 def _svg(data: bytes) -> str:
@@ -206,7 +213,7 @@ def _svg(data: bytes) -> str:
     return text[start:] if start >= 0 else text
 
 
-def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
+def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dict[str, bytes]],
                table1_rows: list[dict]) -> str:
     p = study.protocol
     when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -218,20 +225,20 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
                      "marks the participants, trials or answers as synthetic). The numbers "
                      "below test the pipeline; they are not evidence about people.</div>")
     parts.append(
-        f"<p>{res['n_participants']} participants in the objective analysis "
-        f"({_e(', '.join(res['participants']))}); {res['n_questionnaire']} in the "
+        f"<p>{res.n_participants} participants in the objective analysis "
+        f"({_e(', '.join(res.participants))}); {res.n_questionnaire} in the "
         f"questionnaire analysis. Study files: {_e(', '.join(f.name for f in study.files))}. "
         f"Generated {when} by lqrl-study.</p>")
     parts.append(f"<h2>Methods</h2><p>{_e(methods_text(study))}</p>")
 
     parts.append("<h2>Exclusions and notes</h2>")
-    if res["excluded"]:
+    if res.excluded:
         parts.append(_table(["Participant", "Analysis", "Reason"],
                             [[e["participant"], e["analysis"], e["reason"]]
-                             for e in res["excluded"]], left=3))
+                             for e in res.excluded], left=3))
     else:
         parts.append("<p>No participant was excluded.</p>")
-    for n in res["notes"]:
+    for n in res.notes:
         parts.append(f"<p class='note'>{_e(n)}</p>")
 
     parts.append("<h2>Objective measures (Fig. 8)</h2>")
@@ -240,21 +247,18 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
                  "(within the task).</figcaption></figure>")
     strategies, tasks = study.strategies, study.tasks
     for m in pipeline.ANOVA_MEASURES:
-        r = res["measures"][m]
+        r = res.measures[m]
         parts.append(f"<h3>{_e(labels.MEASURE[m])}</h3>")
         parts.append("<p class='note'>Mean ± SEM over participants</p>")
-        d = res["descriptives"][m]
         parts.append(_table(["Task", *[labels.strategy(s) for s in strategies]],
-                            [[labels.task(t, tasks)] + [f"{_f(d[t][s]['mean'], 3)} ± "
-                                                        f"{_f(d[t][s]['sem'], 3)}"
-                                                        for s in strategies] for t in tasks]))
+                            _mean_sem_rows(res.descriptives, m, tasks, strategies)))
         parts.append("<p class='note'>Two-way repeated-measures ANOVA</p>")
-        parts.append(_table(_ANOVA_HEAD, _anova_rows(r["anova"])))
-        if r["simple_effects"]:
+        parts.append(_table(_ANOVA_HEAD, _anova_rows(r.anova)))
+        if len(r.simple_effects):
             parts.append("<p class='note'>Simple main effects of strategy within each task "
                          f"({_e(stats.SIMPLE_EFFECTS_METHOD)})</p>")
-            rows = [[labels.task(se["task"], tasks)] + row for se, row in
-                    zip(r["simple_effects"], _anova_rows(r["simple_effects"]), strict=True)]
+            rows = [[labels.task(task, tasks)] + row for task, row in
+                    zip(r.simple_effects["task"], _anova_rows(r.simple_effects), strict=True)]
             parts.append(_table(["Task", *_ANOVA_HEAD], rows, left=2))
         else:
             parts.append("<p class='note'>The strategy × task interaction is not significant "
@@ -262,13 +266,11 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
                          "strategies over all tasks.</p>")
         parts.append("<p class='note'>Post hoc: paired t-tests, Holm-corrected</p>")
         head = ["Task", "Comparison", "mean A", "mean B", "t", "df", "p", "p (Holm)", "d_av"]
-        parts.append(_table(head, _posthoc_rows(r["posthoc"], "task", tasks), left=2))
-    fe = res["descriptives"]["final_parameter_error"]
+        parts.append(_table(head, _posthoc_rows(r.posthoc, tasks), left=2))
     parts.append("<h3>Final parameter error ‖θ − θ*‖ (descriptive)</h3>")
     parts.append(_table(["Task", *[labels.strategy(s) for s in strategies]],
-                        [[labels.task(t, tasks)] + [f"{_f(fe[t][s]['mean'], 3)} ± "
-                                                    f"{_f(fe[t][s]['sem'], 3)}"
-                                                    for s in strategies] for t in tasks]))
+                        _mean_sem_rows(res.descriptives, "final_parameter_error", tasks,
+                                       strategies)))
     parts.append("<h2>Learned trajectories (Fig. 7)</h2>")
     parts.append(f"<figure>{_svg(figs['fig7']['svg'])}<figcaption>Fig. 7: the correct "
                  "trajectory and, per strategy, the trajectory the robot ends the trial with, "
@@ -276,18 +278,18 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
                  "(Share, Deform) keep the initial trajectory.</figcaption></figure>")
 
     parts.append("<h2>Questionnaire (Table 1)</h2>")
-    if res["questionnaire"]:
+    q = res.questionnaire
+    if q is not None:
         rows, sig = [], []
-        for scale, q in res["questionnaire"].items():
-            a = q["anova"]
-            ci = q["alpha_ci"]
-            row = [scale, _f(q["alpha"]), f"[{_f(ci[0])}, {_f(ci[1])}]", _f(a["F"]),
-                   f"{_f(a['df1'], 0)}, {_f(a['df2'], 0)}", _p(a["p"]), _f(a["eps"], 3),
-                   _p(a["p_gg"]) + labels.stars(a["p_gg"]), _f(a["effect_size"], 3)]
-            for ph in q["posthoc"]:
-                row.append(_p(ph["p_holm"]) + labels.stars(ph["p_holm"]))
+        for rel, a in zip(q.reliability.itertuples(index=False),
+                          q.anova.itertuples(index=False), strict=True):
+            row = [rel.scale, _f(rel.alpha), f"[{_f(rel.alpha_lo)}, {_f(rel.alpha_hi)}]",
+                   _f(a.F), f"{_f(a.df1, 0)}, {_f(a.df2, 0)}", _p(a.p), _f(a.eps, 3),
+                   _p(a.p_gg) + labels.stars(a.p_gg), _f(a.effect_size, 3)]
+            for p_holm in q.posthoc.loc[q.posthoc["scale"] == rel.scale, "p_holm"]:
+                row.append(_p(p_holm) + labels.stars(p_holm))
             rows.append(row)
-            sig.append(a["p_gg"] is not None and a["p_gg"] < stats.ALPHA)
+            sig.append(bool(a.p_gg < stats.ALPHA))  # NaN (undefined): not significant
         others = [labels.strategy(s) for s in strategies if s != stats.FOCUS]
         head = ["Scale", "Cronbach's α", "95% CI", "F", "df", "p", "ε (GG)", "p (GG)",
                 "η²_G", *[f"LQR+L vs {o} (Holm)" for o in others]]
@@ -308,7 +310,8 @@ def build_html(study: StudyData, res: dict, figs: dict[str, dict[str, bytes]],
     return "\n".join(parts)
 
 
-def write_report(study: StudyData, res: dict, out_dir: str | Path) -> dict[str, Path]:
+def write_report(study: StudyData, res: pipeline.StudyResults,
+                 out_dir: str | Path) -> dict[str, Path]:
     """Write the whole report folder; returns the written files by name.
 
     Raises InputError when the folder cannot be written (nothing is written then).
@@ -317,9 +320,10 @@ def write_report(study: StudyData, res: dict, out_dir: str | Path) -> dict[str, 
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder; choose another --out")
     panels = pipeline.trajectories(study)
-    t1_rows = figures.table1_rows(res, study.protocol) if res["questionnaire"] else []
+    t1_rows = figures.table1_rows(res, study.protocol) if res.questionnaire is not None else []
     jobs = {"fig7": ("fig7", (panels, study.protocol.family, study.tasks, study.synthetic)),
-            "fig8": ("fig8", (res, study.synthetic))}
+            "fig8": ("fig8", (res.descriptives, res.measures, res.strategies, res.tasks,
+                              study.synthetic))}
     if t1_rows:
         jobs["table1"] = ("table1", (t1_rows, figures.focus_first(study.strategies),
                                      study.synthetic))

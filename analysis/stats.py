@@ -3,8 +3,9 @@ and the questionnaire's reliability and scales.
 
 pingouin does the computing (>= 0.7.0: earlier versions give the interaction's
 Greenhouse-Geisser epsilon wrongly when both factors have more than two levels, our 3 × 3 case).
-Inputs are tidy DataFrames (one row per participant × condition); outputs are plain dicts and
-lists, ready for results.json.
+As pingouin's own functions: a tidy DataFrame in (one row per participant × condition), a
+DataFrame out (one row per effect or comparison; NaN where a number is undefined). Dicts are made
+only where results.json is written (``analysis.report``).
 
 Decisions, stated once (the report's methods paragraph repeats them):
 - significance level α = .05; an effect counts as significant by its Greenhouse-Geisser
@@ -21,8 +22,8 @@ from __future__ import annotations
 
 import contextlib
 import itertools
-import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -59,12 +60,12 @@ def _quiet():
         yield
 
 
-def _num(x) -> float | None:
-    """A JSON-safe float: NaN/inf -> None."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
+#: the columns of an ANOVA table: one row per effect
+ANOVA_COLUMNS = ("effect", "F", "df1", "df2", "p", "p_gg", "eps", "df1_gg", "df2_gg",
+                 "mauchly_W", "mauchly_p", "effect_size", "np2")
+#: the columns of a table of paired t-tests: one row per pair
+PAIRED_COLUMNS = ("A", "B", "mean_A", "mean_B", "T", "dof", "p", "effect_size", "p_holm",
+                  "significant")
 
 
 def _check_complete(df: pd.DataFrame, dv: str, within: list[str], subject: str) -> None:
@@ -79,57 +80,58 @@ def _check_complete(df: pd.DataFrame, dv: str, within: list[str], subject: str) 
         )
 
 
-def _row(effect: str, r: pd.Series) -> dict:
-    # pingouin drops the columns it cannot compute (e.g. no variance at all): they become None
-    F, df1, df2 = (float(r.get(k, np.nan)) for k in ("F", "ddof1", "ddof2"))
-    eps = float(r.get("eps", np.nan))
-    eps = 1.0 if math.isnan(eps) and df1 == 1 else eps
-    p = float(r.get("p_unc", np.nan))
-    p_gg = float(r.get("p_GG_corr", np.nan))
-    p_gg = p if math.isnan(p_gg) and df1 == 1 else p_gg
-    # Mauchly's test does not apply to a one-degree-of-freedom effect (sphericity holds)
-    w = r.get("W_spher", np.nan) if df1 > 1 else np.nan
-    p_spher = r.get("p_spher", np.nan) if df1 > 1 else np.nan
-    return {
-        "effect": effect,
-        "F": _num(F),
-        "df1": _num(df1),
-        "df2": _num(df2),
-        "p": _num(p),
-        "p_gg": _num(p_gg),
-        "eps": _num(eps),
-        "df1_gg": _num(df1 * eps),
-        "df2_gg": _num(df2 * eps),
-        "mauchly_W": _num(w),
-        "mauchly_p": _num(p_spher),
-        "effect_size": _num(r.get("ng2", np.nan)),  # generalised eta squared
-        "np2": _num(F * df1 / (F * df1 + df2)) if math.isfinite(F) else None,
-    }
+def _anova_table(res: pd.DataFrame, effects: list[str]) -> pd.DataFrame:
+    """pingouin's rm_anova table in ANOVA_COLUMNS.
+
+    A one-degree-of-freedom effect needs no sphericity correction: its ε is 1, its p_gg its p,
+    and Mauchly's test does not apply (NaN). Partial η² = F·df1 / (F·df1 + df2).
+    """
+    # pingouin leaves out the columns it cannot compute (e.g. no variance at all): NaN here
+    r = res.reindex(columns=["F", "ddof1", "ddof2", "p_unc", "p_GG_corr", "eps", "W_spher",
+                             "p_spher", "ng2"]).astype(float)
+    one = (r["ddof1"] == 1).to_numpy()
+    F, df1, df2 = r["F"], r["ddof1"], r["ddof2"]
+    eps = r["eps"].mask(one & r["eps"].isna().to_numpy(), 1.0)
+    return pd.DataFrame({
+        "effect": effects,
+        "F": F,
+        "df1": df1,
+        "df2": df2,
+        "p": r["p_unc"],
+        "p_gg": r["p_GG_corr"].mask(one & r["p_GG_corr"].isna().to_numpy(), r["p_unc"]),
+        "eps": eps,
+        "df1_gg": df1 * eps,
+        "df2_gg": df2 * eps,
+        "mauchly_W": r["W_spher"].where(df1 > 1),
+        "mauchly_p": r["p_spher"].where(df1 > 1),
+        "effect_size": r["ng2"],  # generalised eta squared
+        "np2": (F * df1 / (F * df1 + df2)).where(np.isfinite(F)),
+    }).reset_index(drop=True)
 
 
 def rm_anova_two_way(
     df: pd.DataFrame, dv: str, within=("strategy", "task"), subject: str = "participant"
-) -> list[dict]:
+) -> pd.DataFrame:
     """Two-way repeated-measures ANOVA with Mauchly's test and Greenhouse-Geisser correction.
 
-    One dict per effect ("strategy", "task", "strategy:task"): F, df1, df2, p (uncorrected),
-    p_gg, eps (GG epsilon; 1 for a two-level factor), df1_gg/df2_gg, mauchly_W/mauchly_p,
-    effect_size (η²_G) and np2 (partial η²).
+    One row per effect ("strategy", "task", "strategy:task") in ANOVA_COLUMNS: F, df1, df2, p
+    (uncorrected), p_gg, eps (GG ε; 1 for a two-level factor), df1_gg = ε·df1 and
+    df2_gg = ε·df2, mauchly_W/mauchly_p, effect_size (η²_G) and np2 (partial η²).
     """
     a, b = within
     _check_complete(df, dv, [a, b], subject)
     res = _rm_anova(df, dv, [a, b], subject)
     names = {a: a, b: b, f"{a} * {b}": f"{a}:{b}"}
-    return [_row(names[r["Source"]], r) for _, r in res.iterrows()]
+    return _anova_table(res, [names[s] for s in res["Source"]])
 
 
 def rm_anova_one_way(
     df: pd.DataFrame, dv: str, within: str = "strategy", subject: str = "participant"
-) -> dict:
-    """One-way repeated-measures ANOVA (Mauchly, GG correction, η²_G): one dict as above."""
+) -> pd.DataFrame:
+    """One-way repeated-measures ANOVA (Mauchly, GG correction, η²_G): one row as above."""
     _check_complete(df, dv, [within], subject)
     res = _rm_anova(df, dv, within, subject)
-    return _row(within, res.iloc[0])
+    return _anova_table(res.iloc[:1], [within])
 
 
 def _rm_anova(df: pd.DataFrame, dv: str, within, subject: str) -> pd.DataFrame:
@@ -156,33 +158,46 @@ def paired_tests(
     within: str = "strategy",
     subject: str = "participant",
     pairs: list[tuple[str, str]] | None = None,
-) -> list[dict]:
+) -> pd.DataFrame:
     """Paired t-tests of ``dv`` between levels of ``within`` for ``pairs``, Holm-corrected.
 
-    ``df`` has one row per subject × level. Each dict: A, B, mean_A, mean_B, T, dof, p,
-    p_holm, effect_size (Cohen's d_av), significant (p_holm < .05).
+    ``df`` has one row per subject × level. One row per pair in PAIRED_COLUMNS: A, B, mean_A,
+    mean_B, T, dof, p, effect_size (Cohen's d_av), p_holm and significant (p_holm < .05). Two
+    identical columns have no difference to test: T is NaN, p 1 and d_av 0.
     """
     wide = df.pivot(index=subject, columns=within, values=dv)
     if pairs is None:
         pairs = comparison_pairs(wide.columns)
-    out = []
+    rows = []
     for a, b in pairs:
         x, y = wide[a].to_numpy(float), wide[b].to_numpy(float)
-        if np.allclose(x - y, 0.0):  # identical columns: no difference, t undefined
-            out.append({"A": a, "B": b, "mean_A": _num(x.mean()), "mean_B": _num(y.mean()),
-                        "T": None, "dof": _num(len(x) - 1), "p": 1.0, "effect_size": 0.0})
-            continue
-        with _quiet():
-            t = pg.ttest(x, y, paired=True).iloc[0]
-        out.append({"A": a, "B": b, "mean_A": _num(x.mean()), "mean_B": _num(y.mean()),
-                    "T": _num(t["T"]), "dof": _num(t["dof"]), "p": _num(t["p_val"]),
-                    "effect_size": _num(t["cohen_d"])})
-    if out:
-        _, p_holm = pg.multicomp([r["p"] for r in out], method="holm")
-        for r, ph in zip(out, p_holm, strict=True):
-            r["p_holm"] = _num(ph)
-            r["significant"] = bool(ph < ALPHA)
+        row = {"A": a, "B": b, "mean_A": x.mean(), "mean_B": y.mean(), "T": np.nan,
+               "dof": float(len(x) - 1), "p": 1.0, "effect_size": 0.0}
+        if not np.allclose(x - y, 0.0):
+            with _quiet():
+                t = pg.ttest(x, y, paired=True).iloc[0]
+            row.update(T=t["T"], dof=t["dof"], p=t["p_val"], effect_size=t["cohen_d"])
+        rows.append(row)
+    out = pd.DataFrame(rows, columns=list(PAIRED_COLUMNS[:-2]))
+    out[list(PAIRED_COLUMNS[2:-2])] = out[list(PAIRED_COLUMNS[2:-2])].astype(float)
+    out["p_holm"] = pg.multicomp(out["p"].to_numpy(), method="holm")[1] if len(out) else []
+    out["significant"] = out["p_holm"] < ALPHA
     return out
+
+
+@dataclass(frozen=True)
+class MeasureAnalysis:
+    """Section 7.5's analysis of one measure, in the order it is done (see ``analyze_measure``).
+
+    ``simple_effects`` and ``posthoc`` lead with the ``by`` column (the task; "all" on a
+    posthoc row that compares marginal means); ``simple_effects`` is empty without an
+    interaction.
+    """
+
+    anova: pd.DataFrame
+    interaction: bool
+    simple_effects: pd.DataFrame
+    posthoc: pd.DataFrame
 
 
 def analyze_measure(
@@ -193,36 +208,46 @@ def analyze_measure(
     subject: str = "participant",
     factor_levels=None,
     by_levels=None,
-) -> dict:
+) -> MeasureAnalysis:
     """The paper's analysis of one objective measure (Section 7.5).
 
-    A two-way RM-ANOVA (factor × by). If the interaction is significant (GG-corrected p < .05):
-    simple main effects of ``factor`` within each level of ``by`` (one-way RM-ANOVAs, see
-    ``SIMPLE_EFFECTS_METHOD``) and paired t-tests within each level, Holm-corrected per level.
-    Otherwise: paired t-tests on the ``factor`` marginal means (averaged over ``by``).
-    Returns {"anova": [...], "simple_effects": [...], "posthoc": [...], "interaction": bool}.
+    1. A two-way RM-ANOVA (factor × by).
+    2. If the interaction is significant (GG-corrected p < .05): simple main effects of
+       ``factor`` within each level of ``by`` (one-way RM-ANOVAs, see
+       ``SIMPLE_EFFECTS_METHOD``) and paired t-tests within each level, Holm-corrected per level.
+    3. Otherwise: paired t-tests on the ``factor`` marginal means (averaged over ``by``).
     """
     factor_levels = list(factor_levels or pd.unique(df[factor]))
     by_levels = list(by_levels or pd.unique(df[by]))
     anova = rm_anova_two_way(df, dv, (factor, by), subject)
-    inter = next(r for r in anova if r["effect"] == f"{factor}:{by}")
-    interaction = inter["p_gg"] is not None and inter["p_gg"] < ALPHA
+    p_inter = anova.loc[anova["effect"] == f"{factor}:{by}", "p_gg"].iloc[0]
+    interaction = bool(p_inter < ALPHA)  # NaN (undefined) is not significant
     pairs = comparison_pairs(factor_levels)
     simple, posthoc = [], []
     if interaction:
         for level in by_levels:
             sub = df[df[by] == level]
-            se = rm_anova_one_way(sub, dv, factor, subject)
-            se.pop("effect")
-            simple.append({by: level, "effect": factor, **se})
-            for r in paired_tests(sub, dv, factor, subject, pairs):
-                posthoc.append({by: level, **r})
+            simple.append(rm_anova_one_way(sub, dv, factor, subject))
+            posthoc.append(paired_tests(sub, dv, factor, subject, pairs))
+        simple_levels = by_levels
     else:
         marginal = df.groupby([subject, factor], as_index=False, observed=True)[dv].mean()
-        for r in paired_tests(marginal, dv, factor, subject, pairs):
-            posthoc.append({by: "all", **r})
-    return {"anova": anova, "simple_effects": simple, "posthoc": posthoc,
-            "interaction": interaction}
+        posthoc.append(paired_tests(marginal, dv, factor, subject, pairs))
+        simple_levels = []
+    return MeasureAnalysis(
+        anova=anova,
+        interaction=interaction,
+        simple_effects=_lead(simple, by, simple_levels, ANOVA_COLUMNS),
+        posthoc=_lead(posthoc, by, by_levels if interaction else ["all"], PAIRED_COLUMNS),
+    )
+
+
+def _lead(tables: list[pd.DataFrame], by: str, levels: list, columns) -> pd.DataFrame:
+    """The tables stacked, each led by a column ``by`` holding its level."""
+    if not tables:
+        return pd.DataFrame(columns=[by, *columns])
+    return pd.concat([t.assign(**{by: lv}) for t, lv in zip(tables, levels, strict=True)],
+                     ignore_index=True)[[by, *columns]]
 
 
 def reverse_code(values, reverse, low=1, high=7):
@@ -235,15 +260,35 @@ def reverse_code(values, reverse, low=1, high=7):
     return np.where(np.asarray(reverse, dtype=bool), flip, values)
 
 
-def cronbach_alpha(wide: pd.DataFrame, ci: float = 0.95) -> tuple[float | None, list]:
-    """Cronbach's α of the items (columns) over the responses (rows), with its CI (pingouin)."""
-    if wide.shape[1] < 2 or wide.shape[0] < 3:
-        return None, [None, None]
-    if not wide.sum(axis=1).var(ddof=1) > 0:
-        return None, [None, None]  # the total score does not vary: α is undefined
+def cronbach_alpha(wide: pd.DataFrame, ci: float = 0.95) -> tuple[float, tuple[float, float]]:
+    """Cronbach's α of the items (columns) over the responses (rows), with its CI (pingouin).
+
+    α = k/(k − 1) · (1 − Σ_i var(item_i) / var(Σ_i item_i)); NaN (and a NaN interval) with
+    fewer than 2 items or 3 responses, or when the total score does not vary.
+    """
+    if wide.shape[1] < 2 or wide.shape[0] < 3 or not wide.sum(axis=1).var(ddof=1) > 0:
+        return np.nan, (np.nan, np.nan)
     with _quiet():
         alpha, bounds = pg.cronbach_alpha(data=wide, ci=ci)
-    return _num(alpha), [_num(bounds[0]), _num(bounds[1])]
+    return float(alpha), (float(bounds[0]), float(bounds[1]))
+
+
+@dataclass(frozen=True)
+class QuestionnaireAnalysis:
+    """Table 1's analysis (see ``questionnaire``), one table per step, each led by the scale.
+
+    reliability: scale, alpha, alpha_lo, alpha_hi (95% CI); scores: scale, participant,
+    strategy, score; anova: scale + ANOVA_COLUMNS; posthoc: scale + PAIRED_COLUMNS.
+    """
+
+    reliability: pd.DataFrame
+    scores: pd.DataFrame
+    anova: pd.DataFrame
+    posthoc: pd.DataFrame
+
+    @property
+    def scales(self) -> list[str]:
+        return self.reliability["scale"].tolist()
 
 
 def questionnaire(
@@ -251,40 +296,41 @@ def questionnaire(
     scales: dict[str, list[str]],
     strategies=None,
     subject: str = "participant",
-) -> dict:
+) -> QuestionnaireAnalysis:
     """Table 1's analysis: reliability, scale scores, one-way RM-ANOVA and post hoc per scale.
 
     ``answers`` has subject, strategy, item, reverse, value (1..7; optional columns low, high for
-    other item ranges). ``scales`` maps each scale to its item ids. The reverse-worded items are
-    reverse-coded (8 − x, i.e. low + high − x); Cronbach's α (95% CI) is
-    computed over all participant × strategy responses of the scale's items; the scale score is
-    the mean of its (reverse-coded) items; a one-way RM-ANOVA of the score by strategy follows,
-    with paired t-tests of LQR+L against each other strategy, Holm-corrected within the scale.
+    other item ranges). ``scales`` maps each scale to its item ids. Per scale:
+    1. the reverse-worded items are reverse-coded (8 − x, i.e. low + high − x);
+    2. Cronbach's α (95% CI) over all participant × strategy responses of the scale's items;
+    3. the scale score: the mean of its (reverse-coded) items;
+    4. a one-way RM-ANOVA of the score by strategy;
+    5. paired t-tests of LQR+L against each other strategy, Holm-corrected within the scale.
     """
     a = answers.copy()
     low = a["low"] if "low" in a else 1
     high = a["high"] if "high" in a else 7
     a["coded"] = reverse_code(a["value"], a["reverse"], low, high)
     strategies = list(strategies or pd.unique(a["strategy"]))
-    out = {}
+    pairs = [(FOCUS, s) for s in strategies if s != FOCUS] if FOCUS in strategies else None
+    reliability, scores, anova, posthoc = [], [], [], []
     for scale, items in scales.items():
         sub = a[a["item"].isin(items)]
         wide = sub.pivot_table(index=[subject, "strategy"], columns="item", values="coded",
                                aggfunc="first")[list(items)]
-        alpha, alpha_ci = cronbach_alpha(wide)
-        scores = wide.mean(axis=1).rename("score").reset_index()
-        anova = rm_anova_one_way(scores, "score", "strategy", subject)
-        pairs = [(FOCUS, s) for s in strategies if s != FOCUS] if FOCUS in strategies else None
-        out[scale] = {
-            "alpha": alpha,
-            "alpha_ci": alpha_ci,
-            "items": list(items),
-            "anova": anova,
-            "posthoc": paired_tests(scores, "score", "strategy", subject, pairs),
-            "means": {s: _num(scores.loc[scores["strategy"] == s, "score"].mean())
-                      for s in strategies},
-        }
-    return out
+        alpha, (lo, hi) = cronbach_alpha(wide)
+        reliability.append({"scale": scale, "alpha": alpha, "alpha_lo": lo, "alpha_hi": hi})
+        score = wide.mean(axis=1).rename("score").reset_index()
+        scores.append(score.assign(scale=scale)[["scale", subject, "strategy", "score"]])
+        anova.append(rm_anova_one_way(score, "score", "strategy", subject))
+        posthoc.append(paired_tests(score, "score", "strategy", subject, pairs))
+    names = list(scales)
+    return QuestionnaireAnalysis(
+        reliability=pd.DataFrame(reliability, columns=["scale", "alpha", "alpha_lo", "alpha_hi"]),
+        scores=pd.concat(scores, ignore_index=True),
+        anova=_lead(anova, "scale", names, ANOVA_COLUMNS),
+        posthoc=_lead(posthoc, "scale", names, PAIRED_COLUMNS),
+    )
 
 
 def item_table(answers: pd.DataFrame, strategies, items) -> pd.DataFrame:

@@ -10,6 +10,7 @@ import importlib
 import sys
 from pathlib import Path
 
+import pandas as pd
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
@@ -19,12 +20,12 @@ from analysis.load import load_study
 
 
 def _f(x, digits=2) -> str:
-    return "–" if x is None else f"{x:.{digits}f}"
+    return "–" if labels.missing(x) else f"{x:.{digits}f}"
 
 
 def _p(p) -> str:
     """Compact p for table cells: "<.001*", ".042*", ".310"."""
-    if p is None:
+    if labels.missing(p):
         return "–"
     return ("<.001" if p < 0.001 else labels.apa(p, 3)) + labels.stars(p)
 
@@ -34,95 +35,96 @@ def _sig(p) -> str:
     return f"[bold]{text}[/bold]" if labels.stars(p) else text
 
 
-def _anova_table(title: str, rows: list[dict]) -> Table:
+def _anova_table(title: str, table: pd.DataFrame) -> Table:
+    """An ANOVA table (``stats.ANOVA_COLUMNS``), one line per effect."""
     t = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
     for col in ("effect", "F", "df", "p", "ε GG", "p GG", "η²_G", "Mauchly W (p)"):
         t.add_column(col, justify="left" if col == "effect" else "right")
-    for a in rows:
-        mauchly = ("–" if a["mauchly_W"] is None
-                   else f"{_f(a['mauchly_W'], 3)} ({_p(a['mauchly_p']).rstrip('*')})")
-        t.add_row(a["effect"].replace(":", "×"), _f(a["F"]),
-                  f"{_f(a['df1'], 0)}, {_f(a['df2'], 0)}", _p(a["p"]).rstrip("*"),
-                  _f(a["eps"], 3), _sig(a["p_gg"]), _f(a["effect_size"], 3), mauchly)
+    for a in table.itertuples(index=False):
+        mauchly = ("–" if labels.missing(a.mauchly_W)
+                   else f"{_f(a.mauchly_W, 3)} ({_p(a.mauchly_p).rstrip('*')})")
+        t.add_row(a.effect.replace(":", "×"), _f(a.F), f"{_f(a.df1, 0)}, {_f(a.df2, 0)}",
+                  _p(a.p).rstrip("*"), _f(a.eps, 3), _sig(a.p_gg), _f(a.effect_size, 3),
+                  mauchly)
     return t
 
 
-def _simple_effects_table(title: str, rows: list[dict]) -> Table:
+def _simple_effects_table(title: str, table: pd.DataFrame) -> Table:
+    """Simple main effects (``stats.ANOVA_COLUMNS`` led by the task), one line per task."""
     t = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
     for col in ("task", "F", "df", "p", "ε GG", "p GG", "η²_G"):
         t.add_column(col, justify="left" if col == "task" else "right")
-    for se in rows:
-        t.add_row(se["task"], _f(se["F"]), f"{_f(se['df1'], 0)}, {_f(se['df2'], 0)}",
-                  _p(se["p"]).rstrip("*"), _f(se["eps"], 3), _sig(se["p_gg"]),
-                  _f(se["effect_size"], 3))
+    for se in table.itertuples(index=False):
+        t.add_row(se.task, _f(se.F), f"{_f(se.df1, 0)}, {_f(se.df2, 0)}",
+                  _p(se.p).rstrip("*"), _f(se.eps, 3), _sig(se.p_gg), _f(se.effect_size, 3))
     return t
 
 
-def _posthoc_table(title: str, rows: list[dict], by: str) -> Table:
+def _posthoc_table(title: str, table: pd.DataFrame, by: str) -> Table:
+    """Paired t-tests (``stats.PAIRED_COLUMNS`` led by ``by``), one line per pair."""
     t = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
     for col in (by, "comparison", "mean A", "mean B", "t", "df", "p", "p Holm", "d_av"):
         t.add_column(col, justify="left" if col in (by, "comparison") else "right")
-    for r in rows:
-        t.add_row(str(r.get(by, "")), f"{labels.strategy(r['A'])} vs {labels.strategy(r['B'])}",
-                  _f(r["mean_A"], 3), _f(r["mean_B"], 3), _f(r["T"]), _f(r["dof"], 0),
-                  _p(r["p"]).rstrip("*"), _sig(r["p_holm"]), _f(r["effect_size"]))
+    for r in table.itertuples(index=False):
+        t.add_row(str(getattr(r, by)), f"{labels.strategy(r.A)} vs {labels.strategy(r.B)}",
+                  _f(r.mean_A, 3), _f(r.mean_B, 3), _f(r.T), _f(r.dof, 0),
+                  _p(r.p).rstrip("*"), _sig(r.p_holm), _f(r.effect_size))
     return t
 
 
-def _questionnaire_table(q: dict) -> Table:
+def _questionnaire_table(q) -> Table:
+    """Reliability and the one-way RM-ANOVA per scale (``stats.QuestionnaireAnalysis``)."""
     t = Table(title="Questionnaire: Cronbach's α per item pair, one-way RM-ANOVA of each scale "
               "by strategy", title_justify="left", show_edge=False, pad_edge=False)
     for col in ("scale", "α [95% CI]", "F", "df", "p", "ε GG", "p GG", "η²_G"):
         t.add_column(col, justify="left" if col == "scale" else "right")
-    for scale, r in q.items():
-        a = r["anova"]
-        lo, hi = r["alpha_ci"]
-        t.add_row(scale, f"{_f(r['alpha'])} [{_f(lo)}, {_f(hi)}]", _f(a["F"]),
-                  f"{_f(a['df1'], 0)}, {_f(a['df2'], 0)}", _p(a["p"]).rstrip("*"),
-                  _f(a["eps"], 3), _sig(a["p_gg"]), _f(a["effect_size"], 3))
+    for r, a in zip(q.reliability.itertuples(index=False), q.anova.itertuples(index=False),
+                    strict=True):
+        t.add_row(r.scale, f"{_f(r.alpha)} [{_f(r.alpha_lo)}, {_f(r.alpha_hi)}]", _f(a.F),
+                  f"{_f(a.df1, 0)}, {_f(a.df2, 0)}", _p(a.p).rstrip("*"), _f(a.eps, 3),
+                  _sig(a.p_gg), _f(a.effect_size, 3))
     return t
 
 
-def summary(console: Console, study, res: dict, written: dict[str, Path],
+def summary(console: Console, study, res, written: dict[str, Path],
             brief: bool = False) -> None:
-    """The terminal summary; ``brief``: only the warnings and where the report is."""
+    """The terminal summary of ``pipeline.analyze``'s results; ``brief``: only the warnings
+    and where the report is."""
     from analysis import pipeline, stats
 
     if study.synthetic:
         console.print("[bold yellow]SYNTHETIC DATA[/bold yellow]: a simulated study — these "
                       "numbers test the pipeline, they are not evidence about people.")
-    console.print(f"{res['n_participants']} participants in the objective analysis, "
-                  f"{res['n_questionnaire']} in the questionnaire analysis "
+    console.print(f"{res.n_participants} participants in the objective analysis, "
+                  f"{res.n_questionnaire} in the questionnaire analysis "
                   f"({', '.join(f.name for f in study.files)}).")
-    for e in res["excluded"]:
+    for e in res.excluded:
         console.print(f"[yellow]excluded[/yellow] {e['participant']} ({e['analysis']}): "
                       f"{e['reason']}")
-    for n in res["notes"]:
+    for n in res.notes:
         console.print(f"[dim]note: {n}[/dim]")
     if brief:
         console.print(f"report: {written['report.html']}")
         return
     console.print(f"[dim]simple effects: {stats.SIMPLE_EFFECTS_METHOD}; * = p < .05[/dim]")
     for m in pipeline.ANOVA_MEASURES:
-        r = res["measures"][m]
+        r = res.measures[m]
         name = labels.MEASURE[m]
         console.print()
-        console.print(_anova_table(f"{name}: two-way RM-ANOVA (strategy × task)", r["anova"]))
-        if r["simple_effects"]:
+        console.print(_anova_table(f"{name}: two-way RM-ANOVA (strategy × task)", r.anova))
+        if len(r.simple_effects):
             console.print(_simple_effects_table(f"{name}: simple main effects of strategy",
-                                                r["simple_effects"]))
+                                                r.simple_effects))
             title = f"{name}: paired t-tests within each task, Holm-corrected per task"
         else:
             title = (f"{name}: no significant interaction — paired t-tests of the strategies "
                      "over all tasks, Holm-corrected")
-        console.print(_posthoc_table(title, r["posthoc"], "task"))
-    if res["questionnaire"]:
+        console.print(_posthoc_table(title, r.posthoc, "task"))
+    if res.questionnaire is not None:
         console.print()
-        q = res["questionnaire"]
-        console.print(_questionnaire_table(q))
-        rows = [{"scale": scale, **ph} for scale, v in q.items() for ph in v["posthoc"]]
+        console.print(_questionnaire_table(res.questionnaire))
         console.print(_posthoc_table("Questionnaire post hoc: paired t-tests, Holm-corrected "
-                                     "within each scale", rows, "scale"))
+                                     "within each scale", res.questionnaire.posthoc, "scale"))
     console.print()
     console.print(f"report: {written['report.html']}  (figures, trials.csv, answers.csv, "
                   "results.json beside it)")

@@ -194,12 +194,12 @@ def test_bad_data_exit_2_with_one_line_and_no_report(tmp_path, capsys, case):
 def test_fig8_marks_exactly_the_significant_pairs(study_dir):
     study = load_study(study_dir)
     res = pipeline.analyze(study)
-    fig = figures.fig8(res)
+    fig = figures.fig8(res.descriptives, res.measures, res.strategies, res.tasks)
     for ax, m in zip(fig.axes, pipeline.ANOVA_MEASURES, strict=True):
         stars = [t for t in ax.texts if t.get_text() == "*"]
-        expected = sum(r["significant"] for r in res["measures"][m]["posthoc"]
-                       if r["task"] != "all")
-        assert len(stars) == expected
+        posthoc = res.measures[m].posthoc
+        expected = int(posthoc.loc[posthoc["task"] != "all", "significant"].sum())
+        assert expected > 0 and len(stars) == expected
 
 
 def test_parallel_and_serial_measures_agree(study_dir, monkeypatch):
@@ -216,16 +216,12 @@ def test_fig8_without_an_interaction_marks_the_overall_comparisons():
 
     df = _study_like(interaction=False)
     strategies, tasks = ["share", "deform", "lqrl"], ["global", "local", "timing"]
-    res = {"strategies": strategies, "tasks": tasks, "measures": {},
-           "descriptives": {}}
-    for m in pipeline.ANOVA_MEASURES:
-        d = df.assign(**{m: df["cost"]})
-        res["measures"][m] = pipeline.stats.analyze_measure(d, m, factor_levels=strategies,
-                                                            by_levels=tasks)
-        res["descriptives"][m] = pipeline.descriptives(
-            d.assign(final_parameter_error=0.0, interaction_time=d[m], smoothness=d[m]),
-            strategies, tasks)[m]
-    fig = figures.fig8(res)
+    measures = {m: pipeline.stats.analyze_measure(df.rename(columns={"cost": m}), m,
+                                                  factor_levels=strategies, by_levels=tasks)
+                for m in pipeline.ANOVA_MEASURES}
+    desc = pipeline.descriptives(df.assign(final_parameter_error=0.0, interaction_time=df.cost,
+                                           smoothness=df.cost), strategies, tasks)
+    fig = figures.fig8(desc, measures, strategies, tasks)
     for ax in fig.axes:
         assert not [t for t in ax.texts if t.get_text() == "*"]  # no per-task brackets
         (note,) = [t.get_text() for t in ax.texts if t.get_text().startswith("(all tasks)")]

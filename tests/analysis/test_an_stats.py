@@ -15,8 +15,8 @@ from analysis import stats
 MD_12_1 = Path(__file__).parent / "data" / "md_12_1.csv"  # Maxwell & Delaney Table 12.1
 
 
-def _by_effect(rows):
-    return {r["effect"]: r for r in rows}
+def _by_effect(table: pd.DataFrame) -> dict:
+    return table.set_index("effect").to_dict(orient="index")
 
 
 def test_pingouin_is_new_enough_for_the_3x3_epsilon():
@@ -53,7 +53,8 @@ def test_maxwell_delaney_12_1_with_greenhouse_geisser_as_afex():
     assert r["angle"]["effect_size"] == pytest.approx(0.390, abs=1e-3)
     assert r["noise"]["effect_size"] == pytest.approx(0.387, abs=1e-3)
     assert r["angle:noise"]["effect_size"] == pytest.approx(0.188, abs=1e-3)
-    assert r["noise"]["mauchly_W"] is None  # a two-level factor: sphericity holds trivially
+    assert np.isnan(r["noise"]["mauchly_W"])  # a two-level factor: sphericity holds trivially
+    assert r["noise"]["eps"] == 1.0 and r["noise"]["p_gg"] == r["noise"]["p"]
     assert 0 < r["angle"]["mauchly_p"] <= 1
 
 
@@ -92,21 +93,23 @@ def _study_like(seed=1, n=12, interaction=True):
 def test_simple_effects_are_one_way_anovas_per_task_and_agree_with_statsmodels():
     df = _study_like()
     res = stats.analyze_measure(df, "cost")
-    assert res["interaction"] is True
-    assert [se["task"] for se in res["simple_effects"]] == ["global", "local", "timing"]
-    for se in res["simple_effects"]:
+    assert res.interaction is True
+    assert res.simple_effects["task"].tolist() == ["global", "local", "timing"]
+    assert list(res.simple_effects.columns) == ["task", *stats.ANOVA_COLUMNS]
+    for se in res.simple_effects.to_dict(orient="records"):
         sub = df[df.task == se["task"]]
         row = AnovaRM(sub, "cost", "participant", within=["strategy"]).fit().anova_table.iloc[0]
         assert se["F"] == pytest.approx(row["F Value"], rel=1e-9)
         assert (se["df1"], se["df2"]) == (row["Num DF"], row["Den DF"])
-    by_task = {se["task"]: se for se in res["simple_effects"]}
+    by_task = res.simple_effects.set_index("task").to_dict(orient="index")
     assert by_task["global"]["p_gg"] < 0.001 and by_task["timing"]["p_gg"] > 0.01
 
 
 def test_posthoc_is_paired_t_holm_corrected_within_each_task_lqrl_first():
     df = _study_like()
     res = stats.analyze_measure(df, "cost")
-    glob = [r for r in res["posthoc"] if r["task"] == "global"]
+    assert list(res.posthoc.columns) == ["task", *stats.PAIRED_COLUMNS]
+    glob = res.posthoc[res.posthoc.task == "global"].to_dict(orient="records")
     assert [(r["A"], r["B"]) for r in glob] == [("lqrl", "share"), ("lqrl", "deform"),
                                                 ("share", "deform")]
     wide = df[df.task == "global"].pivot(index="participant", columns="strategy", values="cost")
@@ -128,9 +131,11 @@ def test_posthoc_is_paired_t_holm_corrected_within_each_task_lqrl_first():
 def test_without_an_interaction_posthoc_uses_strategy_marginal_means():
     df = _study_like(interaction=False)
     res = stats.analyze_measure(df, "cost")
-    assert res["interaction"] is False and res["simple_effects"] == []
-    assert {r["task"] for r in res["posthoc"]} == {"all"}
-    assert res["posthoc"][0]["A"] == "lqrl" and res["posthoc"][0]["significant"]
+    assert res.interaction is False and res.simple_effects.empty
+    assert list(res.simple_effects.columns) == ["task", *stats.ANOVA_COLUMNS]
+    assert set(res.posthoc["task"]) == {"all"}
+    first = res.posthoc.iloc[0]
+    assert first["A"] == "lqrl" and first["significant"]
 
 
 def test_incomplete_data_is_refused():
@@ -156,16 +161,21 @@ def _answers(seed=0, n=12):
 def test_questionnaire_reverse_codes_then_alpha_scores_anova_and_posthoc():
     ans = _answers()
     q = stats.questionnaire(ans, {"learning": ["learned", "not_learned"]},
-                            strategies=["share", "deform", "lqrl"])["learning"]
-    assert q["alpha"] == pytest.approx(1.0)  # perfectly consistent once reverse-coded
-    assert q["alpha_ci"][0] <= q["alpha"] <= q["alpha_ci"][1]
-    assert q["means"]["lqrl"] > 5 and q["means"]["share"] < 4
-    assert (q["anova"]["df1"], q["anova"]["df2"]) == (2, 22)
+                            strategies=["share", "deform", "lqrl"])
+    assert q.scales == ["learning"]
+    (rel,) = q.reliability.itertuples()
+    assert rel.alpha == pytest.approx(1.0)  # perfectly consistent once reverse-coded
+    assert rel.alpha_lo <= rel.alpha <= rel.alpha_hi
+    means = q.scores.groupby("strategy")["score"].mean()
+    assert means["lqrl"] > 5 and means["share"] < 4
+    (anova,) = q.anova.itertuples()
+    assert anova.scale == "learning" and (anova.df1, anova.df2) == (2, 22)
     scores = ans[ans.item == "learned"].rename(columns={"value": "score"})
     ref = AnovaRM(scores, "score", "participant", within=["strategy"]).fit().anova_table.iloc[0]
-    assert q["anova"]["F"] == pytest.approx(ref["F Value"], rel=1e-9)
-    assert [(r["A"], r["B"]) for r in q["posthoc"]] == [("lqrl", "share"), ("lqrl", "deform")]
-    assert all(r["significant"] for r in q["posthoc"])
+    assert anova.F == pytest.approx(ref["F Value"], rel=1e-9)
+    assert list(zip(q.posthoc.A, q.posthoc.B, strict=True)) == [("lqrl", "share"),
+                                                                ("lqrl", "deform")]
+    assert q.posthoc["significant"].all()
 
 
 def test_alpha_without_reverse_coding_would_be_negative():
@@ -198,4 +208,15 @@ def test_undefined_values_are_null_in_results_json_not_nan():
 
 def test_alpha_is_undefined_when_nobody_varies():
     wide = pd.DataFrame({"a": [4, 4, 4, 4], "b": [4, 4, 4, 4]})
-    assert stats.cronbach_alpha(wide) == (None, [None, None])
+    alpha, (lo, hi) = stats.cronbach_alpha(wide)
+    assert np.isnan([alpha, lo, hi]).all()
+
+
+def test_identical_strategies_have_no_t_but_p_one_and_no_effect():
+    df = _study_like(seed=2)
+    df.loc[df.strategy == "deform", "cost"] = df.loc[df.strategy == "share", "cost"].to_numpy()
+    tests = stats.paired_tests(df[df.task == "global"], "cost")
+    (tie,) = [r for _, r in tests.iterrows() if {r["A"], r["B"]} == {"share", "deform"}]
+    assert np.isnan(tie["T"]) and tie["p"] == 1.0 and tie["effect_size"] == 0.0
+    assert not tie["significant"] and tie["dof"] == 11.0
+    assert tests["significant"].dtype == bool
