@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--participant-port", type=int, default=8081)
     s.add_argument("--participant-host", default="127.0.0.1",
                    help="interface for the participant display (console is always 127.0.0.1)")
+    s.add_argument("--console-token-file", default=None, metavar="PATH",
+                   help="write the console's URL and per-run token there (JSON, mode 0600) "
+                        "for lab scripts; removed when serve stops")
 
     m = sub.add_parser("simulate", help="the paper's Section 6 simulations, or a simulated study")
     m.add_argument("scenario", choices=SCENARIOS, metavar="SCENARIO",

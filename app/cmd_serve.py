@@ -16,6 +16,14 @@ import sys
 import threading
 from pathlib import Path
 
+from app.access import (
+    check_token_file,
+    console_access,
+    new_token,
+    participant_access,
+    remove_token_file,
+    write_token_file,
+)
 from app.console import Console
 from app.display import ParticipantDisplay
 from app.live import Publisher
@@ -57,7 +65,7 @@ class Served:
     def __init__(self, args, make_process):
         from study.session import SessionManager
 
-        console_host = "127.0.0.1"  # never another interface: the console has no authentication
+        console_host = "127.0.0.1"  # never another interface (and a token for other pages)
         if args.console_port == args.participant_port:
             raise InputError("--console-port and --participant-port must differ")
         check_free(console_host, args.console_port, "--console-port")
@@ -69,7 +77,9 @@ class Served:
         self.store = self.app = self.publisher = self.console = None
         self.process = None
         self.servers = []
-        self.urls = (f"http://{console_host}:{args.console_port}",
+        self.token = new_token()  # the console's per-run secret (app.access)
+        self.token_file = None
+        self.urls = (f"http://{console_host}:{args.console_port}/?token={self.token}",
                      f"http://{args.participant_host}:{args.participant_port}")
         # one process per data folder, for the whole run (checks --data: a folder whose parent
         # exists); a second serve or simulate study on it is refused, naming this one
@@ -83,17 +93,27 @@ class Served:
     def _build(self, args, make_process, console_host, session_cls, data, protocol):
         # servers first, then the controller (the servers' start-up does not compete with the
         # loop's first ticks), then the study file (not created when the robot cannot start)
+        token_file = getattr(args, "console_token_file", None)  # None: not asked for
+        if token_file is not None:
+            check_token_file(Path(token_file))
+
+        def log(message: str) -> None:
+            print(message, file=sys.stderr, flush=True)
+
         console_server = bind(console_host, args.console_port, "--console-port",
-                              label="lqrl-study console")
+                              label="lqrl-study console",
+                              access=console_access(args.console_port, self.token, log))
         self.servers.append(console_server)
         participant_server = bind(args.participant_host, args.participant_port,
-                                  "--participant-port", label="lqrl-study")
+                                  "--participant-port", label="lqrl-study",
+                                  access=participant_access(args.participant_host,
+                                                            args.participant_port, log))
         self.servers.append(participant_server)
         self.process = make_process()
         self.process.start()
         self.store = _open_store(data, protocol)
         app = self.app = StudyApp(self.store, make_process, session_cls, process=self.process,
-                                  log=lambda m: print(m, file=sys.stderr, flush=True))
+                                  log=log)
         limits = getattr(self.process, "limits", None)
         twin = args.robot == "twin"
         display = self.display = ParticipantDisplay(
@@ -120,8 +140,12 @@ class Served:
         app.publisher = self.publisher
         app.start()
         self.publisher.start()
+        if token_file is not None:  # last: a lab script waiting for it finds serve ready
+            write_token_file(Path(token_file), self.urls[0], self.token)
+            self.token_file = Path(token_file)
 
     def close(self, reason: str = "serve stopped (Ctrl-C)") -> None:
+        remove_token_file(self.token_file)
         if self.publisher is not None:
             self.publisher.stop()
         if self.console is not None:

@@ -1,9 +1,11 @@
-"""Binding the two viser servers safely (DESIGN.md §3: explicit host, checked port, no tunnel).
+"""Binding the two viser servers safely (DESIGN.md §3: explicit host, checked port, no tunnel,
+access checked).
 
 viser binds 0.0.0.0 unless told otherwise, silently moves to the next port when one is taken
-(and hangs when the host cannot be bound at all), and lets any client request a public share
-tunnel. ``bind`` checks the address first, fails with one line if it is not free, verifies the
-port viser actually took and removes the tunnel.
+(and hangs when the host cannot be bound at all), lets any client request a public share
+tunnel, and lets any page connect. ``bind`` checks the address first, fails with one line if it
+is not free, starts the server under its access policy (app.access), verifies the port viser
+actually took and removes the tunnel.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import socket
 
 import viser
 
+from app.access import Access, serving
 from lqrl.errors import InputError
 
 
@@ -56,11 +59,14 @@ def lock_share_tunnel(server: viser.ViserServer) -> None:
     server.request_share_url = lambda *a, **k: None  # type: ignore[method-assign]
 
 
-def bind(host: str, port: int, flag: str, *, label: str) -> viser.ViserServer:
-    """A viser server on exactly (host, port), share tunnel off; InputError if not possible."""
+def bind(host: str, port: int, flag: str, *, label: str, access: Access) -> viser.ViserServer:
+    """A viser server on exactly (host, port) that only ``access`` lets in, share tunnel off;
+    InputError if not possible."""
     check_free(host, port, flag)
-    with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: serve prints its own
+    # redirected: viser's own banner (serve prints its own addresses)
+    with contextlib.redirect_stdout(io.StringIO()), serving(access):
         server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    access.guard_handlers(server._websock_server)
     if server.get_port() != port:  # taken between the check and the bind: viser moved
         server.stop()
         raise InputError(f"port {port} on {host} was taken while starting; choose another "

@@ -162,3 +162,41 @@ class ThreadProcess:
             return {"rate_hz": 1000.0 * self.speed, "late_p50_us": 5.0, "late_p99_us": 20.0,
                     "late_max_us": 50.0, "missed": 0, "state": self.state, "fault": self.fault,
                     "trial_running": running and self.alive, "t": self.t, "alive": self.alive}
+
+
+# -- a page's websocket, without a browser ---------------------------------------------------------
+CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 1.0],
+          "fov": 0.9, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
+          "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}
+
+
+def raw_page(port: int, *, origin: str | None, query: str = "", host: str | None = None,
+             cookie: str | None = None):
+    """A websocket to a viser server on 127.0.0.1:``port`` as a page would open it (viser's
+    subprotocol), with the given ``Origin`` (None: none), query string, ``Cookie`` and the
+    name it is reached by (``host``, default 127.0.0.1: the ``Host`` header). Raises
+    websockets' InvalidStatus when the server refuses the upgrade."""
+    import socket
+
+    import viser
+    from websockets.sync.client import connect
+
+    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+    return connect(f"ws://{host or '127.0.0.1'}:{port}/{query}", sock=sock, origin=origin,
+                   subprotocols=[f"viser-v{viser.__version__}"], open_timeout=10,
+                   additional_headers={"Cookie": cookie} if cookie else None)
+
+
+def send(ws, message: dict) -> None:
+    """One msgpack message, as the viser client sends them."""
+    import msgspec
+
+    ws.send(msgspec.msgpack.encode(message))
+
+
+def become_client(ws) -> bytes:
+    """Wait for the server's first message, then send the camera message after which viser
+    counts the page as a connected client (its on_client_connect runs); returns that message."""
+    first = ws.recv(timeout=10)
+    send(ws, CAMERA)
+    return first

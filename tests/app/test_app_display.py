@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from app.access import participant_access
 from app.display import PS_SCALE, RAD, ParticipantDisplay, plane, trajectory_curve
 from app.live import Publisher
 from app.servers import bind
@@ -19,7 +20,8 @@ def server():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    srv = bind("127.0.0.1", port, "--participant-port", label="test")
+    srv = bind("127.0.0.1", port, "--participant-port", label="test",
+               access=participant_access("127.0.0.1", port, print))
     yield srv
     srv.stop()
 

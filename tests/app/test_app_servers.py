@@ -5,6 +5,7 @@ import socket
 import pytest
 from viser import _messages
 
+from app.access import participant_access
 from app.servers import bind, check_free
 from lqrl.errors import InputError
 
@@ -20,7 +21,8 @@ def test_a_taken_port_is_an_error_not_a_silent_move():
     with _listening() as s:
         port = s.getsockname()[1]
         with pytest.raises(InputError, match=f"port {port} .*in use.*--console-port"):
-            bind("127.0.0.1", port, "--console-port", label="x")
+            bind("127.0.0.1", port, "--console-port", label="x",
+                 access=participant_access("127.0.0.1", port, print))
 
 
 def test_a_host_that_is_not_this_machine_is_an_error():
@@ -34,7 +36,8 @@ def test_bound_server_is_on_the_asked_port_and_refuses_share_requests():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    server = bind("127.0.0.1", port, "--participant-port", label="p")
+    server = bind("127.0.0.1", port, "--participant-port", label="p",
+                  access=participant_access("127.0.0.1", port, print))
     try:
         assert server.get_port() == port
         assert server.get_host() == "127.0.0.1"

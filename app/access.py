@@ -1,0 +1,343 @@
+"""Who may reach the two viser servers, and what their pages may send (DESIGN.md §3).
+
+viser checks no ``Origin`` and has no authentication, so any web page open in the
+experimenter's browser could otherwise drive the console over a websocket to 127.0.0.1.
+Each server gets an ``Access`` policy, checked in the websockets server's ``process_request``
+hook for every HTTP request and websocket upgrade, before viser sends anything:
+
+- ``Host`` must name this server (DNS rebinding): the console only as 127.0.0.1 or localhost;
+  the participant display as an IP address, localhost, this machine's name or the
+  ``--participant-host`` given.
+- ``Origin``, when present, must be the server's own (``http://`` + the ``Host`` it was reached
+  by). Browsers always send it on websockets; a non-browser client sends none and is judged by
+  the rest (on the console: by the token).
+- The console needs the per-run secret of ``serve`` (``secrets.token_urlsafe``, compared with
+  ``hmac.compare_digest``): ``?token=`` in the URL, or the cookie set from it (HttpOnly,
+  SameSite=Strict, Path=/; named for the port, since cookies ignore ports). The viser client
+  drops the page's query string when it opens its websocket, so the cookie carries the token
+  there. The participant display needs no token: participants open it by its plain address.
+
+A refused request gets HTTP 403 with a short text and one log line. On an accepted websocket,
+every message the page sends is checked before viser decodes it (``message_problem``): a known
+viser message, of a type this server accepts (the participant page: camera, the drag handle,
+GUI values), its fields of the declared types and lengths, every number finite. Anything else
+is dropped with one log line, and an error in handling a well-formed message is one log line
+too, never a traceback in the experimenter's terminal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import hmac
+import http
+import http.cookies
+import ipaddress
+import json
+import math
+import os
+import secrets
+import socket
+import threading
+import time
+import typing
+from collections.abc import Callable
+from pathlib import Path
+from urllib.parse import parse_qs, urlsplit
+
+import msgspec
+from viser import _messages
+
+from lqrl.errors import InputError
+
+TOKEN_PARAM = "token"
+LOOPBACK_NAMES = frozenset({"127.0.0.1", "localhost"})
+#: what the participant page may send: its camera, the twin's drag handle, the questionnaire's
+#: slider values and button (GuiUpdateMessage); nothing that asks the server to do more
+PARTICIPANT_MESSAGES = frozenset({
+    _messages.ViewerCameraMessage, _messages.TransformControlsUpdateMessage,
+    _messages.TransformControlsDragStartMessage, _messages.TransformControlsDragEndMessage,
+    _messages.GuiUpdateMessage,
+})
+REPEAT_QUIET_S = 30.0  # the same log line again within this is not printed (a page retrying)
+
+
+def new_token() -> str:
+    """A fresh per-run secret for the console (256 random bits, URL-safe)."""
+    return secrets.token_urlsafe(32)
+
+
+class QuietLog:
+    """One line per event, but not the same line again within ``REPEAT_QUIET_S`` (a refused
+    page reconnects every few seconds; a bad page can send junk at 60 Hz)."""
+
+    def __init__(self, write: Callable[[str], None]):
+        self._write = write
+        self._last: dict[str, float] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, line: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if now - self._last.get(line, -math.inf) < REPEAT_QUIET_S:
+                return
+            self._last[line] = now
+        self._write(line)
+
+
+@dataclasses.dataclass
+class Access:
+    """The access policy of one viser server (see the module docstring)."""
+
+    label: str  # names the server in log lines: "console", "participant display"
+    port: int
+    log: Callable[[str], None]
+    token: str | None = None  # the console's secret; None: no secret needed
+    names: frozenset[str] = LOOPBACK_NAMES  # host names the Host header may carry
+    any_address: bool = False  # also any IP address literal (a display on the network)
+    accepted: frozenset[type] | None = None  # message types a page may send; None: any
+    installed: bool = dataclasses.field(default=False, init=False)
+
+    @property
+    def cookie(self) -> str:
+        return f"lqrl-console-{self.port}"
+
+    # -- requests ----------------------------------------------------------------------------
+    def refusal(self, request) -> str | None:
+        """Why ``request`` (a websockets ``Request``) is refused, or None if it may pass."""
+        host = request.headers.get("Host", "")
+        if not self._host_ok(host):
+            return f"Host {host!r} is not this server's address"
+        origin = request.headers.get("Origin")
+        if origin is not None and origin != f"http://{host}":
+            return f"Origin {origin!r} is not this server's own page"
+        if self.token is not None and not self._has_token(request):
+            return "no valid console token"
+        return None
+
+    def _host_ok(self, host: str) -> bool:
+        name, sep, port = host.rpartition(":")
+        if not sep or port != str(self.port):
+            return False
+        name = name.lower()
+        if name in self.names:
+            return True
+        if not self.any_address:
+            return False
+        with contextlib.suppress(ValueError):
+            ipaddress.ip_address(name.removeprefix("[").removesuffix("]"))
+            return True
+        return False
+
+    def _has_token(self, request) -> bool:
+        given = [*parse_qs(urlsplit(request.path).query).get(TOKEN_PARAM, [])]
+        for header in request.headers.get_all("Cookie"):
+            jar = http.cookies.SimpleCookie()
+            with contextlib.suppress(http.cookies.CookieError):
+                jar.load(header)
+            if self.cookie in jar:
+                given.append(jar[self.cookie].value)
+        return any(hmac.compare_digest(g.encode(), self.token.encode()) for g in given)
+
+    def wrap(self, inner):
+        """The ``process_request`` hook: this policy, then viser's own (its static files)."""
+        self.installed = True
+
+        def process_request(connection, request):
+            problem = self.refusal(request)
+            peer = _peer(connection)
+            if problem is not None:
+                kind = "websocket" if _is_upgrade(request) else "request"
+                self.log(f"{self.label}: refused a {kind} from {peer}: {problem}")
+                return connection.respond(http.HTTPStatus.FORBIDDEN,
+                                          f"Forbidden: {problem}.\n")
+            if _is_upgrade(request):
+                self._check_messages(connection, peer)
+                return None
+            response = inner(connection, request) if inner is not None else None
+            if (response is not None and self.token is not None
+                    and TOKEN_PARAM in parse_qs(urlsplit(request.path).query)):
+                response.headers["Set-Cookie"] = (f"{self.cookie}={self.token}; HttpOnly; "
+                                                  "SameSite=Strict; Path=/")
+            return response
+
+        return process_request
+
+    # -- messages ----------------------------------------------------------------------------
+    def _check_messages(self, connection, peer: str) -> None:
+        """Drop every message of this connection that ``message_problem`` finds wrong."""
+        receive = connection.recv
+
+        async def recv(*args, **kwargs):
+            while True:
+                raw = await receive(*args, **kwargs)
+                problem = message_problem(raw, self.accepted)
+                if problem is None:
+                    return raw
+                self.log(f"{self.label}: dropped a message from {peer}: {problem}")
+
+        connection.recv = recv
+
+    def guard_handlers(self, websock_server) -> None:
+        """An error in handling a well-formed message (say a slider value that is not a
+        number) is one log line, for the server's handlers and each client's."""
+
+        def guard(handler):
+            async def guarded(client_id, message):
+                try:
+                    await handler(client_id, message)
+                except Exception as exc:  # viser would leave it to an unretrieved task
+                    self.log(f"{self.label}: dropped a {type(message).__name__} from client "
+                             f"{client_id}: {type(exc).__name__}: {exc}")
+            return guarded
+
+        websock_server._handle_incoming_message = guard(websock_server._handle_incoming_message)
+
+        def on_connect(connection):
+            connection._handle_incoming_message = guard(connection._handle_incoming_message)
+
+        websock_server.on_client_connect(on_connect)
+
+
+def _is_upgrade(request) -> bool:
+    return request.headers.get("Upgrade", "").lower() == "websocket"
+
+
+def _peer(connection) -> str:
+    address = connection.remote_address
+    return str(address[0]) if address else "?"
+
+
+@contextlib.contextmanager
+def serving(access: Access):
+    """While a viser server starts inside this block, its websockets server takes
+    ``access.wrap`` as ``process_request`` (viser builds that server inside its own thread and
+    offers no parameter for it). Raises RuntimeError afterwards if the hook was not taken:
+    never serve unprotected."""
+    import websockets.asyncio.server as ws_server
+
+    with _SERVING:
+        original = ws_server.serve
+
+        def serve(*args, process_request=None, **kwargs):
+            return original(*args, process_request=access.wrap(process_request), **kwargs)
+
+        ws_server.serve = serve
+        try:
+            yield
+        finally:
+            ws_server.serve = original
+    if not access.installed:
+        raise RuntimeError(f"the {access.label}'s access check was not installed (a viser "
+                           "version that builds its server differently?); not serving")
+
+
+_SERVING = threading.Lock()
+
+
+# -- message checks ----------------------------------------------------------------------------
+def message_problem(raw, accepted: frozenset[type] | None) -> str | None:
+    """What is wrong with one message a page sent (None: a well-formed viser message that this
+    server accepts: known type, fields of their declared types and lengths, numbers finite)."""
+    if not isinstance(raw, bytes):
+        return "a text frame, not a viser message"
+    try:
+        mapping = msgspec.msgpack.decode(raw)
+    except msgspec.DecodeError:
+        return "not a msgpack message"
+    if not isinstance(mapping, dict) or not isinstance(mapping.get("type"), str):
+        return "no message type"
+    name = mapping["type"]
+    cls = _messages.Message._subclass_from_type_string().get(name)
+    if cls is None:
+        return f"unknown message type {name[:60]!r}"
+    if accepted is not None and cls not in accepted:
+        return f"{name} is not accepted from this page"
+    fields = _fields(cls)
+    extra = set(mapping) - set(fields) - {"type"}
+    if extra:
+        return f"{name} with unknown field {sorted(extra)[0][:60]!r}"
+    for field, (hint, required) in fields.items():
+        if field not in mapping:
+            if required:
+                return f"{name} without {field}"
+            continue
+        try:
+            msgspec.convert(mapping[field], hint)
+        except msgspec.ValidationError as exc:
+            return f"{name}.{field}: {exc}"
+    if not _finite(mapping):
+        return f"{name} with a number that is not finite"
+    if cls is _messages.GuiUpdateMessage and set(mapping["updates"]) != {"value"}:
+        return "GuiUpdateMessage may only set a value"
+    return None
+
+
+@functools.cache
+def _fields(cls) -> dict[str, tuple[object, bool]]:
+    """{field: (type, required)} of a message class's fields a client may send."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: (hints[f.name], f.default is dataclasses.MISSING
+                     and f.default_factory is dataclasses.MISSING)
+            for f in dataclasses.fields(cls) if f.init}
+
+
+def _finite(value) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return all(_finite(v) for v in value)
+    return True
+
+
+# -- the token file ----------------------------------------------------------------------------
+def check_token_file(path: Path) -> None:
+    """InputError unless ``path``'s folder exists (checked before anything starts)."""
+    if path.is_dir():
+        raise InputError(f"--console-token-file {path}: is a folder, not a file")
+    if not path.parent.is_dir():
+        raise InputError(f"--console-token-file {path}: folder {path.parent} does not exist")
+
+
+def write_token_file(path: Path, url: str, token: str) -> None:
+    """``path`` as JSON {"url", "token", "pid"}, readable by its owner only (0600), written
+    whole or not at all (a temporary file beside it, renamed)."""
+    text = json.dumps({"url": url, "token": token, "pid": os.getpid()}) + "\n"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise InputError(f"--console-token-file {path}: cannot write it ({exc.strerror})") \
+            from None
+
+
+def remove_token_file(path: Path | None) -> None:
+    if path is not None:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def host_names(host: str) -> frozenset[str]:
+    """The names a participant display bound to ``host`` may be reached by (besides any IP
+    address): localhost, this machine's names and ``host`` itself."""
+    return frozenset(n.lower() for n in
+                     {*LOOPBACK_NAMES, socket.gethostname(), socket.getfqdn(), host} if n)
+
+
+def console_access(port: int, token: str, log: Callable[[str], None]) -> Access:
+    return Access("console", port, QuietLog(log), token=token)
+
+
+def participant_access(host: str, port: int, log: Callable[[str], None]) -> Access:
+    return Access("participant display", port, QuietLog(log), names=host_names(host),
+                  any_address=True, accepted=PARTICIPANT_MESSAGES)
