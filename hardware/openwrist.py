@@ -19,8 +19,10 @@ line moves the robot to the FAULT state and disables it within the read that see
 
 The reading's ``tau_h`` is the raw signal of the authors' estimate: the motors' torque from
 current sense minus the gravity compensation; ``make_estimator`` gives the estimator
-(``hardware.estimator``) that turns it into u_h. ``gravity`` uses the twin's rigid-body model
-(``hardware.twin``): re-identify its centres of mass for your device before relying on it.
+(``hardware.estimator``) that turns it into u_h. ``gravity`` is −τ_g(q) of the wrist's
+rigid-body model (``hardware.wrist_model``, the one the twin integrates); its centres of mass are
+assumptions: identify your device's and pass them as ``model=`` (a ``WristModel`` or the path
+of its TOML file) before relying on the compensation.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ import time
 import numpy as np
 
 from hardware import owparams as ow
+from hardware._compiled import gravity_torque
 from hardware.robot import Reading, Robot, RobotState
+from hardware.wrist_model import WristModel
 from lqrl.errors import InputError
 
 SDK_HELP = (
@@ -62,7 +66,10 @@ class OpenWrist(Robot):
 
     def __init__(self, card_type: str = "q8_usb", card_id: str = "0", *,
                  dt: float = 1e-3, watchdog: float = 0.1, signs=(1, 1, 1),
-                 offsets=None, sense_gain: float = 1.0, fault_active_low: bool = False):
+                 offsets=None, sense_gain: float = 1.0, fault_active_low: bool = False,
+                 model: WristModel | str | None = None):
+        self.model = WristModel.of(model)
+        self._model_p = self.model.params()
         self.hil = import_hil()
         self.n_joints = 3
         self.limits = ow.LIMITS
@@ -229,10 +236,8 @@ class OpenWrist(Robot):
             self.fault = "the Q8-USB watchdog expired (a tick came too late)"
 
     def gravity(self, q) -> np.ndarray:
-        from hardware.twin import gravity_torque
-
-        t1, t2, t3 = gravity_torque(float(q[0]), float(q[1]), float(q[2]))
-        return np.array((-t1, -t2, -t3))
+        """−τ_g(q) of ``model``: the torque that holds the wrist still at q (N·m)."""
+        return -np.array(gravity_torque(self._model_p, float(q[0]), float(q[1]), float(q[2])))
 
     def make_estimator(self):
         from hardware.estimator import HumanTorqueEstimator

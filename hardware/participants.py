@@ -6,6 +6,7 @@ desired state ξ(θ) and the correct state ξ(θ*).
 
 from __future__ import annotations
 
+import enum
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, types
 
+from hardware.layout import flat_layout, indices, named
 from lqrl.errors import InputError
 
 
@@ -124,13 +126,27 @@ class Traits:
         )
 
 
-# ``_realistic_torque``'s packed arguments: the scalar traits (one float array), the per-joint
-# gains (rows of one matrix), the ring/state counters (int64), the columns of a seen row
-_DELAY, _RELEASE, _ENGAGE, _LAG, _GAIN, _NOISE, _NOISE_REL = range(7)
-_KP, _KV, _STRENGTH = range(3)
-_HEAD, _COUNT, _HOLDING, _DRAW = range(4)
-_SEEN_T, _SEEN_D, _SEEN_X = 0, 1, 2
-NEED_DRAWS, NEED_ROOM = 1, 2  # what ``_realistic_torque`` returns when it cannot run yet
+# ``_realistic_torque``'s packed arguments, each named where it is built: the scalar traits
+# (``PERSON``), the per-joint rows of the gains and of the lag, the columns of a seen row (ξ*
+# from ``xi`` on), the ring and holding counters (int64)
+PERSON = np.dtype([("delay", "f8"), ("release", "f8"), ("engage", "f8"), ("lag", "f8"),
+                   ("gain", "f8"), ("noise", "f8"), ("noise_rel", "f8")])
+GAIN_ROWS = ("kp", "kv", "strength")
+LAG_ROWS = ("u", "noise")
+SEEN_COLUMNS = ("t", "dist", "xi")
+COUNTERS = ("head", "count", "holding", "draw")
+_P, _G, _L = flat_layout(PERSON), indices("GainRows", GAIN_ROWS), indices("LagRows", LAG_ROWS)
+_S, _C = indices("SeenColumns", SEEN_COLUMNS), indices("Counters", COUNTERS)
+
+
+class Need(enum.IntEnum):
+    """What ``_realistic_torque`` returns: done, or what it needs before it can run."""
+
+    DONE = 0
+    DRAWS = 1  # the standard normals are used up: refill and call again
+    ROOM = 2  # the ring of what the person saw is full: grow it and call again
+
+
 _V, _M = types.float64[:], types.float64[:, ::1]
 
 
@@ -139,60 +155,61 @@ _V, _M = types.float64[:], types.float64[:, ::1]
 def _realistic_torque(t, x, xi_star, seen, state, p, gains, lag, draws, out):
     """One tick of ``RealisticParticipant`` into ``out`` (compiled: it runs every tick).
 
-    seen: a ring of what the person saw, one row per tick (time, ‖ξ*_p − q‖, ξ*(t)), with head
-    and count in ``state``. gains: rows kp, kv, strength. lag: rows u (the lagged push) and
-    the lagged noise. draws: standard normals, one row per holding tick (``state[_DRAW]`` is
-    the next row). Returns 0; or, having changed nothing, NEED_ROOM when the ring is full or
-    NEED_DRAWS when the draws are used up (the caller grows or refills and calls again).
+    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, ‖ξ*_p − q‖,
+    ξ*(t)), its head and count in ``state`` (``COUNTERS``). p: the traits (``PERSON``). gains:
+    rows ``GAIN_ROWS``. lag: rows ``LAG_ROWS`` (the lagged push and noise). draws: standard
+    normals, one row per holding tick (``state[draw]`` is the next). Returns ``Need.DONE``; or,
+    having changed nothing, ``Need.ROOM`` or ``Need.DRAWS`` (the caller grows or refills and
+    calls again).
     """
     n = gains.shape[1]
     cap = seen.shape[0]
-    head, count = state[_HEAD], state[_COUNT]
+    head, count = state[_C.head], state[_C.count]
     if count == cap:
-        return NEED_ROOM
-    if state[_DRAW] >= draws.shape[0]:
-        return NEED_DRAWS
+        return Need.ROOM
+    if state[_C.draw] >= draws.shape[0]:
+        return Need.DRAWS
     k = (head + count) % cap
     dist_now = 0.0
     for j in range(n):
         d = xi_star[j] - x[j]
         dist_now += d * d
-    seen[k, _SEEN_T] = t
-    seen[k, _SEEN_D] = math.sqrt(dist_now)
+    seen[k, _S.t] = t
+    seen[k, _S.dist] = math.sqrt(dist_now)
     for j in range(2 * n):
-        seen[k, _SEEN_X + j] = xi_star[j]
+        seen[k, _S.xi + j] = xi_star[j]
     count += 1
     # what they saw ``delay`` ago: the newest observation at least that old
-    then = t - p[_DELAY] + 1e-9
-    while count > 1 and seen[(head + 1) % cap, _SEEN_T] <= then:
+    then = t - p[_P.delay] + 1e-9
+    while count > 1 and seen[(head + 1) % cap, _S.t] <= then:
         head, count = (head + 1) % cap, count - 1
-    state[_HEAD], state[_COUNT] = head, count
-    if seen[head, _SEEN_T] <= then:
-        if state[_HOLDING] and seen[head, _SEEN_D] < p[_RELEASE]:
-            state[_HOLDING] = 0
-        elif not state[_HOLDING] and seen[head, _SEEN_D] > p[_ENGAGE]:
-            state[_HOLDING] = 1
-    a = p[_LAG]
-    u, noise = lag[0], lag[1]
-    if state[_HOLDING]:
-        w = draws[state[_DRAW]]
-        state[_DRAW] += 1
-        gain, noise0, noise_rel = p[_GAIN], p[_NOISE], p[_NOISE_REL]
+    state[_C.head], state[_C.count] = head, count
+    if seen[head, _S.t] <= then:
+        if state[_C.holding] and seen[head, _S.dist] < p[_P.release]:
+            state[_C.holding] = 0
+        elif not state[_C.holding] and seen[head, _S.dist] > p[_P.engage]:
+            state[_C.holding] = 1
+    a = p[_P.lag]
+    u, noise = lag[_L.u], lag[_L.noise]
+    if state[_C.holding]:
+        w = draws[state[_C.draw]]
+        state[_C.draw] += 1
+        gain, noise0, noise_rel = p[_P.gain], p[_P.noise], p[_P.noise_rel]
         for j in range(n):
-            kv, strength = gains[_KV, j], gains[_STRENGTH, j]
-            f = gains[_KP, j] * (seen[head, _SEEN_X + j] - x[j]) + kv * seen[head, _SEEN_X + n + j]
+            kv, strength = gains[_G.kv, j], gains[_G.strength, j]
+            f = gains[_G.kp, j] * (seen[head, _S.xi + j] - x[j]) + kv * seen[head, _S.xi + n + j]
             f = strength if f > strength else (-strength if f < -strength else f)
             u[j] = u[j] + a * (f - u[j])
             sigma = noise0 + noise_rel * abs(u[j])
             noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
             out[j] = u[j] + -kv * x[n + j] + noise[j]  # push, the arm's viscosity, noise
-        return 0
+        return Need.DONE
     # letting go: the push fades with the muscle's lag
     for j in range(n):
         u[j] -= a * u[j]
         noise[j] -= a * noise[j]
         out[j] = u[j] + noise[j]
-    return 0
+    return Need.DONE
 
 
 class RealisticParticipant(Participant):
@@ -224,37 +241,40 @@ class RealisticParticipant(Participant):
             raise InputError("participant: delay must be >= 0 s and muscle > 0 s")
         self.dt = float(dt)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-        self._gains = np.array([np.array(v, dtype=float).reshape(-1)
-                                for v in (tr.kp, tr.kv, tr.strength)])  # rows kp, kv, strength
+        self._gains = np.array([np.array(getattr(tr, row), dtype=float).reshape(-1)
+                                for row in GAIN_ROWS])
         self.n = self._gains.shape[1]
         # per-person constants of the tick: the muscle's lag a per tick, and the gain that gives
         # the lagged noise a stationary σ
         a = min(1.0, self.dt / tr.muscle)
-        self._p = np.array([tr.delay, tr.release, tr.engage, a, math.sqrt((2.0 - a) / a),
-                            tr.noise, tr.noise_rel])
+        self._p = np.zeros(_P.size)
+        person = named(self._p, PERSON)
+        person["delay"], person["release"], person["engage"] = tr.delay, tr.release, tr.engage
+        person["lag"], person["gain"] = a, math.sqrt((2.0 - a) / a)
+        person["noise"], person["noise_rel"] = tr.noise, tr.noise_rel
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
         cap = 2 * int(math.ceil(self.traits.delay / self.dt)) + 16  # grown if ticks come faster
-        self._seen = np.zeros((cap, 2 + 2 * self.n))  # one row per tick: t, ‖ξ*_p − q‖, ξ*
-        self._state = np.zeros(4, dtype=np.int64)  # ring head, count, holding, next draw
-        self._lag = np.zeros((2, self.n))  # the lagged push and noise
+        self._seen = np.zeros((cap, _S.xi + 2 * self.n))  # one row per tick: SEEN_COLUMNS
+        self._state = np.zeros(len(COUNTERS), dtype=np.int64)
+        self._lag = np.zeros((len(LAG_ROWS), self.n))
         self._draws = np.zeros((0, self.n))
 
     @property
     def holding(self) -> bool:
         """Whether the person has hold of the handle (pushing)."""
-        return bool(self._state[_HOLDING])
+        return bool(self._state[_C.holding])
 
     def torque(self, t, x, xi, xi_star):
         out = np.empty(self.n)
         while need := _realistic_torque(float(t), x, xi_star, self._seen, self._state, self._p,
                                         self._gains, self._lag, self._draws, out):
-            if need == NEED_DRAWS:  # standard normals, 1000 ticks at a time
+            if need == Need.DRAWS:  # standard normals, 1000 ticks at a time
                 self._draws = self._rng.normal(0.0, 1.0, (1000, self.n))
-                self._state[_DRAW] = 0
+                self._state[_C.draw] = 0
             else:
                 self._grow_delay_line()
         return out
@@ -262,11 +282,11 @@ class RealisticParticipant(Participant):
     def _grow_delay_line(self) -> None:
         """Twice the room, the observations in order from the start (ticks came faster than
         the nominal period: more of them fit in one delay)."""
-        seen, head, count = self._seen, self._state[_HEAD], self._state[_COUNT]
+        seen, head, count = self._seen, self._state[_C.head], self._state[_C.count]
         grown = np.zeros((2 * seen.shape[0], seen.shape[1]))
         grown[:count] = seen[(head + np.arange(count)) % seen.shape[0]]
         self._seen = grown
-        self._state[_HEAD] = 0
+        self._state[_C.head] = 0
 
 
 class VirtualSpringParticipant(Participant):

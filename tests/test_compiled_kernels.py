@@ -29,7 +29,7 @@ def _kernels():
 
 def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
     kernels = _kernels()
-    assert {"hardware.twin._advance", "lqrl.learning.eq9", "lqrl.strategies.base.eq12",
+    assert {"hardware._compiled.advance", "lqrl.learning.eq9", "lqrl.strategies.base.eq12",
             "hardware.participants._realistic_torque"} <= set(kernels)
     for name, kernel in kernels.items():
         assert kernel.signatures, f"{name}: no signature given (it would compile on first call)"

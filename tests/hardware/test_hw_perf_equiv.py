@@ -1,6 +1,18 @@
-"""The sped-up controller tick computes what it computed before: short trials of every study
-strategy (twin with either sensor, and the linearised joints, the realistic participant pushing)
-against samples recorded with the code before the hot-path work (commit f1d3cad).
+"""The controller tick computes what it computed before: short trials of every study strategy
+(twin with either sensor, and the linearised joints, the realistic participant pushing) against
+samples recorded with the code before the hot-path work (commit f1d3cad).
+
+What is guaranteed, and so what is asserted. On one machine a seeded trial is the same bit for
+bit, run after run. Across x86-64 machines (and against the interpreted kernels,
+``NUMBA_DISABLE_JIT=1``) it is not: compiled code, libm and BLAS may round the last bit
+differently (issue 11: an Intel Xeon with AVX-512 against the AMD EPYC the reference was
+recorded on). A last-bit difference in the state is invisible until it sits on an encoder
+count's rounding edge; there it flips the reading by one count, the controller answers with a
+torque one count's worth different, and from then on the runs differ by about that much — they
+do not part further, the loop is stable. So, against the reference: time, the correct
+trajectory and the flags exactly; q and q̇ within one count (rad, rad/s), q in at most a few
+samples; u_r within the gain times one count of q and of q̇; u_h, ξ and θ (what the person and
+the learning made of that torque) within 1e-3.
 
 The reference file holds every 20th sample of each trial. Regenerate it (only when the model
 itself changes on purpose) with ``python tests/hardware/test_hw_perf_equiv.py``.
@@ -12,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hardware import owparams as ow
 from hardware.controller import run_trial
 from hardware.participants import RealisticParticipant
 from hardware.sim import LinearJoints
@@ -35,23 +48,53 @@ CASES = {
 }
 
 
+def _spec(name: str):
+    _, strategy, task, _ = CASES[name]
+    return dataclasses.replace(load_protocol().trial_spec(strategy, task), duration=3.0)
+
+
 def trial(name: str) -> np.ndarray:
     """A 3 s trial of the paper protocol with a 0.5 s ramp (the participant pushes from then on),
     every ``EVERY``-th sample."""
-    make_robot, strategy, task, seed = CASES[name]
-    spec = dataclasses.replace(load_protocol().trial_spec(strategy, task), duration=3.0)
-    return run_trial(make_robot(), spec, RealisticParticipant(seed=seed), ramp=0.5)[::EVERY]
+    make_robot, _, _, seed = CASES[name]
+    return run_trial(make_robot(), _spec(name), RealisticParticipant(seed=seed),
+                     ramp=0.5)[::EVERY]
+
+
+#: one encoder count (rad), and one count per second of the hardware velocity (rad/s)
+COUNT = ow.RAD_PER_COUNT
+#: u_h, ξ, θ: what a person's push and the learning make of a torque one count's worth off
+DOWNSTREAM = 1e-3
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_trial_samples_match_the_code_before_the_speed_up(name):
+def test_trial_samples_match_the_recorded_ones_within_what_x86_64_guarantees(name):
     expected = np.load(REFERENCE)[name]
     got = trial(name)
     assert got.dtype == expected.dtype and got.shape == expected.shape
     assert np.any(got["flags"] & 1), "the participant must push in this trial"
-    for field in expected.dtype.names:
-        np.testing.assert_allclose(got[field], expected[field], rtol=1e-12, atol=1e-12,
+    for field in ("t", "xi_star", "flags"):
+        np.testing.assert_array_equal(got[field], expected[field], err_msg=f"{name}: {field}")
+    slack = 1e-9  # a count is a float too: rounding of count × resolution
+    for field in ("q", "qd"):
+        off = np.abs(got[field] - expected[field])
+        assert np.all(off <= COUNT + slack), f"{name}: {field} more than one count off"
+    # a velocity count is small against how fast q̇ changes, so once the states differ at all
+    # the velocity readings flip often; positions only where they sit on a count's edge
+    off_q = np.abs(got["q"] - expected["q"]).max(axis=1)
+    assert np.count_nonzero(off_q > slack) <= 0.05 * len(got), f"{name}: the runs parted"
+    gain = np.abs(np.asarray(_spec(name).gain))
+    one_count = gain @ np.concatenate((COUNT, COUNT))
+    assert np.all(np.abs(got["u_r"] - expected["u_r"]) <= one_count + slack), f"{name}: u_r"
+    for field in ("u_h", "xi", "theta"):
+        np.testing.assert_allclose(got[field], expected[field], rtol=0, atol=DOWNSTREAM,
                                    err_msg=f"{name}: field {field}")
+
+
+def test_a_seeded_trial_is_the_same_bit_for_bit_on_one_machine():
+    a, b = trial("deform_local"), trial("deform_local")
+    for field in a.dtype.names:
+        np.testing.assert_array_equal(a[field], b[field], err_msg=field)
 
 
 if __name__ == "__main__":

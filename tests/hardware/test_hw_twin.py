@@ -5,15 +5,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from hardware import owparams as ow
+from hardware import wrist_model as wm
 from hardware.robot import RobotState
-from hardware.twin import (
-    OpenWristTwin,
-    dynamics,
-    gravity_torque,
-    mass_matrix,
-    potential_energy,
-)
+from hardware.twin import OpenWristTwin
 from lqrl.errors import InputError
+
+MODEL = wm.WristModel()
 
 
 def _hold(tw, seconds, extra=None):
@@ -27,8 +24,7 @@ def _hold(tw, seconds, extra=None):
 def test_joint_inertias_are_the_openwrists():
     for q2 in np.linspace(ow.Q_MIN[1], ow.Q_MAX[1], 5):
         for q3 in np.linspace(ow.Q_MIN[2], ow.Q_MAX[2], 5):
-            m11, m22, m33, *_ = mass_matrix(q2, q3)
-            link = np.array([m11, m22, m33]) - ow.REFLECTED_INERTIA
+            link = wm.mass_matrix(MODEL, [0.3, q2, q3]).diagonal() - ow.REFLECTED_INERTIA
             assert 0.005 <= link[0] <= 0.011
             assert 0.0014 <= link[1] <= 0.0046
             assert 0.0002 <= link[2] <= 0.0005
@@ -52,9 +48,9 @@ def test_gravity_compensation_holds_the_twin_still_and_without_it_it_falls():
 def test_gravity_is_the_gradient_of_the_potential_and_free_motion_keeps_its_energy():
     q = np.array([0.3, -0.4, 0.2])
     h = 1e-6
-    grad = [(potential_energy(*(q + h * e)) - potential_energy(*(q - h * e))) / (2 * h)
-            for e in np.eye(3)]
-    np.testing.assert_allclose(gravity_torque(*q), -np.array(grad), rtol=1e-6)
+    grad = [(wm.potential_energy(MODEL, q + h * e) - wm.potential_energy(MODEL, q - h * e))
+            / (2 * h) for e in np.eye(3)]
+    np.testing.assert_allclose(wm.gravity_torque(MODEL, q), -np.array(grad), rtol=1e-6)
 
     # no friction, no stops, no torque: kinetic + potential energy is conserved (this checks
     # the inertia, Coriolis and gravity terms against each other)
@@ -62,9 +58,7 @@ def test_gravity_is_the_gradient_of_the_potential_and_free_motion_keeps_its_ener
     tw.set_state([0.8, 0.4, -0.3], [0.0, 1.0, -1.0])
 
     def energy():
-        m11, m22, m33, m12, m13, m23 = mass_matrix(tw.q[1], tw.q[2])
-        M = np.array([[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]])
-        return 0.5 * tw.qd @ M @ tw.qd + potential_energy(*tw.q)
+        return 0.5 * tw.qd @ wm.mass_matrix(MODEL, tw.q) @ tw.qd + wm.potential_energy(MODEL, tw.q)
 
     e0 = energy()
     swing = []
@@ -105,28 +99,24 @@ def test_integration_matches_a_tight_ode_solution():
     assert errors[1] < errors[0]
 
 
-def test_dynamics_agrees_with_its_parts():
+def test_newton_euler_is_lagranges_equation_of_the_same_mass_matrix():
+    # the two equations of record agree: inverse_dynamics (Euler's equations) has M(q) (the
+    # Lagrangian Σ Jᵀ I J) as its q̈ coefficients, and its velocity terms are the Christoffel
+    # symbols of that M (by finite differences here); τ_g is its q̇ = q̈ = 0 value
     rng = np.random.default_rng(3)
-    for _ in range(5):
-        q, v = rng.uniform(-1, 1, 3), rng.uniform(-3, 3, 3)
-        M, bias = dynamics(*q, *v)
-        assert M == pytest.approx(mass_matrix(q[1], q[2]))
-        # bias = τ_g − c: with c from M's Christoffel symbols, by finite differences here
-        h = 1e-6
-        dM = []
-        for i in range(3):
-            e = np.eye(3)[i] * h
-            Mp, Mn = (np.array(mass_matrix(*(q + s * e)[1:])) for s in (1, -1))
-            dM.append((Mp - Mn) / (2 * h))
-
-        def full(m):
-            m11, m22, m33, m12, m13, m23 = m
-            return np.array([[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]])
-
-        D = [full(d) for d in dM]
-        mdot = sum(D[k] * v[k] for k in range(3))
-        c = mdot @ v - 0.5 * np.array([v @ D[i] @ v for i in range(3)])
-        np.testing.assert_allclose(bias, np.array(gravity_torque(*q)) - c, atol=1e-8)
+    lab = wm.WristModel(com=((0.01, -0.02, -0.05), (0.005, 0.03, 0.01), (0.045, 0.004, -0.003)))
+    for model in (MODEL, lab):
+        for _ in range(5):
+            q, v, a = rng.uniform(-1, 1, 3), rng.uniform(-3, 3, 3), rng.uniform(-5, 5, 3)
+            M = wm.mass_matrix(model, q)
+            h = 1e-6
+            D = [(wm.mass_matrix(model, q + h * e) - wm.mass_matrix(model, q - h * e)) / (2 * h)
+                 for e in np.eye(3)]
+            c = sum(D[k] * v[k] for k in range(3)) @ v - 0.5 * np.array([v @ d @ v for d in D])
+            np.testing.assert_allclose(wm.inverse_dynamics(model, q, v, a),
+                                       M @ a + c - wm.gravity_torque(model, q), atol=1e-8)
+            np.testing.assert_allclose(M, M.T, atol=1e-15)
+            assert np.all(np.linalg.eigvalsh(M) > 0)
 
 
 def test_hard_stops_hold_the_joint_near_its_limit():

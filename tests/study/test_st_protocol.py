@@ -35,10 +35,11 @@ def test_lqr_gains_land_near_the_authors_pd_gains():
 
 
 def test_the_plant_is_the_twin_linearised_at_rest():
-    from hardware import owparams, twin
+    from hardware import owparams, wrist_model
 
     p = load_protocol()
-    np.testing.assert_allclose(p.inertia, twin.mass_matrix(0.0, 0.0)[:3], rtol=0.01)
+    at_rest = wrist_model.mass_matrix(wrist_model.WristModel(), np.zeros(3)).diagonal()
+    np.testing.assert_allclose(p.inertia, at_rest, rtol=0.01)
     np.testing.assert_allclose(p.damping, owparams.DAMPING)
 
 

@@ -1,0 +1,218 @@
+"""The compiled kernels of hardware/, apart from the equations they implement.
+
+Each kernel is registered (``REFERENCES``) against its equation of record, a plain NumPy function
+named ``"module:function"`` (``hardware.wrist_model``, ``hardware.twin``), and
+tests/hardware/test_hw_compiled.py runs both on random inputs and asserts they agree. Kernels
+take flat float64 arrays whose fields are named by structured dtypes (``hardware.layout``): the
+wrist model's ``MODEL_PARAMS``, and the twin's ``TWIN_PARAMS`` (the model first, then the rest),
+``TWIN_VARS`` and ``TWIN_READING``. Compiled by numba, ahead, with bounds checks: the same IEEE
+operations as the Python they are written in, without the interpreter.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+
+from hardware.layout import flat_layout
+from hardware.wrist_model import MODEL_PARAMS
+
+#: kernel name → its equation of record ("module:function")
+REFERENCES: dict[str, str] = {}
+
+
+def _of(reference: str):
+    def register(kernel):
+        REFERENCES[kernel.__name__] = reference
+        return kernel
+    return register
+
+
+# --- the twin's layouts ---------------------------------------------------------------------
+
+#: the twin's constants: the wrist model, then per joint damping b, tanh-friction slope 10·F_k,
+#: Coulomb F_k, the joint limits, the hard stop's stiffness and damping, peak and continuous
+#: joint torques and the encoder's resolution (rad per count)
+TWIN_PARAMS = np.dtype(MODEL_PARAMS.descr + [
+    ("b", "f8", (3,)), ("slope", "f8", (3,)), ("fk", "f8", (3,)), ("lo", "f8", (3,)),
+    ("hi", "f8", (3,)), ("k_stop", "f8"), ("b_stop", "f8"), ("peak", "f8", (3,)),
+    ("cont", "f8", (3,)), ("res", "f8", (3,))])
+#: the twin's variables: the state x = [q; q̇], the i²t budget, the motors' torque and the
+#: external torque that acted over the last step, the command and the external torque for the next
+TWIN_VARS = np.dtype([("x", "f8", (6,)), ("i2t", "f8", (3,)), ("tau_m", "f8", (3,)),
+                      ("acted", "f8", (3,)), ("cmd", "f8", (3,)), ("ext", "f8", (3,))])
+#: a reading: [q; q̇] from the encoders, the gravity compensation there, tau_h
+TWIN_READING = np.dtype([("x", "f8", (6,)), ("g", "f8", (3,)), ("tau_h", "f8", (3,))])
+
+_M = flat_layout(MODEL_PARAMS, "ModelLayout")
+_P = flat_layout(TWIN_PARAMS, "TwinParamsLayout")
+_W = flat_layout(TWIN_VARS, "TwinVarsLayout")
+_R = flat_layout(TWIN_READING, "TwinReadingLayout")
+assert _P[:4] == _M[:4], "the twin's constants start with the model's"
+
+_V3 = types.UniTuple(types.float64, 3)
+_F = types.float64
+
+
+# --- the wrist model ------------------------------------------------------------------------
+
+
+@njit(_F(types.float64[::1], types.int64, _V3, _V3), cache=True, boundscheck=True)
+def _quad(p, k, u, w):
+    """uᵀ I_k w with I_k link k's inertia about the centre (symmetric, in ``MODEL_PARAMS``)."""
+    i = _M.inertia + 6 * k
+    xx, yy, zz, xy, xz, yz = p[i], p[i + 1], p[i + 2], p[i + 3], p[i + 4], p[i + 5]
+    return (u[0] * (xx * w[0] + xy * w[1] + xz * w[2]) + u[1] * (xy * w[0] + yy * w[1] + yz * w[2])
+            + u[2] * (xz * w[0] + yz * w[1] + zz * w[2]))
+
+
+@njit(_V3(types.float64[::1], types.int64, _V3, _V3, _V3), cache=True, boundscheck=True)
+def _euler(p, k, om, al, g):
+    """n_k = I_k ω̇ + ω × I_k ω − m_k p_k × g, all in link k's frame."""
+    i = _M.inertia + 6 * k
+    xx, yy, zz, xy, xz, yz = p[i], p[i + 1], p[i + 2], p[i + 3], p[i + 4], p[i + 5]
+    h0 = xx * om[0] + xy * om[1] + xz * om[2]
+    h1 = xy * om[0] + yy * om[1] + yz * om[2]
+    h2 = xz * om[0] + yz * om[1] + zz * om[2]
+    m = _M.mp + 3 * k
+    a, b, c = p[m], p[m + 1], p[m + 2]
+    return (xx * al[0] + xy * al[1] + xz * al[2] + om[1] * h2 - om[2] * h1 - (b * g[2] - c * g[1]),
+            xy * al[0] + yy * al[1] + yz * al[2] + om[2] * h0 - om[0] * h2 - (c * g[0] - a * g[2]),
+            xz * al[0] + yz * al[1] + zz * al[2] + om[0] * h1 - om[1] * h0 - (a * g[1] - b * g[0]))
+
+
+@_of("hardware.wrist_model:mass_matrix and bias")
+@njit(types.Tuple((types.UniTuple(_F, 6), _V3))(types.float64[::1], _F, _F, _F, _F, _F, _F),
+      cache=True, boundscheck=True)
+def dynamics(p, q0, q1, q2, v0, v1, v2):
+    """M(q) as (m11, m22, m33, m12, m13, m23) and the bias τ_g − c (``wrist_model``), in the
+    links' own frames, where each inertia is constant: link 1 turns about x, link 2 about z after
+    it, link 3 about y after that; a vector goes from frame k−1 to frame k by R_kᵀ."""
+    s0, c0 = math.sin(q0), math.cos(q0)
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s2, c2 = math.sin(q2), math.cos(q2)
+    # the joints' axes in each link's frame (the columns of its angular Jacobian)
+    x1 = (1.0, 0.0, 0.0)
+    x2, z2 = (c1, -s1, 0.0), (0.0, 0.0, 1.0)
+    x3, z3, y3 = (c2 * c1, -s1, s2 * c1), (-s2, 0.0, c2), (0.0, 1.0, 0.0)
+    r0, r1, r2 = p[_M.rotor], p[_M.rotor + 1], p[_M.rotor + 2]
+    m11 = _quad(p, 0, x1, x1) + _quad(p, 1, x2, x2) + _quad(p, 2, x3, x3) + r0
+    m22 = _quad(p, 1, z2, z2) + _quad(p, 2, z3, z3) + r1
+    m33 = _quad(p, 2, y3, y3) + r2
+    m12 = _quad(p, 1, x2, z2) + _quad(p, 2, x3, z3)
+    m13 = _quad(p, 2, x3, y3)
+    m23 = _quad(p, 2, z3, y3)
+    # Newton-Euler with q̈ = 0: angular velocity and acceleration outwards, moments inwards
+    gz = -p[_M.gravity]
+    g1 = (0.0, s0 * gz, c0 * gz)  # R_x(q0)ᵀ (0, 0, −g)
+    g2 = (c1 * g1[0] + s1 * g1[1], -s1 * g1[0] + c1 * g1[1], g1[2])
+    g3 = (c2 * g2[0] - s2 * g2[2], g2[1], s2 * g2[0] + c2 * g2[2])
+    w1 = (v0, 0.0, 0.0)
+    w2 = (c1 * v0, -s1 * v0, v1)
+    w3 = (c2 * w2[0] - s2 * w2[2], w2[1] + v2, s2 * w2[0] + c2 * w2[2])
+    a1 = (0.0, 0.0, 0.0)
+    a2 = (w2[1] * v1, -w2[0] * v1, 0.0)  # ω_2 × z q̇_FE
+    a3 = (c2 * a2[0] - s2 * a2[2] - w3[2] * v2, a2[1], s2 * a2[0] + c2 * a2[2] + w3[0] * v2)
+    n1, n2, n3 = _euler(p, 0, w1, a1, g1), _euler(p, 1, w2, a2, g2), _euler(p, 2, w3, a3, g3)
+    f2 = (n2[0] + c2 * n3[0] + s2 * n3[2], n2[1] + n3[1], n2[2] - s2 * n3[0] + c2 * n3[2])
+    f1x = n1[0] + c1 * f2[0] - s1 * f2[1]
+    return (m11, m22, m33, m12, m13, m23), (-f1x, -f2[2], -n3[1])
+
+
+@_of("hardware.wrist_model:gravity_torque")
+@njit(_V3(types.float64[::1], _F, _F, _F), cache=True, boundscheck=True)
+def gravity_torque(p, q0, q1, q2):
+    """τ_g(q) (N·m) of the model in ``p`` (``MODEL_PARAMS``, or a twin's constants)."""
+    return dynamics(p, q0, q1, q2, 0.0, 0.0, 0.0)[1]
+
+
+# --- the twin -------------------------------------------------------------------------------
+
+
+@_of("hardware.twin:encoder_reading")
+@njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1]), cache=True,
+      boundscheck=True)
+def read(w, p, out):
+    """The reading of the twin's variables w into ``out`` (``TWIN_READING``): whole encoder
+    counts (floor(x + 0.5) rounds to the nearest), the hardware velocity to one count per
+    second, the compensation −τ_g at the read q, the external torque that acted."""
+    for j in range(6):
+        r = p[_P.res + j % 3]
+        out[_R.x + j] = np.floor(w[_W.x + j] / r + 0.5) * r
+    t = gravity_torque(p, out[_R.x], out[_R.x + 1], out[_R.x + 2])
+    for j in range(3):
+        out[_R.g + j] = -t[j]
+        out[_R.tau_h + j] = w[_W.acted + j]
+
+
+@_of("hardware.twin:control_period")
+@njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1], _F, _F, types.int64,
+                 _F), cache=True, boundscheck=True)
+def advance(w, p, reading, dt, nominal_dt, substeps, i2t_tc):
+    """One control period of the twin (``hardware.twin.control_period``), in place on its
+    variables w (``TWIN_VARS``), then its new reading into ``reading`` (``read``)."""
+    k = dt / i2t_tc
+    for j in range(3):
+        lim = p[_P.cont + j] if w[_W.i2t + j] >= 1.0 else p[_P.peak + j]
+        u = w[_W.cmd + j]
+        u = lim if u > lim else (-lim if u < -lim else u)
+        r = u / p[_P.cont + j]
+        w[_W.i2t + j] += k * (r * r - w[_W.i2t + j])
+        w[_W.tau_m + j] = u
+        w[_W.acted + j] = w[_W.ext + j]
+    x = _W.x
+    q0, q1, q2, v0, v1, v2 = w[x], w[x + 1], w[x + 2], w[x + 3], w[x + 4], w[x + 5]
+    (m11, m22, m33, m12, m13, m23), (k0, k1, k2) = dynamics(p, q0, q1, q2, v0, v1, v2)
+    d0 = w[_W.tau_m] + w[_W.ext] + k0
+    d1 = w[_W.tau_m + 1] + w[_W.ext + 1] + k1
+    d2 = w[_W.tau_m + 2] + w[_W.ext + 2] + k2
+    steps = substeps if dt <= nominal_dt * 1.001 else \
+        substeps * math.ceil(dt / nominal_dt - 1e-9)
+    h = dt / steps
+    b0, b1, b2 = p[_P.b], p[_P.b + 1], p[_P.b + 2]
+    s0, s1, s2 = p[_P.slope], p[_P.slope + 1], p[_P.slope + 2]
+    f0, f1, f2 = p[_P.fk], p[_P.fk + 1], p[_P.fk + 2]
+    lo0, lo1, lo2 = p[_P.lo], p[_P.lo + 1], p[_P.lo + 2]
+    hi0, hi1, hi2 = p[_P.hi], p[_P.hi + 1], p[_P.hi + 2]
+    ks, bs = p[_P.k_stop], p[_P.b_stop]
+    hks = h * ks
+    for _ in range(steps):
+        # forces at (q, v) and their slope −∂F/∂v (taken implicitly)
+        t0, t1, t2 = math.tanh(10.0 * v0), math.tanh(10.0 * v1), math.tanh(10.0 * v2)
+        F0 = d0 - b0 * v0 - f0 * t0
+        F1 = d1 - b1 * v1 - f1 * t1
+        F2 = d2 - b2 * v2 - f2 * t2
+        D0 = b0 + s0 * (1.0 - t0 * t0)
+        D1 = b1 + s1 * (1.0 - t1 * t1)
+        D2 = b2 + s2 * (1.0 - t2 * t2)
+        if q0 < lo0 or q0 > hi0:
+            lim = lo0 if q0 < lo0 else hi0
+            F0 += ks * (lim - q0 - h * v0) - bs * v0
+            D0 += bs + hks
+        if q1 < lo1 or q1 > hi1:
+            lim = lo1 if q1 < lo1 else hi1
+            F1 += ks * (lim - q1 - h * v1) - bs * v1
+            D1 += bs + hks
+        if q2 < lo2 or q2 > hi2:
+            lim = lo2 if q2 < lo2 else hi2
+            F2 += ks * (lim - q2 - h * v2) - bs * v2
+            D2 += bs + hks
+        # (M + h D) a = F, solved by the adjugate of the symmetric 3 × 3
+        a, e, i = m11 + h * D0, m22 + h * D1, m33 + h * D2
+        A, B, C = e * i - m23 * m23, m13 * m23 - m12 * i, m12 * m23 - m13 * e
+        E, F, Ii = a * i - m13 * m13, m12 * m13 - a * m23, a * e - m12 * m12
+        inv = 1.0 / (a * A + m12 * B + m13 * C)
+        a0 = (A * F0 + B * F1 + C * F2) * inv
+        a1 = (B * F0 + E * F1 + F * F2) * inv
+        a2 = (C * F0 + F * F1 + Ii * F2) * inv
+        # position by the trapezoid of the old and new velocity
+        q0 += h * (v0 + 0.5 * h * a0)
+        q1 += h * (v1 + 0.5 * h * a1)
+        q2 += h * (v2 + 0.5 * h * a2)
+        v0 += h * a0
+        v1 += h * a1
+        v2 += h * a2
+    w[x], w[x + 1], w[x + 2], w[x + 3], w[x + 4], w[x + 5] = q0, q1, q2, v0, v1, v2
+    read(w, p, reading)
