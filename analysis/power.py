@@ -217,18 +217,17 @@ def study_source(data_dir: str | Path, resample: bool = False) -> Normal | Boots
                   {m: np.cov(f, rowvar=False) for m, f in flat.items()}, about)
 
 
-def pool_measures(job, *, Q, R, threshold: float, theta_star: dict) -> dict[str, dict]:
+def pool_measures(job, *, Q, R, threshold: float) -> dict[str, dict]:
     """Engine task: one simulated pool participant's recorded trials, reduced to the per-cell
     measures {measure: {(task, strategy): value}} (``analysis.metrics``)."""
     from study.simulated import run_pool_participant
 
     out: dict[str, dict] = {m: {} for m in ANOVA_MEASURES}
     for info, samples in run_pool_participant(job):
-        task, strategy = info["task"], info["strategy"]
         m = metrics.trial_measures(samples, Q=Q, R=R, threshold=threshold,
-                                   theta_star=theta_star[task])
+                                   theta_star=info["theta_star"])
         for name in ANOVA_MEASURES:
-            out[name][(task, strategy)] = m[name]
+            out[name][(info["task"], info["strategy"])] = m[name]
     return out
 
 
@@ -240,16 +239,9 @@ def simulated_source(protocol, pool: int, seed: int, engine,
 
     strategies, tasks = list(protocol.strategies), list(protocol.recorded_tasks)
     jobs = pool_jobs(protocol, pool, seed, robot="twin")
-    fn = functools.partial(
-        pool_measures, Q=np.asarray(protocol.Q), R=np.asarray(protocol.R),
-        threshold=float(protocol.interaction_threshold),
-        theta_star={t: tuple(protocol.tasks[t].theta_star) for t in tasks})
-    rows, done = {}, 0
-    for key, result in engine.map(fn, jobs, keys=list(range(len(jobs)))):
-        rows[key] = result
-        done += 1
-        if on_done is not None:
-            on_done(done, len(jobs))
+    fn = functools.partial(pool_measures, Q=np.asarray(protocol.Q), R=np.asarray(protocol.R),
+                           threshold=float(protocol.interaction_threshold))
+    rows = dict(engine.map(fn, jobs, on_done=on_done))
     people = []
     for key in sorted(rows):
         cells = np.array([[[rows[key][m].get((t, s), math.nan) for s in strategies]
@@ -341,37 +333,54 @@ def check_settings(participants, sims: int, alpha: float, target: float,
 
 def power_analysis(source, participants, sims: int = 1000, seed: int = 0,
                    alpha: float = stats.ALPHA, target: float = 0.8, correction: str = "gg",
-                   engine_info: dict | None = None,
-                   on_done: Callable[[int, int], None] | None = None) -> dict:
+                   engine=None, on_done: Callable[[int, int], None] | None = None) -> dict:
     """The power of every test ``analyze`` reports, for each N: the power.json dict.
 
-    ``on_done(datasets_done, datasets_total)`` follows the finished chunks.
+    The work is cut into chunks of ``CHUNK`` datasets at one N; with an ``engine``
+    (``study.engine.Engine``) each chunk is one engine task, otherwise they run here, one after
+    the other. ``on_done(chunks_done, chunks_total)`` follows the finished chunks.
     """
     ns = check_settings(participants, sims, alpha, target, correction)
     t0 = time.perf_counter()
-    chunks = [(n, c, min(CHUNK, sims - c * CHUNK)) for n in ns
-              for c in range(math.ceil(sims / CHUNK))]
+    chunks = [(n, size, (seed, n, c)) for n in ns for c in range(math.ceil(sims / CHUNK))
+              for size in [min(CHUNK, sims - c * CHUNK)]]
+    fn = functools.partial(_count, source=source, alpha=alpha, correction=correction)
+    if engine is not None:
+        finished = engine.map(fn, chunks, on_done=on_done)
+    else:
+        finished = _in_process(fn, chunks, on_done)
     totals: dict[int, dict] = {}
-    done = 0
-    for n, c, size in chunks:
-        counts = count_chunk(source, n, size, (seed, n, c), alpha, correction)
+    for key, counts in finished:
+        n = chunks[key][0]
         for m, parts in counts.items():
-            acc = totals.setdefault(n, {}).setdefault(m, {k: 0 for k in parts})
+            acc = totals.setdefault(n, {}).setdefault(m, dict.fromkeys(parts, 0))
             for k, v in parts.items():
                 acc[k] = acc[k] + v
-        done += size
-        if on_done is not None:
-            on_done(done, sims * len(ns))
     seconds = time.perf_counter() - t0
     res = {"participants": ns, "sims": sims, "seed": seed, "alpha": alpha, "target": target,
            "correction": correction, "strategies": source.strategies, "tasks": source.tasks,
            "source": source.about, "measures": {},
-           "engine": dict(engine_info or IN_PROCESS),
+           "engine": engine.info if engine is not None else dict(IN_PROCESS),
            "seconds": seconds, "seconds_per_dataset": seconds / (sims * len(ns))}
     for m in source.measures:
         res["measures"][m] = _measure_result([totals[n][m] for n in ns], ns, sims, target,
                                              source.strategies, source.tasks)
     return res
+
+
+def _count(chunk, *, source, alpha, correction):
+    n, size, rng_seed = chunk
+    return count_chunk(source, n, size, rng_seed, alpha, correction)
+
+
+def _in_process(fn, items, on_done):
+    """``Engine.map``'s contract, here: (position, result) per item, ``on_done`` after each."""
+    if on_done is not None:
+        on_done(0, len(items))
+    for i, item in enumerate(items):
+        yield i, fn(item)
+        if on_done is not None:
+            on_done(i + 1, len(items))
 
 
 def _curve(counts, sims: int, ns: list[int], target: float) -> dict:

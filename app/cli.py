@@ -38,6 +38,13 @@ _seed = _number(int, 0, "seed")
 _positive_int = _number(int, 1, "the value")
 _positive_float = _number(float, 0, "the value", strict=True)
 
+
+def _n_list(text: str) -> list[int]:
+    """``power --participants``: comma-separated whole numbers, each >= 3."""
+    parse = _number(int, 3, "each number of participants")
+    return [parse(part.strip()) for part in text.split(",") if part.strip()] or [parse(text)]
+
+
 #: a whole-protocol simulated participant is 21 trials: ~8.5 s of 2 cores and ~190 MB of samples
 #: (benchmarks/results/study.md: 12 in 102 s, 9.2 MB a trial); 1000 is ~2.5 h and ~190 GB
 MAX_SIMULATED_PARTICIPANTS = 1000
@@ -98,6 +105,37 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("data_dir", metavar="DATA_DIR")
     a.add_argument("--out", default=None, help="report folder (default: DATA_DIR/report/)")
     a.add_argument("--json", action="store_true", help="print results.json on stdout")
+
+    w = sub.add_parser("power", help="how many participants: the power of every test analyze "
+                                     "reports, for each N")
+    source = w.add_mutually_exclusive_group(required=True)
+    source.add_argument("--design", metavar="FILE.toml",
+                        help="cell means, sd and r of one measure (as Superpower's ANOVA_design)")
+    source.add_argument("--from", dest="from_dir", metavar="DIR",
+                        help="a pilot or finished study folder: its observed effects")
+    source.add_argument("--simulate", action="store_true",
+                        help="a pool of simulated participants run through the protocol")
+    w.add_argument("--resample", action="store_true",
+                   help="(--from) bootstrap whole participants instead of a multivariate normal")
+    w.add_argument("--pool", type=_positive_int, default=None,
+                   help="(--simulate) simulated participants in the pool (default 24)")
+    w.add_argument("--participants", type=_n_list, default=[6, 9, 12, 18, 24],
+                   metavar="N,N,...", help="the numbers of participants to evaluate")
+    w.add_argument("--sims", type=_positive_int, default=1000, help="datasets per N")
+    w.add_argument("--seed", type=_seed, default=0)
+    w.add_argument("--alpha", type=_positive_float, default=0.05)
+    w.add_argument("--target", type=_positive_float, default=0.8, help="the power wanted")
+    w.add_argument("--correction", choices=("gg", "none"), default="gg",
+                   help="sphericity correction of the ANOVAs (default gg, as analyze)")
+    w.add_argument("--protocol", default=None, help="(--simulate) protocol TOML file")
+    w.add_argument("--out", default=None,
+                   help="output folder (default: DIR/power/ with --from, else data/power/)")
+    w.add_argument("--json", action="store_true", help="print power.json on stdout")
+    w.add_argument("--workers", type=_positive_int, default=None,
+                   help="local Dask worker processes (--simulate; default: the core count)")
+    w.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, else a "
+                        "local cluster; with --design/--from: run the tests there)")
     return p
 
 
