@@ -1,6 +1,6 @@
 """The compiled kernels of hardware/, apart from the equations they implement.
 
-Each kernel is registered (``REFERENCES``) against its equation of record, a plain NumPy function
+Each kernel is registered (``REFERENCES``) against its equations of record, plain NumPy functions
 named ``"module:function"`` (``hardware.wrist_model``, ``hardware.twin``), and
 tests/hardware/test_hw_compiled.py runs both on random inputs and asserts they agree. Kernels
 take flat float64 arrays whose fields are named by structured dtypes (``hardware.layout``): the
@@ -19,13 +19,13 @@ from numba import njit, types
 from hardware.layout import flat_layout
 from hardware.wrist_model import MODEL_PARAMS
 
-#: kernel name → its equation of record ("module:function")
-REFERENCES: dict[str, str] = {}
+#: kernel name → the equations of record it computes ("module:function")
+REFERENCES: dict[str, tuple[str, ...]] = {}
 
 
-def _of(reference: str):
+def _of(*references: str):
     def register(kernel):
-        REFERENCES[kernel.__name__] = reference
+        REFERENCES[kernel.__name__] = references
         return kernel
     return register
 
@@ -83,7 +83,7 @@ def _euler(p, k, om, al, g):
             xz * al[0] + yz * al[1] + zz * al[2] + om[0] * h1 - om[1] * h0 - (a * g[1] - b * g[0]))
 
 
-@_of("hardware.wrist_model:mass_matrix and bias")
+@_of("hardware.wrist_model:mass_matrix", "hardware.wrist_model:bias")
 @njit(types.Tuple((types.UniTuple(_F, 6), _V3))(types.float64[::1], _F, _F, _F, _F, _F, _F),
       cache=True, boundscheck=True)
 def dynamics(p, q0, q1, q2, v0, v1, v2):

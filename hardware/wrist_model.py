@@ -81,7 +81,10 @@ class WristModel:
         checks = (("mass", self.mass, (3,)), ("com", self.com, (3, 3)),
                   ("inertia", self.inertia, (3, 3)), ("rotor", self.rotor, (3,)))
         for name, value, shape in checks:
-            a = np.asarray(value, dtype=float)
+            try:
+                a = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                a = np.full(0, np.nan)
             if a.shape != shape or not np.all(np.isfinite(a)):
                 raise InputError(f"wrist model: {name} must be {shape} finite numbers, "
                                  f"got {value!r}")
@@ -129,11 +132,11 @@ class WristModel:
                            com=tuple(tuple(float(x) for x in c) for c in per_link["com"]),
                            inertia=tuple(tuple(float(x) for x in i) for i in per_link["inertia"]),
                            rotor=tuple(float(v) for v in per_link["rotor"]))
+        except InputError as exc:
+            raise InputError(f"{path}: {exc}") from None
         except (TypeError, ValueError):
             raise InputError(f"wrist model {path}: every value must be a number (com and "
                              f"inertia: three numbers)") from None
-        except InputError as exc:
-            raise InputError(f"{path}: {exc}") from None
 
     def inertia_about_centre(self) -> np.ndarray:
         """Each link's inertia about the wrist centre in its own frame, (3, 3, 3): the parallel

@@ -229,3 +229,24 @@ def test_the_controller_process_reports_the_missing_sdk_in_one_line():
         p.start()
     assert not p.status()["alive"]
     assert math.isfinite(ow.TAU_PEAK.sum())
+
+
+def test_a_labs_identified_model_is_the_one_its_gravity_compensation_uses(hil, tmp_path):
+    from hardware import wrist_model as wm
+    from hardware.openwrist import OpenWrist
+    from hardware.twin import OpenWristTwin
+
+    path = tmp_path / "our-wrist.toml"
+    path.write_text("[RU]\ncom = [0.06, 0.0, 0.004]\nmass = 0.25\n")
+    q = np.array([0.3, -0.4, 0.5])
+    ours, theirs = OpenWrist(offsets=[0.0] * 3, model=path), OpenWrist(offsets=[0.0] * 3)
+    model = wm.WristModel.from_toml(path)
+    np.testing.assert_allclose(ours.gravity(q), -wm.gravity_torque(model, q), rtol=1e-12)
+    assert np.abs(ours.gravity(q) - theirs.gravity(q)).max() > 0.01  # N·m: it changed
+    # the twin of that device holds still under the same compensation
+    twin = OpenWristTwin(model=model, q0=q)
+    twin.enable()
+    for _ in range(500):
+        twin.write(ours.gravity(twin.read().q))
+        twin.advance()
+    np.testing.assert_allclose(twin.q, q, atol=3e-3)

@@ -1,0 +1,91 @@
+"""Every compiled kernel of hardware/ computes its equation of record: both run on random
+inputs (random models too: a lab's centres of mass off the axes) and agree to rounding."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from hardware import _compiled as kernels
+from hardware import wrist_model as wm
+from hardware._compiled import TWIN_READING, TWIN_VARS
+from hardware.layout import flat_layout, named
+from hardware.twin import OpenWristTwin, control_period, encoder_reading
+
+RNG = np.random.default_rng(20261215)
+
+
+def _random_model():
+    base = wm.WristModel()
+    return wm.WristModel(mass=tuple(np.asarray(base.mass) * RNG.uniform(0.7, 1.3, 3)),
+                         com=tuple(map(tuple, RNG.uniform(-0.06, 0.06, (3, 3)))),
+                         inertia=tuple(map(tuple, RNG.uniform(1e-5, 3e-3, (3, 3)))),
+                         gravity=9.81)
+
+
+def _full(m6):
+    m11, m22, m33, m12, m13, m23 = m6
+    return np.array([[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]])
+
+
+def test_dynamics_is_the_mass_matrix_and_bias_of_the_model():
+    for model in [wm.WristModel()] + [_random_model() for _ in range(20)]:
+        p = model.params()
+        for _ in range(10):
+            q, v = RNG.uniform(-1.5, 1.5, 3), RNG.uniform(-6, 6, 3)
+            M, bias = kernels.dynamics(p, *q, *v)
+            np.testing.assert_allclose(_full(M), wm.mass_matrix(model, q), rtol=1e-12,
+                                       atol=1e-17)
+            np.testing.assert_allclose(bias, wm.bias(model, q, v), rtol=1e-11, atol=1e-14)
+
+
+def test_gravity_torque_is_the_models():
+    for model in [wm.WristModel()] + [_random_model() for _ in range(20)]:
+        q = RNG.uniform(-1.5, 1.5, 3)
+        np.testing.assert_allclose(kernels.gravity_torque(model.params(), *q),
+                                   wm.gravity_torque(model, q), rtol=1e-12, atol=1e-15)
+
+
+def _random_twin():
+    tw = OpenWristTwin(model=_random_model(), substeps=int(RNG.integers(1, 4)))
+    v = named(tw._w, TWIN_VARS)
+    v["x"] = np.concatenate((RNG.uniform(-1.6, 1.6, 3), RNG.uniform(-4, 4, 3)))  # some beyond
+    v["i2t"] = RNG.uniform(0.0, 1.5, 3)  # a stop, some with the i²t budget used
+    v["cmd"], v["ext"] = RNG.uniform(-6, 6, 3), RNG.uniform(-2, 2, 3)
+    return tw, v
+
+
+def test_advance_is_one_control_period():
+    for _ in range(200):
+        tw, v = _random_twin()
+        dt = float(RNG.choice([1e-3, 1e-3, 4.5e-3]))  # a late tick now and then
+        expected = control_period(tw.model, tw.params, v.copy(), dt, tw.dt, tw.substeps,
+                                  tw.i2t_time_constant)
+        tw.advance(dt)
+        for field, value in expected.items():
+            np.testing.assert_allclose(v[field], value, rtol=1e-9, atol=1e-12, err_msg=field)
+
+
+def test_read_is_the_encoder_reading():
+    for _ in range(200):
+        tw, v = _random_twin()
+        out = np.empty(flat_layout(TWIN_READING).size)
+        kernels.read(tw._w, tw._p, out)
+        got, expected = named(out, TWIN_READING), encoder_reading(tw.params["res"], v, tw.model)
+        np.testing.assert_array_equal(got["x"], expected["x"])  # whole counts, the same ones
+        np.testing.assert_allclose(got["g"], expected["g"], rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(got["tau_h"], expected["tau_h"])
+
+
+COVERED = {"dynamics": test_dynamics_is_the_mass_matrix_and_bias_of_the_model,
+           "gravity_torque": test_gravity_torque_is_the_models,
+           "advance": test_advance_is_one_control_period,
+           "read": test_read_is_the_encoder_reading}
+
+
+@pytest.mark.parametrize("name", sorted(kernels.REFERENCES))
+def test_every_kernel_has_a_reference_and_a_test_against_it(name):
+    assert name in COVERED, f"kernel {name}: add a test against its reference here"
+    for ref in kernels.REFERENCES[name]:
+        module, function = ref.split(":")
+        assert callable(getattr(importlib.import_module(module), function))

@@ -1,0 +1,48 @@
+"""The wrist model a lab writes: a TOML file of its own device's numbers, checked in one line."""
+
+import numpy as np
+import pytest
+
+from hardware import owparams as ow
+from hardware.wrist_model import WristModel
+from lqrl.errors import InputError
+
+
+def test_a_toml_file_changes_only_what_it_names(tmp_path):
+    path = tmp_path / "wrist.toml"
+    path.write_text("gravity = 9.80\n[FE]\ncom = [0.0, 0.035, 0.002]\n")
+    model = WristModel.from_toml(path)
+    base = WristModel()
+    assert model.gravity == 9.80 and model.com[1] == (0.0, 0.035, 0.002)
+    assert model.com[0] == base.com[0] and model.mass == base.mass == tuple(ow.LINK_MASS)
+    assert WristModel.of(None) == base and WristModel.of(model) is model
+
+
+@pytest.mark.parametrize("text, says", [
+    ("[PS]\nmass = -1.0\n", "masses must be > 0"),
+    ("[PS]\ncom = [0.0, 0.1]\n", "com must be"),
+    ("[PS]\ncom = 'up'\n", "three numbers"),
+    ("[XY]\nmass = 1.0\n", "unknown key"),
+    ("[RU]\nlength = 0.1\n", r"\[RU\] takes only"),
+    ("[RU\n", "not valid TOML"),
+    ("gravity = -9.81\n", "gravity must be"),
+])
+def test_a_bad_file_is_one_line_that_names_it(text, says, tmp_path):
+    path = tmp_path / "wrist.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=says) as info:
+        WristModel.from_toml(path)
+    assert "\n" not in str(info.value) and path.name in str(info.value)
+
+
+def test_a_missing_file_is_one_line():
+    with pytest.raises(InputError, match="cannot read"):
+        WristModel.from_toml("/nonexistent/wrist.toml")
+
+
+def test_the_params_the_kernels_take_hold_the_inertia_about_the_centre():
+    m = WristModel()
+    p = m.params()
+    ic = m.inertia_about_centre()
+    np.testing.assert_allclose(p[:3], [ic[0, 0, 0], ic[0, 1, 1], ic[0, 2, 2]])
+    assert np.all(np.linalg.eigvalsh(ic) > 0)
