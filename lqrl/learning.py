@@ -3,79 +3,73 @@
 θ̇ = α (∂ξ/∂θ)ᵀ [λ1 I; λ2 I] u_h, integrated once per controller tick. For linear regression the
 Jacobian is Φ(t) (Eq. 10); for a DMP it is the integrated forcing term times Kᵀ (Eq. 11), which
 the DMP family returns as its Jacobian, so this one rule covers every family.
+
+``eq9`` is the equation of record, in NumPy; ``lqrl._compiled.eq9`` is its kernel (``KERNELS``).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, types
 
+from lqrl import _compiled
 from lqrl.errors import InputError
+from lqrl.layouts import PARAMETER, RULE
 from lqrl.trajectories import Trajectory
 
-_F64 = types.float64
-_VEC, _MAT = types.float64[:], types.float64[:, :]
-_OUT = types.float64[::1]
 
-# ``eq9``'s scalar options, packed in one float array (``LearningRule.arrays``)
-_LAMBDA1, _LAMBDA2, _SPARSE, _RATE, _G_STEP, _G_LO, _G_HI = range(7)
+def keep_largest(grad: np.ndarray, keep: int) -> np.ndarray:
+    """Section 4.3's sparse update: ``grad`` with all but its ``keep`` largest |entries| zeroed
+    (0 keeps all). Ties go to the later index, as a stable sort of |grad| orders them."""
+    if 0 < keep < grad.size:
+        grad = grad.copy()
+        grad[np.argsort(np.abs(grad), kind="stable")[: grad.size - keep]] = 0.0
+    return grad
 
 
-@njit(_F64(_MAT, _VEC, _VEC, _VEC, _VEC, _VEC, _VEC, _F64, _F64, _OUT), cache=True,
-      boundscheck=True)
-def eq9(J, u_h, theta, alpha, lower, upper, options, tau, dt, out):
-    """One tick of Eq. 9 into ``out``: θ + dt·α Jᵀ[λ1 I; λ2 I] u_h, then the options; returns
-    the trajectory clock τ (rescaled when the timing rule moved g).
+def timing_rule(g: float, dg: float, rule: np.void, tau: float) -> tuple[float, float]:
+    """The authors' rule for the rate parameter g: instead of Eq. 9's step dg, g moves by a fixed
+    step in its sign and stays in [g_lo, g_hi]; the phase g·τ stays continuous, τ ← τ·g/(g + Δg).
 
-    J: ∂ξ/∂θ at (θ, τ), 2n × m. ``options``: λ1, λ2; ``sparse`` (keep the that-many largest
-    |gradient| entries, 0 = all); the rate parameter's index (−1: no timing rule), its step and
-    bounds. lower, upper: bounds on θ (±inf where there are none).
-    Compiled by numba: it runs every tick of a push in the 1 kHz loop.
+    Returns (Δg, τ).
     """
-    n, m = u_h.shape[0], J.shape[1]
-    lambda1, lambda2 = options[_LAMBDA1], options[_LAMBDA2]
-    grad = np.empty(m)
-    for i in range(m):
-        g = 0.0
-        for j in range(n):
-            g += u_h[j] * J[j, i]
-        if lambda2 != 0.0:
-            v = 0.0
-            for j in range(n):
-                v += u_h[j] * J[n + j, i]
-            g = lambda1 * g + lambda2 * v
-        else:
-            g = lambda1 * g
-        grad[i] = g
-    keep = int(options[_SPARSE])
-    if 0 < keep < m:  # Section 4.3: update only the parameters with the largest gradient
-        order = np.argsort(np.abs(grad), kind="mergesort")
-        for i in order[: m - keep]:
-            grad[i] = 0.0
-    for i in range(m):
-        out[i] = alpha[i] * grad[i] * dt
-    r = int(options[_RATE])
-    if r >= 0:  # the timing rule: g moves by a fixed step in the sign of its update
-        g, d = theta[r], out[r]
-        dg = 0.0 if d == 0.0 else math.copysign(options[_G_STEP], d)
-        g_new = g + dg
-        lo, hi = options[_G_LO], options[_G_HI]
-        g_new = lo if g_new < lo else (hi if g_new > hi else g_new)
-        out[r] = g_new - g
-        if g_new != g:
-            tau = tau * g / g_new  # the phase g·τ stays continuous
-    for i in range(m):
-        v = theta[i] + out[i]
-        out[i] = lower[i] if v < lower[i] else (upper[i] if v > upper[i] else v)
+    g_new = g if dg == 0.0 else g + np.copysign(rule["g_step"], dg)
+    g_new = min(max(g_new, rule["g_lo"]), rule["g_hi"])
+    return g_new - g, (tau * g / g_new if g_new != g else tau)
+
+
+def eq9(J, u_h, theta, tau, dt, params, rule, out) -> float:
+    """Eq. 9, one tick: θ ← θ + dt·θ̇,  θ̇ = α (∂ξ/∂θ)ᵀ [λ1 I; λ2 I] u_h, into ``out``.
+
+    J: ∂ξ/∂θ at (θ, τ), 2n × m (position rows, then velocity rows). params: one ``PARAMETER``
+    per θ_i (α_i, bounds, timed); rule: the ``RULE`` record (λ1, λ2, sparse, timing step and
+    bounds). Then the options: only the largest entries (``keep_largest``), the timing rule for
+    the timed parameter, the bounds on θ. Returns the trajectory clock τ (rescaled if g moved).
+    """
+    rule = rule[0]
+    n = u_h.shape[0]
+    grad = rule["lambda1"] * (u_h @ J[:n]) + rule["lambda2"] * (u_h @ J[n:])
+    step = params["alpha"] * keep_largest(grad, int(rule["sparse"])) * dt
+    for r in np.flatnonzero(params["timed"]):
+        step[r], tau = timing_rule(theta[r], step[r], rule, tau)
+    out[:] = np.clip(theta + step, params["lower"], params["upper"])
     return tau
 
 
-@dataclass
+#: each equation of this module and its compiled kernel
+KERNELS = {eq9: _compiled.eq9}
+
+
+def _read_only(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
 class TimingRule:
-    """How the rate parameter g is learned (the authors' study program).
+    """How the rate parameter g is learned (the authors' study program; ``timing_rule``).
 
     g moves by ``step`` per tick in the sign of its Eq. 9 update and stays in ``bounds``; the
     phase g·τ is kept continuous by rescaling the trajectory clock τ ← τ·g/(g + Δg).
@@ -85,7 +79,7 @@ class TimingRule:
     bounds: tuple[float, float] = (0.1, 2.0)
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class LearningRule:
     """Eq. 9, discretised as θ ← θ + dt·θ̇, with the options of Section 4.3 and bounds on θ.
 
@@ -95,6 +89,9 @@ class LearningRule:
         |θ̇_i| (normalised by α_i, i.e. ranked by the size of the gradient itself).
     lower, upper: bounds on θ (Section 5.2 needs θ bounded); None means unbounded.
     timing: the rule for the family's rate parameter, or None to learn it by Eq. 9 like the rest.
+
+    Frozen: alpha, lower and upper are kept as read-only arrays, and ``options`` (the ``RULE``
+    record ``eq9`` reads) is built here, once.
     """
 
     alpha: float | np.ndarray = 1.0
@@ -104,56 +101,56 @@ class LearningRule:
     lower: np.ndarray | None = None
     upper: np.ndarray | None = None
     timing: TimingRule | None = None
-    _alpha: np.ndarray = field(init=False, repr=False, default=None)
-    _bounds: tuple = field(init=False, repr=False, default=None)
-    _options: tuple = field(init=False, repr=False, default=(None, None))
+    options: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         if self.lambda1 < 0 or self.lambda2 < 0:
             raise InputError("learning rule: lambda1 and lambda2 must be >= 0")
         if self.sparse is not None and self.sparse < 1:
             raise InputError("learning rule: sparse must be a positive number of parameters")
+        alpha = _read_only(self.alpha)
+        if np.any(alpha < 0):
+            raise InputError("learning rule: alpha must be >= 0 for every parameter")
+        bounds = [_read_only(np.inf * sign if b is None else b)
+                  for b, sign in ((self.lower, -1.0), (self.upper, 1.0))]
+        timing = self.timing or TimingRule(step=0.0, bounds=(0.0, 0.0))
+        options = np.array([(self.lambda1, self.lambda2, self.sparse or 0, timing.step,
+                             *timing.bounds)], dtype=RULE)
+        options.setflags(write=False)
+        for name, value in zip(("alpha", "lower", "upper", "options"), (alpha, *bounds, options),
+                               strict=True):
+            object.__setattr__(self, name, value)
+
+    def _per_parameter(self, name: str, n_params: int) -> np.ndarray:
+        value = getattr(self, name)
+        if value.ndim > 1 or value.size not in (1, n_params):
+            raise InputError(f"learning rule: {name} has {value.size} values, the trajectory "
+                             f"family has {n_params} parameters")
+        return np.broadcast_to(value.reshape(-1), (n_params,))
 
     def rates(self, n_params: int) -> np.ndarray:
         """α as a vector of length ``n_params``."""
-        if self._alpha is None or self._alpha.shape[0] != n_params:
-            alpha = np.broadcast_to(np.asarray(self.alpha, dtype=float), (n_params,)).copy()
-            if np.any(alpha < 0):
-                raise InputError("learning rule: alpha must be >= 0 for every parameter")
-            self._alpha = alpha
-            self._bounds = tuple(
-                np.broadcast_to(np.asarray(b if b is not None else fill, float),
-                                (n_params,)).copy()
-                for b, fill in ((self.lower, -np.inf), (self.upper, np.inf)))
-        return self._alpha
+        return self._per_parameter("alpha", n_params).copy()
 
-    def arrays(self, family: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``eq9``'s (alpha, lower, upper, options) for ``family``, built at the first use: the
-        rule's fields are fixed from then on. ``options`` packs λ1, λ2, sparse (0 = off), the
-        rate parameter's index (−1 = no timing rule), its step and its bounds."""
-        alpha = self.rates(family.n_params)
-        rate, options = self._options
-        if options is None or rate != family.rate_index:
-            r = family.rate_index if self.timing is not None else None
-            step, (lo, hi) = (0.0, (0.0, 0.0)) if r is None else (self.timing.step,
-                                                                  self.timing.bounds)
-            options = np.array([self.lambda1, self.lambda2, self.sparse or 0,
-                                -1 if r is None else r, step, lo, hi], dtype=float)
-            self._options = (family.rate_index, options)
-        return (alpha, *self._bounds, options)
+    def parameters(self, family: Trajectory) -> np.ndarray:
+        """``eq9``'s ``PARAMETER`` array for ``family`` (read-only): α_i, bounds, and ``timed``
+        for the family's rate parameter when this rule has a timing rule."""
+        params = np.zeros(family.n_params, dtype=PARAMETER)
+        for name in ("alpha", "lower", "upper"):
+            params[name] = self._per_parameter(name, family.n_params)
+        if self.timing is not None and family.rate_index is not None:
+            params["timed"][family.rate_index] = True
+        params.setflags(write=False)
+        return params
 
     def update(
         self, family: Trajectory, theta: np.ndarray, tau: float, u_h: np.ndarray, dt: float,
-        J: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
-        """One tick of learning (``eq9``): returns the new θ and the (possibly rescaled) clock τ.
-
-        J: the Jacobian at (θ, τ) if the caller already has it (else it is evaluated here).
-        """
-        if J is None:
-            J = family.jacobian(theta, tau)
+        """One tick of learning (``eq9`` at the family's Jacobian): the new θ and clock τ."""
+        theta = np.asarray(theta, dtype=float)
         new = np.empty(family.n_params)
-        tau = eq9(J, u_h, theta, *self.arrays(family), float(tau), float(dt), new)
+        tau = eq9(family.jacobian(theta, tau), np.asarray(u_h, dtype=float), theta, float(tau),
+                  float(dt), self.parameters(family), self.options, new)
         return new, tau
 
 

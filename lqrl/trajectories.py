@@ -6,12 +6,12 @@ state and the 2n × m Jacobian that the learning rule (Eq. 9) needs.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 import numpy as np
-from numba import njit
+
+from lqrl import _compiled
 
 
 class Trajectory(ABC):
@@ -21,9 +21,6 @@ class Trajectory(ABC):
     n_params: int
     #: index of a timing (rate) parameter learned by the timing rule, or None
     rate_index: int | None = None
-    #: True when ξ(θ, t) = jacobian(θ, t) @ θ exactly (linear regression): a strategy that has
-    #: the Jacobian at (θ, t) may then compute the state from it
-    linear: bool = False
 
     @abstractmethod
     def state(self, theta: np.ndarray, t: float) -> np.ndarray:
@@ -81,8 +78,6 @@ class LinearRegression(Trajectory):
     ``basis(t)`` returns Φ(t) of shape (2n, m): position rows first, then velocity rows.
     """
 
-    linear = True
-
     def __init__(self, basis: Callable[[float], np.ndarray], n_joints: int, n_params: int):
         self.basis = basis
         self.n_joints = n_joints
@@ -95,81 +90,83 @@ class LinearRegression(Trajectory):
         return self.basis(t)
 
 
-@njit("void(float64, float64[:, ::1])", cache=True, boundscheck=True)
-def _stirring_basis(t, P):
-    s, c = math.sin(t), math.cos(t)
-    P[0, 0], P[0, 1], P[0, 2] = t, s, 1.0
-    P[1, 1], P[1, 3] = c, 1.0
-    P[2, 0], P[2, 1] = 1.0, c
-    P[3, 1] = -s
-
-
 def stirring_basis(t: float) -> np.ndarray:
-    """Eq. 13's basis with its velocity rows: positions [t, sin t, 1, 0; 0, cos t, 0, 1].
+    """Eq. 13's basis with its velocity rows: positions [t, sin t, 1, 0; 0, cos t, 0, 1],
+    velocities their time derivatives [1, cos t, 0, 0; 0, −sin t, 0, 0].
 
     The ``t`` column is the spurious offset the robot should learn to ignore (Section 6.1).
     """
-    P = np.zeros((4, 4))
-    _stirring_basis(float(t), P)
-    return P
+    s, c = np.sin(t), np.cos(t)
+    return np.array([[t, s, 1.0, 0.0],
+                     [0.0, c, 0.0, 1.0],
+                     [1.0, c, 0.0, 0.0],
+                     [0.0, -s, 0.0, 0.0]])
 
 
-def stirring() -> LinearRegression:
+class Stirring(LinearRegression):
     """The stirring task of Section 6.1 (Eq. 13): θ = (offset rate, radius, centre x, centre y)."""
-    return LinearRegression(stirring_basis, n_joints=2, n_params=4)
+
+    def __init__(self):
+        super().__init__(self._basis, n_joints=2, n_params=4)
+
+    @staticmethod
+    def _basis(t: float) -> np.ndarray:
+        P = np.zeros((4, 4))
+        _compiled.stirring_basis(float(t), P)
+        return P
 
 
-@njit("void(float64[:], float64, float64[::1])", cache=True, boundscheck=True)
-def _wrist_state(theta, t, out):
-    """``WristFamily.state`` into ``out`` (compiled: it runs twice per controller tick)."""
-    a, b, c, d, e, f, g = theta[0], theta[1], theta[2], theta[3], theta[4], theta[5], theta[6]
-    cf, sf = math.cos(f), math.sin(f)
-    cg, sg = math.cos(g * t), math.sin(g * t)
-    px, py = a * cg, b * sg
-    vx, vy = -a * g * sg, b * g * cg
-    out[0] = c
-    out[1] = cf * px - sf * py + d
-    out[2] = sf * px + cf * py + e
-    out[3] = 0.0
-    out[4] = cf * vx - sf * vy
-    out[5] = sf * vx + cf * vy
+def stirring() -> Stirring:
+    """The stirring task of Section 6.1 (Eq. 13)."""
+    return Stirring()
 
 
-@njit("void(float64[:], float64[:], float64[:, ::1])", cache=True, boundscheck=True)
-def _wrist_states(theta, times, out):
-    """``WristFamily.sample`` into ``out`` (len(times) × 6): ``_wrist_state`` at each time."""
-    for k in range(times.shape[0]):
-        _wrist_state(theta, times[k], out[k])
+def wrist_state(theta, t: float) -> np.ndarray:
+    """ξ(θ, t) of the authors' OpenWrist family, θ = (a, b, c, d, e, f, g):
+
+    q_PS = c;  [q_FE; q_RU] = Rot(f) [a cos(g t); b sin(g t)] + [d; e];  velocities their time
+    derivatives, q̇_PS = 0 and [q̇_FE; q̇_RU] = Rot(f) [−a g sin(g t); b g cos(g t)].
+    """
+    a, b, c, d, e, f, g = (float(v) for v in theta)
+    rot = np.array([[np.cos(f), -np.sin(f)], [np.sin(f), np.cos(f)]])
+    q = rot @ [a * np.cos(g * t), b * np.sin(g * t)] + [d, e]
+    qd = rot @ [-a * g * np.sin(g * t), b * g * np.cos(g * t)]
+    return np.array([c, *q, 0.0, *qd])
 
 
-@njit("void(float64[:], float64, float64[:, ::1])", cache=True, boundscheck=True)
-def _wrist_jacobian(theta, t, J):
-    """``WristFamily.jacobian`` into the zeroed 6 × 7 array ``J``: rows q_PS, q_FE, q_RU, then
-    their velocities; columns a, b, c, d, e, f, g."""
-    a, b, f, g = theta[0], theta[1], theta[5], theta[6]
-    cf, sf = math.cos(f), math.sin(f)
-    cg, sg = math.cos(g * t), math.sin(g * t)
-    px, py = a * cg, b * sg
-    vx, vy = -a * g * sg, b * g * cg
-    # d/dg of the unrotated position and velocity
-    pgx, pgy = -a * t * sg, b * t * cg
-    vgx, vgy = -a * sg - a * g * t * cg, b * cg - b * g * t * sg
+def wrist_jacobian(theta, t: float) -> np.ndarray:
+    """∂ξ/∂θ of ``wrist_state``, 6 × 7: rows q_PS, q_FE, q_RU, then their velocities; columns
+    a, b, c, d, e, f, g. With p = [a cos(g t); b sin(g t)] and v = ṗ:
+    ∂q/∂(a, b) = Rot(f) ∂p/∂(a, b), ∂q/∂(d, e) = I, ∂q/∂f = Rot'(f) p, ∂q/∂g = Rot(f) ∂p/∂g,
+    and the same for q̇ with v (q_PS = c is the only entry of its row).
+    """
+    a, b, _, _, _, f, g = (float(v) for v in theta)
+    rot = np.array([[np.cos(f), -np.sin(f)], [np.sin(f), np.cos(f)]])
+    drot = np.array([[-np.sin(f), -np.cos(f)], [np.cos(f), -np.sin(f)]])  # dRot/df
+    c, s = np.cos(g * t), np.sin(g * t)
+    p, dp_dab, dp_dg = np.array([a * c, b * s]), np.diag([c, s]), np.array([-a * t * s, b * t * c])
+    v = np.array([-a * g * s, b * g * c])
+    dv_dab = np.diag([-g * s, g * c])
+    dv_dg = np.array([-a * s - a * g * t * c, b * c - b * g * t * s])
+    J = np.zeros((6, 7))
     J[0, 2] = 1.0
-    J[1, 0], J[1, 1], J[1, 3] = cf * cg, -sf * sg, 1.0
-    J[1, 5], J[1, 6] = -sf * px - cf * py, cf * pgx - sf * pgy
-    J[2, 0], J[2, 1], J[2, 4] = sf * cg, cf * sg, 1.0
-    J[2, 5], J[2, 6] = cf * px - sf * py, sf * pgx + cf * pgy
-    J[4, 0], J[4, 1] = -cf * g * sg, -sf * g * cg
-    J[4, 5], J[4, 6] = -sf * vx - cf * vy, cf * vgx - sf * vgy
-    J[5, 0], J[5, 1] = -sf * g * sg, cf * g * cg
-    J[5, 5], J[5, 6] = cf * vx - sf * vy, sf * vgx + cf * vgy
+    J[1:3, 0:2], J[1:3, 3:5] = rot @ dp_dab, np.eye(2)
+    J[1:3, 5], J[1:3, 6] = drot @ p, rot @ dp_dg
+    J[4:6, 0:2], J[4:6, 5], J[4:6, 6] = rot @ dv_dab, drot @ v, rot @ dv_dg
+    return J
+
+
+def wrist_states(theta, times) -> np.ndarray:
+    """``wrist_state`` at each of ``times``, one row each."""
+    return np.array([wrist_state(theta, float(t)) for t in times])
 
 
 class WristFamily(Trajectory):
     """The 7-parameter family of the authors' OpenWrist study, θ = (a, b, c, d, e, f, g).
 
     q_PS = c;  [q_FE; q_RU] = Rot(f) [a cos(g t); b sin(g t)] + [d; e]; velocities analytic.
-    Joints are ordered (PS, FE, RU); g is the timing (rate) parameter.
+    Joints are ordered (PS, FE, RU); g is the timing (rate) parameter. ``wrist_state`` and
+    ``wrist_jacobian`` are the equations; these methods call their compiled kernels.
     """
 
     n_joints = 3
@@ -178,16 +175,25 @@ class WristFamily(Trajectory):
 
     def state(self, theta, t):
         out = np.empty(6)
-        _wrist_state(np.asarray(theta, dtype=float), float(t), out)
+        _compiled.wrist_state(np.asarray(theta, dtype=float), float(t), out)
         return out
 
     def sample(self, theta, times):
         times = np.asarray(times, dtype=float).reshape(-1)
         out = np.empty((times.shape[0], 6))
-        _wrist_states(np.asarray(theta, dtype=float), times, out)
+        _compiled.wrist_states(np.asarray(theta, dtype=float), times, out)
         return out
 
     def jacobian(self, theta, t):
         J = np.zeros((6, 7))
-        _wrist_jacobian(np.asarray(theta, dtype=float), float(t), J)
+        _compiled.wrist_jacobian(np.asarray(theta, dtype=float), float(t), J)
         return J
+
+
+#: each equation of this module and its compiled kernel (``lqrl._compiled``)
+KERNELS = {
+    stirring_basis: _compiled.stirring_basis,
+    wrist_state: _compiled.wrist_state,
+    wrist_jacobian: _compiled.wrist_jacobian,
+    wrist_states: _compiled.wrist_states,
+}

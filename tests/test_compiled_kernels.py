@@ -29,7 +29,7 @@ def _kernels():
 
 def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
     kernels = _kernels()
-    assert {"hardware._compiled.advance", "lqrl.learning.eq9", "lqrl.strategies.base.eq12",
+    assert {"hardware._compiled.advance", "lqrl._compiled.eq9", "lqrl._compiled.eq12",
             "hardware.participants._realistic_torque"} <= set(kernels)
     for name, kernel in kernels.items():
         assert kernel.signatures, f"{name}: no signature given (it would compile on first call)"
@@ -38,7 +38,7 @@ def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
 
 
 def test_a_short_array_is_an_index_error_not_a_read_past_its_end():
-    from lqrl.strategies.base import eq12
+    from lqrl._compiled import eq12
 
     with pytest.raises(IndexError):
         eq12(np.ones((3, 6)), np.zeros(6), np.zeros(4), 1.0, np.empty(3))

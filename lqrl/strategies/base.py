@@ -2,43 +2,34 @@
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 
 import numpy as np
-from numba import njit, types
 
+from lqrl import _compiled
 from lqrl.errors import InputError
+from lqrl.layouts import InputProblem
 from lqrl.trajectories import Lookahead, Trajectory
 
 
-@njit(types.void(types.float64[:, :], types.float64[:], types.float64[:], types.float64,
-                 types.float64[::1]), cache=True, boundscheck=True)
-def eq12(K, xi, x, scale, out):
-    """Eq. 12 into ``out``: u_r = −K (x − ξ), written K (ξ − x), times ``scale`` (1 for every
-    strategy but Share, whose gains fall to 0 while the person pushes). Compiled: it runs
-    every tick."""
-    for i in range(K.shape[0]):
-        u = 0.0
-        for k in range(K.shape[1]):
-            u += K[i, k] * (xi[k] - x[k])
-        out[i] = scale * u
+def eq12(K, xi, x, scale, out) -> None:
+    """Eq. 12, u_r = −R⁻¹GᵀP (x − ξ(θ)) = −K (x − ξ), into ``out``; the gains times ``scale``
+    (1 for every strategy but Share, whose gains fall to 0 while the person pushes)."""
+    out[:] = scale * (K @ (xi - x))
 
 
-@njit(types.int64(types.float64[:], types.float64[:], types.int64), cache=True,
-      boundscheck=True)
-def input_problem(x, u_h, n):
-    """0 if x is a state of 2n values and u_h a torque of n, all finite; else 1 (a wrong size)
-    or 2 (NaN or ±inf). Compiled ticks call it before they change anything."""
-    if x.shape[0] != 2 * n or u_h.shape[0] != n:
-        return 1
-    for v in x:
-        if not math.isfinite(v):
-            return 2
-    for v in u_h:
-        if not math.isfinite(v):
-            return 2
-    return 0
+def input_problem(x, u_h, n: int) -> InputProblem:
+    """Whether x is a state of 2n values and u_h a torque of n, all finite. Every tick checks
+    its inputs before it changes anything."""
+    if x.shape != (2 * n,) or u_h.shape != (n,):
+        return InputProblem.WRONG_SIZE
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_h))):
+        return InputProblem.NOT_FINITE
+    return InputProblem.NONE
+
+
+#: each equation of this module and its compiled kernel
+KERNELS = {eq12: _compiled.eq12, input_problem: _compiled.input_problem}
 
 
 class Strategy(ABC):
@@ -86,13 +77,13 @@ class Strategy(ABC):
 
     def _check_inputs(self, x: np.ndarray, u_h: np.ndarray) -> None:
         """x must be the 2n state and u_h the n torques, all finite (``input_problem``)."""
-        if input_problem(x, u_h, self.family.n_joints):
+        if _compiled.input_problem(x, u_h, self.family.n_joints):
             self._reject(x, u_h)
 
     def _reject(self, x: np.ndarray, u_h: np.ndarray):
         """Raise the InputError for inputs that ``input_problem`` refused."""
         n = self.family.n_joints
-        if input_problem(x, u_h, n) == 1:
+        if input_problem(np.asarray(x), np.asarray(u_h), n) is InputProblem.WRONG_SIZE:
             raise InputError(f"{self.name}: need a state of {2 * n} and a human torque of {n} "
                              f"values, got {len(x)} and {len(u_h)}")
         raise InputError(f"{self.name}: state or human torque is not finite (NaN or inf)")
@@ -103,8 +94,8 @@ class Strategy(ABC):
             self._path = Lookahead(self.family, self.theta0, self.tau, dt)
         return self._path.at(self.tau)
 
-    def _track(self, x: np.ndarray, xi: np.ndarray, scale: float = 1.0) -> np.ndarray:
-        """Eq. 12: u_r = −K (x − ξ), the gains scaled by ``scale`` (``eq12``)."""
+    def _track(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Eq. 12: u_r = −K (x − ξ) (``eq12``'s kernel)."""
         u_r = np.empty(self.gain.shape[0])
-        eq12(self.gain, xi, x, scale, u_r)
+        _compiled.eq12(self.gain, xi, x, 1.0, u_r)
         return u_r

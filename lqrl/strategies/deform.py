@@ -10,8 +10,8 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from numba import njit, types
 
+from lqrl import _compiled
 from lqrl.errors import InputError
 from lqrl.strategies.base import Strategy, eq12, input_problem
 from lqrl.trajectories import Lookahead
@@ -29,48 +29,35 @@ def deformation_shape(N: int) -> np.ndarray:
     return H
 
 
-_F64, _VEC, _OUT = types.float64, types.float64[:], types.float64[::1]
+def deform_tick(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r) -> int:
+    """One tick of Deform (the authors' study program); returns the window's new start.
 
-
-@njit(types.int64(types.float64[:, ::1], types.int64,
-                  types.Array(types.float64, 1, "C", readonly=True), _VEC, _F64, _F64, _VEC,
-                  types.float64[:, :], _VEC, _OUT, _OUT), cache=True, boundscheck=True)
-def _deform_step(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r):
-    """One tick of Deform in one compiled pass (it runs every tick); returns the new start.
-
-    buffer: the window, joint-major, at columns start … start + N − 1 of a buffer twice its
-    length. A push moves the window by (u_h Hᵀ)·μ, each element as (u_h[j]·H[i])·μ. The desired
-    state ξ is the window's first sample and the velocity of its first two; u_r by ``eq12``.
-    Then the window shifts one sample (compacted to the buffer's start once there is no room
-    after it) and takes in ``new_point``, the next original point ξ(θ0). Returns −1, having
-    changed nothing, if x or u_h is refused by ``input_problem``.
+    The window W (N × n, the next N desired positions) lives joint-major in ``buffer`` (twice
+    its length) at columns start … start + N − 1. A push moves it by W ← W + μ H u_hᵀ; the
+    desired state ξ is the window's first sample and the velocity of its first two, and
+    u_r = −K (x − ξ) (Eq. 12, ``eq12``). Then the window shifts one sample and takes in
+    ``new_point``, the next original point ξ(θ0) (the buffer is compacted to its start once
+    there is no room after the window). Returns −1, having changed nothing, if x or u_h is
+    refused by ``input_problem``.
     """
     n, N = buffer.shape[0], H.shape[0]
     if input_problem(x, u_h, n):
         return -1
-    pushing = False
-    for j in range(n):
-        pushing = pushing or u_h[j] != 0.0
-    if pushing:
-        for j in range(n):
-            u = u_h[j]
-            window = buffer[j, start:start + N]  # a 1-D view: one index check per element
-            for i in range(N):
-                window[i] += u * H[i] * mu
-    for j in range(n):
-        w0, w1 = buffer[j, start], buffer[j, start + 1]
-        xi[j] = w0
-        xi[n + j] = (w1 - w0) / dt
+    window = buffer[:, start:start + N]
+    if np.any(u_h != 0.0):
+        window += np.outer(u_h, H) * mu
+    xi[:] = np.concatenate([window[:, 0], (window[:, 1] - window[:, 0]) / dt])
     eq12(K, xi, x, 1.0, u_r)
     start += 1
-    if start > N:  # no room after the window: move it to the buffer's start
-        for j in range(n):
-            for i in range(N - 1):
-                buffer[j, i] = buffer[j, start + i]
+    if start > N:
+        buffer[:, :N - 1] = buffer[:, start:start + N - 1]
         start = 0
-    for j in range(n):
-        buffer[j, start + N - 1] = new_point[j]
+    buffer[:, start + N - 1] = new_point[:n]
     return start
+
+
+#: each equation of this module and its compiled kernel
+KERNELS = {deform_tick: _compiled.deform_tick}
 
 
 class Deform(Strategy):
@@ -78,7 +65,7 @@ class Deform(Strategy):
 
     The window is kept joint-major (n × N) in a buffer of twice its length: shifting it moves
     its start by one (the buffer is compacted once every N ticks), and the whole tick is one
-    compiled pass (``_deform_step``). The original points the window takes in are sampled
+    compiled pass (``deform_tick``'s kernel). The original points the window takes in are sampled
     ahead (``Lookahead``). The same operations on the same numbers as a window of N samples
     shifted every tick.
     """
@@ -110,7 +97,7 @@ class Deform(Strategy):
 
     def step(self, t, x, u_h, dt):
         xi, u_r = np.empty(2 * self.family.n_joints), np.empty(self.gain.shape[0])
-        start = _deform_step(self._buffer, self._start, self.H, u_h, self.mu, self.dt,
+        start = _compiled.deform_tick(self._buffer, self._start, self.H, u_h, self.mu, self.dt,
                              self._original.at(self._next), self.gain, x, xi, u_r)
         if start < 0:
             self._reject(x, u_h)

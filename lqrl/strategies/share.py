@@ -5,41 +5,39 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
 
+from lqrl import _compiled
+from lqrl.layouts import SHARE
 from lqrl.strategies.base import Strategy, eq12, input_problem
 
-_LAST, _SCALE = 0, 1  # ``_share_step``'s state: the last interaction's time, the gain scale
-_THRESHOLD2, _QUIET, _RAMP = 0, 1, 2  # its options: threshold², quiet and ramp times
 
+def share_tick(K, xi, x, u_h, t, share, u_r) -> bool:
+    """One tick of Share: while ‖u_h‖ > threshold the gains are 0 (the person has the robot);
+    ``quiet`` s after the last interaction they ramp back to full over ``ramp`` s; then
+    u_r = scale · K (ξ − x) (Eq. 12, ``eq12``).
 
-@njit(types.boolean(types.float64[:, :], types.float64[:], types.float64[:], types.float64[:],
-                    types.float64, types.float64[::1], types.float64[::1], types.float64[::1]),
-      cache=True, boundscheck=True)
-def _share_step(K, xi, x, u_h, t, state, options, u_r):
-    """One tick of Share in one compiled call: while ‖u_h‖ > threshold the gains are 0; after
-    ``quiet`` s without interaction they ramp back to full over ``ramp`` s; u_r by ``eq12``
-    with the gains so scaled. Returns False, having changed nothing, if x or u_h is refused
-    by ``input_problem``."""
+    share: the ``SHARE`` record (options, and the state this updates). Returns False, having
+    changed nothing, if x or u_h is refused by ``input_problem``.
+    """
     if input_problem(x, u_h, u_r.shape[0]):
         return False
-    size = 0.0
-    for v in u_h:
-        size += v * v
-    if size > options[_THRESHOLD2]:
-        state[_LAST] = t
-        state[_SCALE] = 0.0
+    s = share[0]
+    if u_h @ u_h > s["threshold_squared"]:
+        s["last"], s["scale"] = t, 0.0
     else:
-        since = t - state[_LAST] - options[_QUIET]
-        ramp = options[_RAMP]
-        state[_SCALE] = 1.0 if since >= ramp else max(0.0, since / ramp)
-    eq12(K, xi, x, state[_SCALE], u_r)
+        since = t - s["last"] - s["quiet"]
+        s["scale"] = 1.0 if since >= s["ramp"] else max(0.0, since / s["ramp"])
+    eq12(K, xi, x, s["scale"], u_r)
     return True
+
+
+#: each equation of this module and its compiled kernel
+KERNELS = {share_tick: _compiled.share_tick}
 
 
 class Share(Strategy):
     """Gains go to zero while ‖u_h‖ > threshold; after ``quiet`` s without interaction they ramp
-    back to full over ``ramp`` s. The trajectory ξ(θ0) never changes.
+    back to full over ``ramp`` s (``share_tick``). The trajectory ξ(θ0) never changes.
 
     Defaults are the authors' study program: 0.01 N·m, 1 s quiet, 2.5 s ramp.
     """
@@ -48,21 +46,22 @@ class Share(Strategy):
 
     def __init__(self, family, theta0, gain, threshold=0.01, quiet=1.0, ramp=2.5):
         self.threshold, self.quiet, self.ramp = float(threshold), float(quiet), float(ramp)
-        self._options = np.array([self.threshold**2, self.quiet, self.ramp])
         super().__init__(family, theta0, gain)
 
     def reset(self, t0: float = 0.0) -> None:
         super().reset(t0)
-        self._state = np.array([-math.inf, 1.0])  # no interaction yet, full gains
+        # no interaction yet, full gains
+        self._share = np.array([(self.threshold**2, self.quiet, self.ramp, -math.inf, 1.0)],
+                               dtype=SHARE)
 
     @property
     def scale(self) -> float:
         """How much of the gains is in force (0 while the person interacts, then back to 1)."""
-        return float(self._state[_SCALE])
+        return float(self._share[0]["scale"])
 
     @property
     def last_interaction(self) -> float:
-        return float(self._state[_LAST])
+        return float(self._share[0]["last"])
 
     @property
     def interacting(self) -> bool:
@@ -71,7 +70,7 @@ class Share(Strategy):
     def step(self, t, x, u_h, dt):
         xi = self._fixed_state(dt)
         u_r = np.empty(self.gain.shape[0])
-        if not _share_step(self.gain, xi, x, u_h, float(t), self._state, self._options, u_r):
+        if not _compiled.share_tick(self.gain, xi, x, u_h, float(t), self._share, u_r):
             self._reject(x, u_h)
         self.tau += dt
         return u_r, xi

@@ -1,0 +1,45 @@
+"""Named layouts shared by the equations of record and their compiled kernels.
+
+Options and packed state travel as one-element (or one-per-parameter) numpy structured arrays:
+the compiled kernels read them by field name, like the NumPy references, and a call costs no
+more than with a plain float array. Codes that a kernel returns are ``IntEnum``s.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+
+class InputProblem(enum.IntEnum):
+    """What ``input_problem`` found in a tick's inputs: the state x and the human torque u_h."""
+
+    NONE = 0
+    WRONG_SIZE = 1  # x is not 2n values or u_h not n
+    NOT_FINITE = 2  # a NaN or ±inf
+
+
+#: One parameter θ_i of Eq. 9: its rate α_i, its bounds (±inf where there are none), and whether
+#: the timing rule (not Eq. 9's own step) moves it.
+PARAMETER = np.dtype(
+    [("alpha", np.float64), ("lower", np.float64), ("upper", np.float64), ("timed", np.bool_)],
+    align=True,
+)
+
+#: Eq. 9's scalar options: the observation model's weights λ1, λ2 (Eq. 5); ``sparse``, how many
+#: parameters one tick may move (Section 4.3; 0 = all); the timing rule's step and bounds on g.
+RULE = np.dtype(
+    [("lambda1", np.float64), ("lambda2", np.float64), ("sparse", np.int64),
+     ("g_step", np.float64), ("g_lo", np.float64), ("g_hi", np.float64)],
+    align=True,
+)
+
+#: Share's options and state in one record: the interaction threshold on ‖u_h‖ (squared), the
+#: quiet time before the gains return and their ramp; the last interaction's time and the scale
+#: of the gains now in force.
+SHARE = np.dtype(
+    [("threshold_squared", np.float64), ("quiet", np.float64), ("ramp", np.float64),
+     ("last", np.float64), ("scale", np.float64)],
+    align=True,
+)
