@@ -12,6 +12,11 @@ MEASURE_SHORT = {"cost": "cost", "interaction_time": "interaction time",
 JOINTS = {"wrist": ("PS", "FE", "RU")}
 COLORS = {"share": "#8c8c8c", "deform": "#4c72b0", "lqrl": "#dd8452", "impedance": "#55a868",
           "replan": "#8172b3"}
+#: Section 6.2-6.3's conditions: Share, and LQR+L with the person it assumes (ideal) or the one
+#: of the scenario (actual)
+CONDITION = {"share": "Share", "lqrl_ideal": "LQR+L, Ideal", "lqrl_actual": "LQR+L, Actual"}
+CONDITION_COLORS = {"share": COLORS["share"], "lqrl_ideal": COLORS["lqrl"],
+                    "lqrl_actual": "#c44e52"}
 
 
 def strategy(name: str) -> str:

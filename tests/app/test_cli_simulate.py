@@ -4,11 +4,36 @@ import functools
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from app import cli, cmd_simulate
+from analysis import simulations
+from app import cli
+from lqrl.errors import InputError
 from study.scenarios import best_case, hypothesis_space
+
+#: the shape (keys in order, value types) of each scenario's --json and its CSV header, as the
+#: code printed them before the Section 6 summaries moved to analysis/ (commit a6241a4)
+BEFORE = json.loads((Path(__file__).parents[1] / "analysis" / "data" /
+                     "results_before_frames.json").read_text())
+
+
+def shape(obj):
+    """Keys (in order) and the types of the values, the values themselves left out."""
+    if isinstance(obj, dict):
+        return {k: shape(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [shape(v) for v in obj]
+    return type(obj).__name__
+
+
+def assert_as_before(scenario, printed, out):
+    assert json.dumps(shape(printed)) == json.dumps(BEFORE["simulate_json_shape"][scenario])
+    stem = scenario.replace("-", "_")
+    assert json.loads((out / f"{stem}.json").read_text()) == printed
+    csv = (out / f"{stem}.csv").read_bytes().decode()
+    assert csv.split("\r\n")[0] == BEFORE["simulate_csv_head"][scenario]
 
 
 def run_cli(*argv):
@@ -19,6 +44,7 @@ def run_cli(*argv):
 def test_observation_model_writes_figure_table_and_prints_exact_json(tmp_path, capsys):
     assert cli.main(["simulate", "observation-model", "--out", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
+    assert_as_before("observation-model", out, tmp_path)
     assert set(out) == {"strategies"}
     assert set(out["strategies"]) == {"share", "lqrl_ideal", "lqrl_actual"}
     for v in out["strategies"].values():
@@ -36,11 +62,14 @@ def test_best_case_and_hypothesis_space_json_keys(tmp_path, capsys, monkeypatch)
                                                                    weights=(0.0, 0.5)))
     assert cli.main(["simulate", "best-case", "--out", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
+    assert_as_before("best-case", out, tmp_path)
     assert set(out["strategies"]) == {"lqrl", "deform", "replan"}
     for v in out["strategies"].values():
         assert set(v) == {"final_trajectory_error", "final_parameter_error", "human_effort",
                           "update_us_median"}
     assert (tmp_path / "best_case.png").exists() and (tmp_path / "best_case.csv").exists()
+    assert cli.main(["simulate", "hypothesis-space", "--out", str(tmp_path), "--json"]) == 0
+    assert_as_before("hypothesis-space", json.loads(capsys.readouterr().out), tmp_path)
     assert cli.main(["simulate", "hypothesis-space", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
     assert "Section 6: hypothesis-space" in printed and "0.5" in printed  # the rich table
@@ -71,5 +100,6 @@ def test_unwritable_out_is_one_line_and_exit_2(tmp_path):
 
 
 def test_unknown_scenario_from_python_is_an_input_error():
-    with pytest.raises(cmd_simulate.InputError, match="unknown scenario"):
-        cmd_simulate.simulate("nope")
+    with pytest.raises(InputError, match="unknown scenario 'nope'; choose best-case, "
+                                         "observation-model or hypothesis-space"):
+        simulations.simulate("nope")

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from analysis import metrics
+from analysis.cost import total_cost
 from study.scenarios import best_case, hypothesis_space, observation_model
 from study.scenarios.common import Q_ARM, R_ARM, THRESHOLD, rms_error
 from study.scenarios.kitchen import Kitchen
@@ -42,7 +43,7 @@ def test_best_case_the_person_stops_pushing_lqrl_but_not_deform():
 
 def test_observation_model_lqrl_costs_less_than_share_either_way(kitchen):
     runs = observation_model.run(kitchen=kitchen)
-    cost = {c: metrics.total_cost(r.samples, Q_ARM, R_ARM) for c, r in runs.items()}
+    cost = {c: total_cost(r.samples, Q_ARM, R_ARM) for c, r in runs.items()}
     assert cost["lqrl_ideal"] < 0.8 * cost["share"]
     assert cost["lqrl_actual"] < 0.8 * cost["share"]
     # Share never changes the trajectory; LQR+L bends it away from the stove
@@ -55,9 +56,9 @@ def test_observation_model_lqrl_costs_less_than_share_either_way(kitchen):
 
 def test_hypothesis_space_share_wins_once_the_hidden_feature_dominates(kitchen):
     small, large = hypothesis_space.run(weights=(0.0, 1.0), kitchen=kitchen)
-    c = {k: metrics.total_cost(r.samples, Q_ARM, R_ARM) for k, r in small.items()}
+    c = {k: total_cost(r.samples, Q_ARM, R_ARM) for k, r in small.items()}
     assert c["lqrl_ideal"] < c["share"] and c["lqrl_actual"] < c["share"]
-    c = {k: metrics.total_cost(r.samples, Q_ARM, R_ARM) for k, r in large.items()}
+    c = {k: total_cost(r.samples, Q_ARM, R_ARM) for k, r in large.items()}
     assert c["share"] < c["lqrl_ideal"] and c["share"] < c["lqrl_actual"]
     assert large["share"].extras["hidden_weight"] == 1.0
     for r in (*small.values(), *large.values()):
