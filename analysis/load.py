@@ -25,7 +25,7 @@ from hardware.trial import build_family
 from lqrl.errors import InputError
 from lqrl.trajectories import Trajectory
 from study.protocol import Protocol
-from study.store import Store, find_studies
+from study.store import Store, scan_folder
 
 #: trials per worker task, and the study size from which the measures run in parallel
 CHUNK = 6
@@ -108,15 +108,18 @@ def load_study(
     data_dir: str | Path,
     progress: Callable[[int, int], None] | None = None,
     while_waiting: Callable[[], None] | None = None,
+    skip_damaged: bool = False,
 ) -> StudyData:
     """Read every study file in ``data_dir`` and compute the per-trial measures.
 
     ``progress(done, total)`` is called after each trial's samples are processed;
     ``while_waiting()`` once while the worker processes compute (see ``_measure_all``).
-    Raises InputError (one line) when nothing can be analysed.
+    Raises InputError (one line) when nothing can be analysed, or when a study file is
+    damaged, unless ``skip_damaged`` (then it is named in the notes). Read-only: nothing is
+    written into the folder, not even SQLite's -wal or -shm files.
     """
-    files = find_studies(data_dir)
-    skipped = sorted(set(Path(data_dir).glob("*.sqlite")) - set(files))
+    scan = scan_folder(data_dir)
+    files = scan.readable(skip_damaged, ", or pass --skip-damaged to analyse the others")
     stores = _open_all(files)
     try:
         protocol = _check_same_protocol(stores)
@@ -130,7 +133,9 @@ def load_study(
         cells = {(s, t) for s in strategies for t in tasks}
 
         chosen, excluded, synthetic = [], [], False
-        notes = [f"{p.name}: not an lqrl-study file, not read" for p in skipped]
+        notes = [f"{p.name}: damaged ({why}), not read (--skip-damaged)"
+                 for p, why in scan.damaged]
+        notes += [f"{p.name}: not an lqrl-study file, not read" for p in scan.foreign]
         all_answers = []
         for store, people in zip(stores, parts, strict=True):
             trials = store.trials()

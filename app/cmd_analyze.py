@@ -1,7 +1,9 @@
-"""`lqrl-study analyze DATA_DIR [--out DIR] [--json]`: the paper's statistics, figures, tables.
+"""`lqrl-study analyze DATA_DIR [--out DIR] [--json] [--skip-damaged]`: the paper's statistics,
+figures, tables.
 
-Reads every study file in DATA_DIR, writes the report folder (default DATA_DIR/report/) and
-prints a compact summary of every test (or, with --json, results.json on stdout).
+Reads every study file in DATA_DIR (read-only: no -wal or -shm files appear there), writes the
+report folder (default DATA_DIR/report/) and prints a compact summary of every test (or, with
+--json, results.json on stdout). A damaged study file stops it (exit 2) unless --skip-damaged.
 """
 
 from __future__ import annotations
@@ -151,7 +153,8 @@ def run(args) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        study = load_study(data_dir, progress=progress, while_waiting=_warm_imports)
+        study = load_study(data_dir, progress=progress, while_waiting=_warm_imports,
+                           skip_damaged=args.skip_damaged)
     from analysis import pipeline, report
 
     res = pipeline.analyze(study)

@@ -15,9 +15,12 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import sqlite3
+import tempfile
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +118,10 @@ CREATE INDEX events_trial ON events (trial_id);
 SCRATCH_PAGE_SIZE = 65536
 
 
+class DamagedStudy(InputError):
+    """A file SQLite cannot read as a study (cut short, overwritten, its tables gone)."""
+
+
 def _utc(series: pd.Series) -> pd.Series:
     return pd.to_datetime(series, unit="s", utc=True)
 
@@ -141,6 +148,7 @@ class Store:
         self.scratch = scratch and not readonly
         self._lock = threading.RLock()
         self._batches: dict[int, int] = {}
+        self._copy: Path | None = None  # a read-only copy of a log without its index (below)
         exists = self.path.exists()
         if not exists and not create:
             raise InputError(f"{self.path}: no study file here; create one with "
@@ -150,31 +158,61 @@ class Store:
         if not exists:
             self._create(protocol if protocol is not None else load_protocol(), durable)
         else:
-            self._open(durable)
-            if protocol is not None and protocol.fingerprint != self._protocol.fingerprint:
-                raise InputError(
-                    f"{self.path}: protocol {protocol.name!r} ({protocol.source}) does not match "
-                    f"the study's stored protocol {self._protocol.name!r}; use the same protocol "
-                    "or a new study file"
-                )
+            try:
+                self._open(durable)
+                if protocol is not None and protocol.fingerprint != self._protocol.fingerprint:
+                    raise InputError(
+                        f"{self.path}: protocol {protocol.name!r} ({protocol.source}) does not "
+                        f"match the study's stored protocol {self._protocol.name!r}; use the "
+                        "same protocol or a new study file"
+                    )
+            except BaseException:
+                self.close()  # and a read-only copy (``_connect_read_only``) with it
+                raise
 
     # --- opening ---------------------------------------------------------------------------
     def _connect(self, mode: str, durable: bool) -> sqlite3.Connection:
-        uri = f"{self.path.resolve().as_uri()}?mode={mode}"
-        try:
-            con = sqlite3.connect(uri, uri=True, check_same_thread=False, timeout=10.0,
-                                  isolation_level=None)
-            con.execute("PRAGMA schema_version").fetchone()
-        except sqlite3.OperationalError:
-            if mode != "ro":
-                raise
-            # an archived study in a read-only folder: WAL needs a -shm file it cannot create,
-            # so read the file as it is (no writer can be active there)
-            con = sqlite3.connect(uri + "&immutable=1", uri=True, check_same_thread=False,
-                                  isolation_level=None)
+        if mode == "ro":
+            con = self._connect_read_only()
+        else:
+            con = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode={mode}", uri=True,
+                                  check_same_thread=False, timeout=10.0, isolation_level=None)
         con.execute("PRAGMA foreign_keys = ON")
         con.execute(f"PRAGMA synchronous = {'FULL' if durable else 'NORMAL'}")
         return con
+
+    def _connect_read_only(self) -> sqlite3.Connection:
+        """Read the study writing nothing, not even a -wal or -shm file beside it.
+
+        A plain read-only connection to a WAL file creates both (and leaves them). So:
+        no write-ahead log beside the file (it was closed cleanly): read it as it is
+        (``immutable=1``: no locks, no -shm); a log with its index (-shm; a serve is running,
+        or was killed): read through them; a log without its index (e.g. copied without it),
+        or a folder where the index cannot be used: read a copy of both in a temporary folder,
+        so the log's last commits are not missed. (A writer that starts while a reader uses
+        ``immutable`` is not seen by it: serve and analyze on one folder at the same moment.)
+        """
+        wal, shm = Path(f"{self.path}-wal"), Path(f"{self.path}-shm")
+        has_log = wal.exists() and wal.stat().st_size > 0
+        if not has_log:
+            return self._sqlite_ro(self.path, "&immutable=1")
+        if shm.exists():
+            try:
+                con = self._sqlite_ro(self.path)
+                con.execute("PRAGMA schema_version").fetchone()
+                return con
+            except sqlite3.OperationalError:
+                con.close()
+        self._copy = Path(tempfile.mkdtemp(prefix="lqrl-study-read-"))
+        source = self._copy / self.path.name
+        shutil.copyfile(self.path, source)
+        shutil.copyfile(wal, f"{source}-wal")
+        return self._sqlite_ro(source)
+
+    @staticmethod
+    def _sqlite_ro(path: Path, extra: str = "") -> sqlite3.Connection:
+        return sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro{extra}", uri=True,
+                               check_same_thread=False, timeout=10.0, isolation_level=None)
 
     def _create(self, protocol: Protocol, durable: bool) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -204,7 +242,7 @@ class Store:
             con = self._connect("ro" if self.readonly else "rw", durable)
             app_id = con.execute("PRAGMA application_id").fetchone()[0]
         except sqlite3.DatabaseError as exc:
-            raise InputError(f"{self.path}: not a study file ({exc})") from None
+            raise DamagedStudy(f"{self.path}: not a study file ({exc})") from None
         if app_id != APPLICATION_ID:
             con.close()
             raise InputError(f"{self.path}: not an lqrl-study study file")
@@ -213,7 +251,7 @@ class Store:
             version = int(meta["schema_version"])
         except (sqlite3.DatabaseError, KeyError, ValueError):
             con.close()
-            raise InputError(f"{self.path}: study file is damaged (no schema version)") from None
+            raise DamagedStudy(f"{self.path}: study file is damaged (no schema version)") from None
         if version != SCHEMA_VERSION:
             con.close()
             raise InputError(
@@ -233,6 +271,9 @@ class Store:
                     self._con.execute("PRAGMA journal_mode = WAL")
                 self._con.close()
                 self._con = None
+            if self._copy is not None:
+                shutil.rmtree(self._copy, ignore_errors=True)
+                self._copy = None
 
     def __enter__(self):
         return self
@@ -548,23 +589,71 @@ class Store:
              now, int(synthetic))) for item, value in answers.items()])
 
 
-def find_studies(data_dir: str | Path) -> list[Path]:
-    """The study files (``*.sqlite``) in a folder, or an InputError if it holds none."""
+SQLITE_HEADER = b"SQLite format 3\x00"  # the first 16 bytes of every SQLite database
+
+
+@dataclass
+class FolderScan:
+    """The ``*.sqlite`` files of a data folder: studies, damaged studies, other files."""
+
+    folder: Path
+    studies: list[Path] = field(default_factory=list)
+    #: (file, what is wrong): not SQLite at all (truncated to nothing, random bytes), or an
+    #: lqrl-study file that SQLite cannot read or whose check fails
+    damaged: list[tuple[Path, str]] = field(default_factory=list)
+    #: SQLite files of other programs, left alone
+    foreign: list[Path] = field(default_factory=list)
+
+    def readable(self, skip_damaged: bool = False, how_to_skip: str = "") -> list[Path]:
+        """The studies to read; an InputError naming the damaged files unless skipped."""
+        if self.damaged and not skip_damaged:
+            which = "; ".join(f"{p.name} ({why})" for p, why in self.damaged)
+            raise InputError(
+                f"{self.folder}: damaged study file{'s' if len(self.damaged) > 1 else ''}: "
+                f"{which}; move it out of the folder or restore it from a backup{how_to_skip}")
+        if not self.studies:
+            raise InputError(f"{self.folder}: not a study folder (no lqrl-study *.sqlite files "
+                             "in it)")
+        return self.studies
+
+
+def _damage(path: Path) -> str | None:
+    """What is wrong with a file that says it is a study (None: nothing SQLite can find)."""
+    try:
+        with Store(path, readonly=True) as store:
+            result = store._q("PRAGMA quick_check").fetchone()[0]
+    except DamagedStudy as exc:  # (another schema version is not damage: it propagates)
+        return str(exc).removeprefix(f"{path}: ")
+    except sqlite3.DatabaseError as exc:
+        return f"unreadable ({exc})"
+    return None if result == "ok" else f"fails SQLite's check ({result})"
+
+
+def scan_folder(data_dir: str | Path) -> FolderScan:
+    """Sort the ``*.sqlite`` files of a folder, reading them read-only (nothing is created)."""
     folder = Path(data_dir)
     if not folder.is_dir():
         raise InputError(f"{folder}: no such folder")
-    found = []
+    scan = FolderScan(folder)
     for path in sorted(folder.glob("*.sqlite")):
         try:
-            con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
-            try:
-                ok = con.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
-            finally:
-                con.close()
-        except sqlite3.DatabaseError:
-            ok = False
-        if ok:
-            found.append(path)
-    if not found:
-        raise InputError(f"{folder}: not a study folder (no lqrl-study *.sqlite files in it)")
-    return found
+            with path.open("rb") as f:
+                head = f.read(100)
+        except OSError as exc:
+            scan.damaged.append((path, f"cannot be read ({exc.strerror})"))
+            continue
+        if len(head) < 100 or not head.startswith(SQLITE_HEADER):
+            scan.damaged.append((path, "not an SQLite file: empty, cut short or overwritten"))
+        elif int.from_bytes(head[68:72], "big") != APPLICATION_ID:  # PRAGMA application_id
+            scan.foreign.append(path)
+        elif (why := _damage(path)) is not None:
+            scan.damaged.append((path, why))
+        else:
+            scan.studies.append(path)
+    return scan
+
+
+def find_studies(data_dir: str | Path) -> list[Path]:
+    """The study files (``*.sqlite``) in a folder, or an InputError if it holds none or a
+    damaged one (``scan_folder`` to go on without the damaged ones)."""
+    return scan_folder(data_dir).readable()

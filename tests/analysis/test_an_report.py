@@ -80,8 +80,10 @@ def test_bad_folders_get_one_clear_message(tmp_path):
         load_study(tmp_path)  # empty
     (tmp_path / "notes.sqlite").write_text("not a database")
     (tmp_path / "data.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(InputError, match="damaged study file: notes.sqlite"):
+        load_study(tmp_path)  # a *.sqlite that is not SQLite (issue 11)
     with pytest.raises(InputError, match="not a study folder"):
-        load_study(tmp_path)
+        load_study(tmp_path, skip_damaged=True)
     with pytest.raises(InputError, match="no such folder"):
         load_study(tmp_path / "missing")
 

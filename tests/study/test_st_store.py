@@ -7,7 +7,7 @@ from st_helpers import tiny_dict, to_toml
 
 from app.cli import main
 from lqrl.errors import InputError
-from study.store import SCHEMA_VERSION, Store, find_studies
+from study.store import SCHEMA_VERSION, Store, find_studies, scan_folder
 
 
 def test_a_new_study_is_wal_with_a_schema_version_and_its_protocol(study, tiny_protocol):
@@ -33,8 +33,12 @@ def test_other_files_are_not_studies_and_are_left_alone(tmp_path):
                         (tmp_path / "none.sqlite", "no study file"), (tmp_path, "folder")]:
         with pytest.raises(InputError, match=match):
             Store(path)
-    with pytest.raises(InputError, match="not a study folder"):
+    with pytest.raises(InputError, match=r"damaged study file: junk.sqlite \(not an SQLite"):
         find_studies(tmp_path)
+    scan = scan_folder(tmp_path)
+    assert scan.foreign == [other] and scan.studies == []
+    with pytest.raises(InputError, match="not a study folder"):
+        scan.readable(skip_damaged=True)
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
 
 
