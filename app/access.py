@@ -10,7 +10,7 @@ hook for every HTTP request and websocket upgrade, before viser sends anything:
   ``--participant-host`` given.
 - ``Origin``, when present, must be the server's own (``http://`` + the ``Host`` it was reached
   by). Browsers always send it on websockets; a non-browser client sends none and is judged by
-  the rest (on the console: by the token).
+  the rest (on the console: by the token; a lab script needs no ``Origin``).
 - The console needs the per-run secret of ``serve`` (``secrets.token_urlsafe``, compared with
   ``hmac.compare_digest``): ``?token=`` in the URL, or the cookie set from it (HttpOnly,
   SameSite=Strict, Path=/; named for the port, since cookies ignore ports). The viser client
@@ -18,9 +18,9 @@ hook for every HTTP request and websocket upgrade, before viser sends anything:
   there. The participant display needs no token: participants open it by its plain address.
 
 A refused request gets HTTP 403 with a short text and one log line. On an accepted websocket,
-every message the page sends is checked before viser decodes it (``message_problem``): a known
-viser message, of a type this server accepts (the participant page: camera, the drag handle,
-GUI values), its fields of the declared types and lengths, every number finite. Anything else
+every message the page sends is checked before viser decodes it (``message_problem``): a
+message viser's client sends (the participant page: only camera, the drag handle and GUI
+values), its fields of the declared types and lengths, every number finite. Anything else
 is dropped with one log line, and an error in handling a well-formed message is one log line
 too, never a traceback in the experimenter's terminal.
 """
@@ -53,6 +53,14 @@ from lqrl.errors import InputError
 
 TOKEN_PARAM = "token"
 LOOPBACK_NAMES = frozenset({"127.0.0.1", "localhost"})
+#: the messages viser's client sends (its other message types go from server to client only)
+CLIENT_MESSAGES = frozenset(getattr(_messages, name) for name in (
+    "ViewerCameraMessage", "TransformControlsUpdateMessage", "TransformControlsDragStartMessage",
+    "TransformControlsDragEndMessage", "SceneNodeDragMessage", "SceneNodeClickMessage",
+    "ScenePointerMessage", "GuiUpdateMessage", "GuiFormSubmitMessage", "GuiFormDirtyMessage",
+    "GuiButtonHoldMessage", "GetRenderResponseMessage", "FileTransferStartUpload",
+    "FileTransferPart", "ShareUrlRequest", "ShareUrlDisconnect", "CommandTriggerMessage",
+    "LocalStorageGetItemResponseMessage"))
 #: what the participant page may send: its camera, the twin's drag handle, the questionnaire's
 #: slider values and button (GuiUpdateMessage); nothing that asks the server to do more
 PARTICIPANT_MESSAGES = frozenset({
@@ -61,6 +69,7 @@ PARTICIPANT_MESSAGES = frozenset({
     _messages.GuiUpdateMessage,
 })
 REPEAT_QUIET_S = 30.0  # the same log line again within this is not printed (a page retrying)
+QUIET_LINES = 1000  # distinct lines remembered for that; older ones are forgotten first
 
 
 def new_token() -> str:
@@ -83,6 +92,8 @@ class QuietLog:
             if now - self._last.get(line, -math.inf) < REPEAT_QUIET_S:
                 return
             self._last[line] = now
+            if len(self._last) > QUIET_LINES:  # a page sending ever new junk
+                self._last = {k: t for k, t in self._last.items() if now - t < REPEAT_QUIET_S}
         self._write(line)
 
 
@@ -96,7 +107,7 @@ class Access:
     token: str | None = None  # the console's secret; None: no secret needed
     names: frozenset[str] = LOOPBACK_NAMES  # host names the Host header may carry
     any_address: bool = False  # also any IP address literal (a display on the network)
-    accepted: frozenset[type] | None = None  # message types a page may send; None: any
+    accepted: frozenset[type] = CLIENT_MESSAGES  # the message types its page may send
     installed: bool = dataclasses.field(default=False, init=False)
 
     @property
@@ -209,6 +220,9 @@ def _peer(connection) -> str:
     return str(address[0]) if address else "?"
 
 
+_SERVING = threading.Lock()
+
+
 @contextlib.contextmanager
 def serving(access: Access):
     """While a viser server starts inside this block, its websockets server takes
@@ -233,11 +247,8 @@ def serving(access: Access):
                            "version that builds its server differently?); not serving")
 
 
-_SERVING = threading.Lock()
-
-
 # -- message checks ----------------------------------------------------------------------------
-def message_problem(raw, accepted: frozenset[type] | None) -> str | None:
+def message_problem(raw, accepted: frozenset[type]) -> str | None:
     """What is wrong with one message a page sent (None: a well-formed viser message that this
     server accepts: known type, fields of their declared types and lengths, numbers finite)."""
     if not isinstance(raw, bytes):
@@ -252,7 +263,7 @@ def message_problem(raw, accepted: frozenset[type] | None) -> str | None:
     cls = _messages.Message._subclass_from_type_string().get(name)
     if cls is None:
         return f"unknown message type {name[:60]!r}"
-    if accepted is not None and cls not in accepted:
+    if cls not in accepted:
         return f"{name} is not accepted from this page"
     fields = _fields(cls)
     extra = set(mapping) - set(fields) - {"type"}

@@ -20,11 +20,13 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import msgspec
+import msgspec.inspect
 import pytest
 from app_helpers import ThreadProcess, become_client, raw_page, send, short_protocol
 from websockets.exceptions import InvalidStatus
 
-from app.access import console_access, participant_access
+from app.access import CLIENT_MESSAGES, _fields, console_access, participant_access
 from app.cmd_serve import Served
 from app.runtime import wait_for
 from app.servers import bind
@@ -56,7 +58,6 @@ class _Console:
         self.pressed += 1
 
     def press(self, ws) -> None:
-        become_client(ws)
         send(ws, {"type": "GuiUpdateMessage", "uuid": self.button._impl.uuid,
                   "updates": {"value": True}})
 
@@ -109,9 +110,33 @@ def test_the_console_page_with_its_token_gets_gui_messages_and_can_press(console
           "localhost": {"origin": f"http://localhost:{console.port}", "host": "localhost",
                         "query": f"?token={TOKEN}"}}[how]
     with raw_page(console.port, **kw) as ws:
+        become_client(ws)
         console.press(ws)
         assert wait_for(lambda: console.pressed == 1, 10)
     assert console.logs == []
+
+
+def test_the_console_drops_what_only_a_server_sends_and_checks_every_client_message(console):
+    with raw_page(console.port, origin=console.origin, query=f"?token={TOKEN}") as ws:
+        become_client(ws)
+        send(ws, {"type": "RunJavascriptMessage", "source": "alert(1)"})
+        console.press(ws)
+        assert wait_for(lambda: console.pressed == 1, 10)
+    assert console.logs == ["console: dropped a message from 127.0.0.1: RunJavascriptMessage is "
+                            "not accepted from this page"]
+    for cls in CLIENT_MESSAGES:  # every type a page may send has fields that can be checked
+        for hint, _ in _fields(cls).values():
+            assert _checkable(msgspec.inspect.type_info(hint)), (cls, hint)
+
+
+def _checkable(info) -> bool:
+    """msgspec validates this type itself (no custom type it would pass through unchecked)."""
+    if isinstance(info, msgspec.inspect.CustomType):
+        return False
+    inner = [getattr(info, a) for a in ("item_type", "key_type", "value_type")
+             if hasattr(info, a)]
+    inner += [*getattr(info, "item_types", ()), *getattr(info, "types", ())]
+    return all(_checkable(i) for i in inner)
 
 
 def _get(url: str, cookie: str | None = None):
