@@ -1,8 +1,11 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from lqrl.errors import InputError
 from lqrl.learning import LearningRule, TimingRule
+from lqrl.strategies import LQRLearning
 from lqrl.trajectories import WristFamily, stirring
 
 
@@ -60,6 +63,23 @@ def test_timing_rule_steps_g_and_keeps_the_phase_continuous():
     assert new[6] * new_tau == pytest.approx(theta[6] * tau)
 
 
-def test_negative_rates_are_refused():
-    with pytest.raises(InputError):
-        LearningRule(alpha=-1.0).rates(4)
+def test_negative_rates_are_refused_when_the_rule_is_made():
+    with pytest.raises(InputError, match="alpha must be >= 0"):
+        LearningRule(alpha=-1.0)
+
+
+def test_rates_of_the_wrong_length_are_an_input_error():
+    with pytest.raises(InputError, match="alpha has 2 values, the trajectory family has 7"):
+        LQRLearning(WristFamily(), np.ones(7), np.zeros((3, 6)), rule=LearningRule(alpha=[1, 2]))
+
+
+def test_a_rule_cannot_change_after_it_is_made():
+    # a rule's arrays are built once: a field changed afterwards used to be silently ignored
+    alpha = np.ones(4)
+    rule = LearningRule(alpha=alpha)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rule.alpha = 2.0
+    with pytest.raises(ValueError, match="read-only"):
+        rule.alpha[0] = 2.0
+    alpha[0] = 5.0  # the caller's array is not the rule's
+    np.testing.assert_array_equal(rule.rates(4), np.ones(4))

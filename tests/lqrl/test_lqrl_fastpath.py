@@ -1,6 +1,8 @@
-"""The compiled LQR+L step gives the results of the plain numpy formulas (Eq. 9, 12) to the last
-bits: the compiled sums run in index order, numpy's BLAS in its own (and may fuse multiply-adds),
-so the two may differ by an ulp or so, never more."""
+"""LQR+L's step over a run of pushes and rests gives the results of the plain numpy formulas
+(Eq. 9, 12, written out again here) to the last bits, on a family with a compiled tick and on
+one without (``lqrl_tick`` made of the compiled equations): the compiled sums run in index
+order, numpy's BLAS in its own (and may fuse multiply-adds), so they may differ by an ulp or so,
+never more."""
 
 import numpy as np
 import pytest
@@ -35,7 +37,11 @@ def reference_run(family, theta0, gain, rule, inputs, dt=1e-3):
     return out
 
 
-@pytest.mark.parametrize("case", ["stirring", "wrist", "wrist-timing"])
+class UncompiledWrist(WristFamily):
+    """The wrist family as a family with no compiled LQR+L tick of its own."""
+
+
+@pytest.mark.parametrize("case", ["stirring", "wrist", "wrist-timing", "uncompiled-timing"])
 def test_fast_step_equals_the_plain_formulas_to_rounding(case):
     rng = np.random.default_rng(3)
     if case == "stirring":
@@ -43,9 +49,10 @@ def test_fast_step_equals_the_plain_formulas_to_rounding(case):
         gain = np.hstack([np.eye(2) * 10, np.eye(2)])
         rule = LearningRule(alpha=0.5)
     else:
-        family, theta0 = WristFamily(), [0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0]
+        family = UncompiledWrist() if case.startswith("uncompiled") else WristFamily()
+        theta0 = [0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0]
         gain = np.hstack([np.diag([6.25, 5.0, 5.0]), np.diag([0.29, 0.25, 0.0625])])
-        rule = LearningRule(alpha=1.0, timing=TimingRule() if case == "wrist-timing" else None)
+        rule = LearningRule(alpha=1.0, timing=TimingRule() if case.endswith("timing") else None)
     n = family.n_joints
     inputs = []
     for k in range(600):
