@@ -5,13 +5,14 @@ For each study file ``<name>.sqlite`` the folder ``<out>/<name>/`` holds:
 practice, aborted, incomplete), ``answers.csv`` (one row per questionnaire answer),
 ``participants.csv``, ``events.csv``, ``protocol.json`` and ``samples/trial_<id>.csv`` (one row
 per 1 kHz tick of each recorded trial, one column per joint or parameter). Written to a
-temporary folder first, so an export appears whole or not at all.
+temporary folder on ``<out>``'s file system first and renamed into place, so it appears whole or
+not at all; a place it cannot write (missing, read-only, full) is one line, exit 2.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -67,49 +68,85 @@ def _iso(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def export_study(path: Path, out: Path) -> Path:
-    """Write one study's CSV folder ``out/<stem>``; returns it."""
-    final = out / path.stem
+    """Write one study's CSV folder ``out/<stem>`` (``out`` exists); returns it."""
+    folder = out / path.stem
     with Store(path, readonly=True) as store:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.stem}-", dir=out))
-        try:
-            attempts = store.trials()
-            recorded = attempts[(attempts["kind"] == "recorded")
-                                & (attempts["status"] == "complete")].copy()
-            recorded["samples_file"] = [f"samples/trial_{int(i)}.csv"
-                                        for i in recorded["trial_id"]]
-            _iso(recorded).to_csv(tmp / "trials.csv", index=False)
-            _iso(attempts).to_csv(tmp / "attempts.csv", index=False)
-            _iso(store.answers()).to_csv(tmp / "answers.csv", index=False)
-            _iso(store.participants()).to_csv(tmp / "participants.csv", index=False)
-            _iso(store.events()).to_csv(tmp / "events.csv", index=False)
-            (tmp / "protocol.json").write_text(store.protocol().to_json() + "\n")
-            (tmp / "samples").mkdir()
-            for trial_id in recorded["trial_id"]:
-                write_samples_csv(samples_frame(store.samples(int(trial_id))),
-                                  tmp / "samples" / f"trial_{int(trial_id)}.csv")
-            if final.exists():
-                old = final.with_name(final.name + ".old")
-                shutil.rmtree(old, ignore_errors=True)
-                final.replace(old)
-                tmp.replace(final)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                tmp.replace(final)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-    return final
+        folder.mkdir()
+        attempts = store.trials()
+        recorded = attempts[(attempts["kind"] == "recorded")
+                            & (attempts["status"] == "complete")].copy()
+        recorded["samples_file"] = [f"samples/trial_{int(i)}.csv" for i in recorded["trial_id"]]
+        _iso(recorded).to_csv(folder / "trials.csv", index=False)
+        _iso(attempts).to_csv(folder / "attempts.csv", index=False)
+        _iso(store.answers()).to_csv(folder / "answers.csv", index=False)
+        _iso(store.participants()).to_csv(folder / "participants.csv", index=False)
+        _iso(store.events()).to_csv(folder / "events.csv", index=False)
+        (folder / "protocol.json").write_text(store.protocol().to_json() + "\n")
+        (folder / "samples").mkdir()
+        for trial_id in recorded["trial_id"]:
+            write_samples_csv(samples_frame(store.samples(int(trial_id))),
+                              folder / "samples" / f"trial_{int(trial_id)}.csv")
+    return folder
+
+
+def _check_out(out: Path) -> None:
+    """``--out`` is a folder, or a new one in a folder that exists."""
+    parent = out.absolute().parent
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder; choose another --out")
+    if not out.exists() and not parent.is_dir():
+        what = "is a file, not a folder" if parent.exists() else "does not exist"
+        raise InputError(f"--out {out}: its parent {parent} {what}; create it first or choose "
+                         "another --out")
+
+
+def _move_into(staged: Path, out: Path) -> None:
+    """Put the staged export in place: ``staged`` becomes ``out``, or each of its study folders
+    replaces the one of the same name in an existing ``out`` (renames: whole or not at all)."""
+    if not out.exists():
+        staged.replace(out)
+        return
+    for folder in sorted(staged.iterdir()):
+        final = out / folder.name
+        old = out / f".{folder.name}.old"
+        shutil.rmtree(old, ignore_errors=True)
+        if final.exists():
+            final.replace(old)
+        folder.replace(final)
+        shutil.rmtree(old, ignore_errors=True)
+    staged.rmdir()
+
+
+def export(data: Path, out: Path) -> list[Path]:
+    """Every study of ``data`` into ``out/<stem>/``; returns the folders written.
+
+    Written into a temporary folder (in ``out``, or beside it) and renamed into place, so a
+    failure (no space, no permission) leaves nothing behind: one InputError line instead.
+    """
+    studies = find_studies(data)
+    _check_out(out)
+    # on the file system the export ends on (renames do not cross file systems)
+    staged = (out if out.exists() else out.absolute().parent) / f".exporting-{os.getpid()}"
+    try:
+        shutil.rmtree(staged, ignore_errors=True)  # a previous run's, killed
+        staged.mkdir()
+        for path in studies:
+            export_study(path, staged)
+        _move_into(staged, out)
+    except OSError as exc:
+        shutil.rmtree(staged, ignore_errors=True)
+        raise InputError(f"--out {out}: cannot write the export there ({exc.strerror}); "
+                         "nothing was written") from None
+    except BaseException:
+        shutil.rmtree(staged, ignore_errors=True)
+        raise
+    return [out / path.stem for path in studies]
 
 
 def run(args) -> int:
     data = Path(args.data_dir)
-    studies = find_studies(data)
     out = Path(args.out) if args.out else data / "export"
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; choose another --out")
-    for path in studies:
-        folder = export_study(path, out)
+    for folder in export(data, out):
         n = len(list((folder / "samples").glob("*.csv")))
-        print(f"{path.name} -> {folder}/ (trials.csv, answers.csv, {n} sample files)")
+        print(f"{folder.name}.sqlite -> {folder}/ (trials.csv, answers.csv, {n} sample files)")
     return 0
