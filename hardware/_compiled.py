@@ -1,12 +1,13 @@
 """The compiled kernels of hardware/, apart from the equations they implement.
 
-Each kernel is registered (``REFERENCES``) against its equations of record, plain NumPy functions
-named ``"module:function"`` (``hardware.wrist_model``, ``hardware.twin``), and
-tests/hardware/test_hw_compiled.py runs both on random inputs and asserts they agree. Kernels
-take flat float64 arrays whose fields are named by structured dtypes (``hardware.layout``): the
-wrist model's ``MODEL_PARAMS``, and the twin's ``TWIN_PARAMS`` (the model first, then the rest),
-``TWIN_VARS`` and ``TWIN_READING``. Compiled by numba, ahead, with bounds checks: the same IEEE
-operations as the Python they are written in, without the interpreter.
+Each kernel is registered (``REFERENCES``) against its equations of record, plain NumPy
+functions named ``"module:function"`` (``hardware.wrist_model``, ``hardware.twin``,
+``hardware.safety_checks``), and tests/hardware/test_hw_compiled.py runs both on random inputs
+and asserts they agree. Kernels take flat float64 arrays whose fields are named by structured
+dtypes (``hardware.layout``): the wrist model's ``MODEL_PARAMS``, and the twin's
+``TWIN_PARAMS`` (the model first, then the rest), ``TWIN_VARS`` and ``TWIN_READING``; the
+supervisor's checks return a ``safety_checks.Problem``. Compiled by numba, ahead, with bounds
+checks: the same IEEE operations as the Python they are written in, without the interpreter.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from numba import njit, types
 
 from hardware.layout import flat_layout
+from hardware.safety_checks import Problem
 from hardware.wrist_model import MODEL_PARAMS
 
 #: kernel name → the equations of record it computes ("module:function")
@@ -216,3 +218,60 @@ def advance(w, p, reading, dt, nominal_dt, substeps, i2t_tc):
         v2 += h * a2
     w[x], w[x + 1], w[x + 2], w[x + 3], w[x + 4], w[x + 5] = q0, q1, q2, v0, v1, v2
     read(w, p, reading)
+
+
+# --- the supervisor's checks ----------------------------------------------------------------
+
+_A = types.float64[:]
+
+
+@_of("hardware.safety_checks:reading_fault")
+@njit(types.int64(_A, _A, _A, _A, _F, _A, _F, _A, _A, _A, types.int64[::1]), cache=True,
+      boundscheck=True)
+def reading_fault(q, qd, tau_h, prev_q, elapsed, jump_rate, jump_floor, lo, hi, qd_max, joint):
+    """``safety_checks.reading_fault``: returns the problem, its joint into ``joint[0]``."""
+    joint[0] = -1
+    n = q.shape[0]
+    for j in range(n):
+        if not math.isfinite(q[j]):
+            return Problem.Q_NOT_FINITE
+    for j in range(n):
+        if not math.isfinite(qd[j]):
+            return Problem.QD_NOT_FINITE
+    for j in range(tau_h.shape[0]):
+        if not math.isfinite(tau_h[j]):
+            return Problem.TAU_H_NOT_FINITE
+    worst = -math.inf
+    for j in range(prev_q.shape[0]):
+        step = abs(q[j] - prev_q[j])
+        allowed = jump_rate[j] * elapsed + jump_floor
+        if step > allowed and step - allowed > worst:
+            worst, joint[0] = step - allowed, j
+    if joint[0] >= 0:
+        return Problem.JUMP
+    for j in range(n):
+        if q[j] < lo[j] or q[j] > hi[j]:
+            joint[0] = j
+            return Problem.SOFT_LIMIT
+    for j in range(n):
+        if abs(qd[j]) > qd_max[j]:
+            joint[0] = j
+            return Problem.TOO_FAST
+    return Problem.NONE
+
+
+@_of("hardware.safety_checks:clamp")
+@njit(types.int64(_A, _A, types.float64[::1]), cache=True, boundscheck=True)
+def clamp(tau, tau_max, out):
+    """``safety_checks.clamp``: returns the problem; the clamped torque into ``out``."""
+    clamped = False
+    for j in range(tau.shape[0]):
+        u = tau[j]
+        if not math.isfinite(u):
+            return Problem.TORQUE_NOT_FINITE
+        if u > tau_max[j]:
+            u, clamped = tau_max[j], True
+        elif u < -tau_max[j]:
+            u, clamped = -tau_max[j], True
+        out[j] = u
+    return Problem.CLAMPED if clamped else Problem.NONE

@@ -2,8 +2,9 @@
 and the simulated studies (DESIGN.md §3).
 
 Every tick:  (simulations: advance the world over the dt since the last tick) → read robot →
-human torque u_h (the robot's measurement, through the estimator if any) → strategy.step →
-gravity compensation → safety → write torque → record.
+safety check → human torque u_h (the robot's measurement, through the estimator if any) →
+strategy.step → gravity compensation → safety clamp → write torque → record. The supervisor is
+attached to every run, paced or not (DESIGN.md §3: a simulated session is a session).
 
 ``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.realtime`` paces the
 same ``tick`` at 1 kHz in its own process.
@@ -17,6 +18,7 @@ import numpy as np
 
 from hardware.participants import Participant
 from hardware.robot import Robot, RobotState
+from hardware.safety import Supervisor
 from hardware.samples import (
     RAMP,
     SAFE,
@@ -44,7 +46,12 @@ class Controller:
     estimator: turns the robot's raw ``Reading.tau_h`` into u_h (``update(raw) -> u_h``);
         default: the robot's own (``robot.make_estimator()``, e.g. current sense on the
         OpenWrist), None where tau_h already is the human torque.
-    supervisor: the safety layer (``hardware.safety.Supervisor``); None runs without one.
+    supervisor: the safety layer below the strategy (``hardware.safety.Supervisor``). By
+        default every run has one: ``Supervisor(robot)``, on the robot's limits, without a
+        clock (an unpaced run has no wall time to stall on and no app to beat its heart: those
+        checks are off), with the torque clamps, the soft joint limits, the velocity limit and
+        the reading checks of a real session. ``safety=False`` runs without (tests of the
+        bare tick only).
     ramp: start-up ramp (s): the strategy's torque is scaled by t/ramp, it sees u_h = 0 (no
         learning, no interaction) and the RAMP flag is set.
     interaction_threshold: ‖u_h‖ (N·m) above which the tick counts as interaction.
@@ -62,7 +69,8 @@ class Controller:
         theta_star,
         participant: Participant | None = None,
         estimator=None,
-        supervisor=None,
+        supervisor: Supervisor | None = None,
+        safety: bool = True,
         ramp: float = 0.0,
         interaction_threshold: float = 0.01,
         dt: float = 1e-3,
@@ -88,6 +96,8 @@ class Controller:
         self.correct = correct
         self.participant = participant
         self.estimator = estimator if estimator is not None else robot.make_estimator()
+        if supervisor is None and safety:
+            supervisor = Supervisor(robot)
         self.supervisor = supervisor
         self.ramp = float(ramp)
         self._push = float(interaction_threshold) ** 2  # ‖u_h‖² that counts as interaction

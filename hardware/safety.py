@@ -27,8 +27,12 @@ import math
 
 import numpy as np
 
+from hardware import _compiled as checks
 from hardware.robot import Reading, Robot
+from hardware.safety_checks import Problem
 from lqrl.errors import InputError
+
+_NONE = np.empty(0)  # no human torque measured, no previous reading
 
 
 class Supervisor:
@@ -79,6 +83,8 @@ class Supervisor:
         self.history: list[tuple[float, str]] = []
         self._last_heartbeat: float | None = None
         self._zeros = np.zeros(n)
+        self._joint, self._clamped = np.zeros(1, np.int64), np.zeros(n)  # the checks' outputs
+        self._problem = Problem.NONE  # what the last reading check found
         # the jump check: the most a joint can move per second, plus a few encoder counts
         self._jump_rate = 1.5 * self.qd_max
         self._jump_floor = 1e-3
@@ -150,19 +156,19 @@ class Supervisor:
         problem = self._reading_problem(reading, t=t)
         if problem:
             self.trip(problem, t)
-        if math.isfinite(float(reading.q.sum())):
+        if not self._problem or self._problem != Problem.Q_NOT_FINITE:
             self._prev_t, self._prev_q = t, reading.q
         return not self.safe
 
     def limit(self, t: float, reading: Reading, tau: np.ndarray) -> tuple[np.ndarray, bool]:
         """Clamp the torque per joint; returns (torque, whether any was clamped)."""
-        if not math.isfinite(float(tau.sum())):
+        problem = checks.clamp(tau, self.tau_max, self._clamped)  # hardware.safety_checks
+        if not problem:
+            return tau, False
+        if problem == Problem.TORQUE_NOT_FINITE:
             self.trip("the strategy asked for a torque that is not finite", t)
             return self._zeros.copy(), False
-        hi = self.tau_max
-        if np.any(np.abs(tau) > hi):
-            return np.clip(tau, -hi, hi), True
-        return tau, False
+        return self._clamped.copy(), True
 
     def safe_torque(self, reading: Reading) -> np.ndarray:
         """Zero torque plus damping (what a tripped robot gets; zero when it is disabled)."""
@@ -182,30 +188,30 @@ class Supervisor:
         return last is not None and self.clock is not None and now - last > self.heartbeat_timeout
 
     def _reading_problem(self, r: Reading, t: float = 0.0, check_jump: bool = True):
+        # the checks of hardware.safety_checks, compiled (hardware._compiled)
         q, qd = r.q, r.qd
-        if not (math.isfinite(float(q.sum())) and math.isfinite(float(qd.sum()))):
-            return "reading is not finite (NaN or inf in q or q̇)"
-        if r.tau_h is not None and not math.isfinite(float(np.sum(r.tau_h))):
-            return "human torque reading is not finite (NaN or inf)"
-        if check_jump and self._prev_q is not None:
-            elapsed = max(t - self._prev_t, 0.0)
-            step = np.abs(q - self._prev_q)
-            allowed = self._jump_rate * elapsed + self._jump_floor
-            if np.any(step > allowed):
-                j = int(np.argmax(step - allowed))
-                return (f"impossible jump in joint {j}: {step[j]:.4f} rad in "
-                        f"{1e3 * elapsed:.1f} ms")
-        if self.recovering:  # the recovery limits follow the joint inwards, never outwards
+        if self.recovering and np.all(np.isfinite(q)):
+            # the recovery limits follow the joint inwards, never outwards
             self._lo = np.minimum(self.q_lo, np.maximum(self._lo, q - self.recover_tol))
             self._hi = np.maximum(self.q_hi, np.minimum(self._hi, q + self.recover_tol))
             self.recovering = bool(np.any(self._lo < self.q_lo) or np.any(self._hi > self.q_hi))
-        below, above = q < self._lo, q > self._hi
-        if below.any() or above.any():
-            j = int(np.argmax(below | above))
+        tau_h = _NONE if r.tau_h is None else r.tau_h
+        jump = check_jump and self._prev_q is not None
+        prev, elapsed = (self._prev_q, max(t - self._prev_t, 0.0)) if jump else (_NONE, 0.0)
+        problem = self._problem = checks.reading_fault(
+            q, qd, tau_h, prev, elapsed, self._jump_rate, self._jump_floor, self._lo, self._hi,
+            self.qd_max, self._joint)
+        if not problem:  # Problem.NONE (an enum member's lookup costs a tick's µs)
+            return None
+        j = int(self._joint[0])
+        if problem in (Problem.Q_NOT_FINITE, Problem.QD_NOT_FINITE):
+            return "reading is not finite (NaN or inf in q or q̇)"
+        if problem == Problem.TAU_H_NOT_FINITE:
+            return "human torque reading is not finite (NaN or inf)"
+        if problem == Problem.JUMP:
+            return (f"impossible jump in joint {j}: {abs(q[j] - prev[j]):.4f} rad in "
+                    f"{1e3 * elapsed:.1f} ms")
+        if problem == Problem.SOFT_LIMIT:
             return f"joint {j} beyond its soft limit ({math.degrees(q[j]):.1f}°)"
-        fast = np.abs(qd) > self.qd_max
-        if fast.any():
-            j = int(np.argmax(fast))
-            return (f"joint {j} faster than the velocity limit "
-                    f"({math.degrees(abs(qd[j])):.0f}°/s)")
-        return None
+        return (f"joint {j} faster than the velocity limit "
+                f"({math.degrees(abs(qd[j])):.0f}°/s)")

@@ -1,5 +1,6 @@
 """Every compiled kernel of hardware/ computes its equation of record: both run on random
-inputs (random models too: a lab's centres of mass off the axes) and agree to rounding."""
+inputs (random models too: a lab's centres of mass off the axes; readings with NaN and inf)
+and agree to rounding."""
 
 import importlib
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from hardware import _compiled as kernels
+from hardware import safety_checks
 from hardware import wrist_model as wm
 from hardware._compiled import TWIN_READING, TWIN_VARS
 from hardware.layout import flat_layout, named
@@ -77,10 +79,53 @@ def test_read_is_the_encoder_reading():
         np.testing.assert_array_equal(got["tau_h"], expected["tau_h"])
 
 
+def _sometimes_bad(values, rng):
+    """The values, one of them NaN or ±inf now and then."""
+    if rng.random() < 0.15:
+        values[rng.integers(len(values))] = rng.choice([np.nan, np.inf, -np.inf])
+    return values
+
+
+def test_reading_fault_is_the_supervisors_reading_check():
+    codes = set()
+    for _ in range(2000):
+        n = int(RNG.integers(2, 4))
+        q, qd = _sometimes_bad(RNG.uniform(-2, 2, n), RNG), _sometimes_bad(RNG.normal(0, 4, n), RNG)
+        tau_h = _sometimes_bad(RNG.normal(0, 1, n), RNG) if RNG.random() < 0.8 else np.empty(0)
+        prev = q + RNG.normal(0, 0.01, n) if RNG.random() < 0.8 else np.empty(0)
+        elapsed, rate, floor = RNG.uniform(0, 2e-3), RNG.uniform(5, 10, n), 1e-3
+        lo, hi, qd_max = -RNG.uniform(1, 2, n), RNG.uniform(1, 2, n), RNG.uniform(4, 10, n)
+        joint = np.zeros(1, np.int64)
+        got = kernels.reading_fault(q, qd, tau_h, prev, elapsed, rate, floor, lo, hi, qd_max,
+                                    joint)
+        expected = safety_checks.reading_fault(q, qd, tau_h, prev, elapsed, rate, floor, lo, hi,
+                                               qd_max)
+        assert (got, int(joint[0])) == expected
+        codes.add(got)
+    assert codes == set(safety_checks.Problem) - {safety_checks.Problem.TORQUE_NOT_FINITE,
+                                                  safety_checks.Problem.CLAMPED}
+
+
+def test_clamp_is_the_supervisors_torque_clamp():
+    codes = set()
+    for _ in range(500):
+        tau, tau_max = _sometimes_bad(RNG.normal(0, 4, 3), RNG), RNG.uniform(1, 6, 3)
+        out = np.zeros(3)
+        got = kernels.clamp(tau, tau_max, out)
+        expected, clamped = safety_checks.clamp(tau, tau_max)
+        assert got == expected
+        if got == safety_checks.Problem.CLAMPED:
+            np.testing.assert_array_equal(out, clamped)
+        codes.add(got)
+    assert len(codes) == 3
+
+
 COVERED = {"dynamics": test_dynamics_is_the_mass_matrix_and_bias_of_the_model,
            "gravity_torque": test_gravity_torque_is_the_models,
            "advance": test_advance_is_one_control_period,
-           "read": test_read_is_the_encoder_reading}
+           "read": test_read_is_the_encoder_reading,
+           "reading_fault": test_reading_fault_is_the_supervisors_reading_check,
+           "clamp": test_clamp_is_the_supervisors_torque_clamp}
 
 
 @pytest.mark.parametrize("name", sorted(kernels.REFERENCES))
