@@ -117,6 +117,13 @@ def rm_anova_two_way(
     One row per effect ("strategy", "task", "strategy:task") in ANOVA_COLUMNS: F, df1, df2, p
     (uncorrected), p_gg, eps (GG ε; 1 for a two-level factor), df1_gg = ε·df1 and
     df2_gg = ε·df2, mauchly_W/mauchly_p, effect_size (η²_G) and np2 (partial η²).
+
+    Example (pingouin's ``rm_anova2`` data, DESIGN.md §4):
+
+    >>> r = rm_anova_two_way(pg.read_dataset("rm_anova2"), "Performance", ("Time", "Metric"),
+    ...                      "Subject").set_index("effect")
+    >>> r.loc["Time:Metric", ["F", "df1", "df2", "eps", "p_gg"]].round(5).tolist()
+    [12.63227, 2.0, 18.0, 0.72717, 0.00171]
     """
     a, b = within
     _check_complete(df, dv, [a, b], subject)
@@ -178,8 +185,8 @@ def paired_tests(
                 t = pg.ttest(x, y, paired=True).iloc[0]
             row.update(T=t["T"], dof=t["dof"], p=t["p_val"], effect_size=t["cohen_d"])
         rows.append(row)
-    out = pd.DataFrame(rows, columns=list(PAIRED_COLUMNS[:-2]))
-    out[list(PAIRED_COLUMNS[2:-2])] = out[list(PAIRED_COLUMNS[2:-2])].astype(float)
+    numbers = ["mean_A", "mean_B", "T", "dof", "p", "effect_size"]
+    out = pd.DataFrame(rows, columns=["A", "B", *numbers]).astype(dict.fromkeys(numbers, float))
     out["p_holm"] = pg.multicomp(out["p"].to_numpy(), method="holm")[1] if len(out) else []
     out["significant"] = out["p_holm"] < ALPHA
     return out

@@ -220,3 +220,10 @@ def test_identical_strategies_have_no_t_but_p_one_and_no_effect():
     assert np.isnan(tie["T"]) and tie["p"] == 1.0 and tie["effect_size"] == 0.0
     assert not tie["significant"] and tie["dof"] == 11.0
     assert tests["significant"].dtype == bool
+
+
+def test_the_worked_examples_in_the_docstrings_hold():
+    import doctest
+
+    result = doctest.testmod(stats)
+    assert result.attempted > 0 and result.failed == 0
