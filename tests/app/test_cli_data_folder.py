@@ -65,3 +65,18 @@ def test_a_huge_participant_count_is_refused_with_the_bound(tmp_path):
                          "--data", str(tmp_path / "data")))
     assert "--participants" in err and "at most 1000" in err
     assert not (tmp_path / "data").exists()
+
+
+def test_serve_on_a_read_only_place_is_one_line(tmp_path):
+    place = tmp_path / "ro"
+    place.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(place)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        err = _one_line(_serve(place))
+        assert "--data" in err and "Read-only file system" in err
+        err = _one_line(_serve(place / "data"))
+        assert "cannot create it (Read-only file system)" in err
+    finally:
+        subprocess.run(["umount", str(place)], check=True)
