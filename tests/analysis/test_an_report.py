@@ -242,3 +242,21 @@ def test_a_rerun_without_questionnaire_removes_the_old_table(tmp_path, capsys):
     assert rc == 0 and "questionnaire not analysed" in stdout
     assert not (tmp_path / "report" / "table1.png").exists()
     assert json.loads((tmp_path / "report" / "results.json").read_text())["questionnaire"] == {}
+
+
+def test_descriptives_are_one_tidy_row_per_measure_task_and_strategy():
+    from test_an_stats import _study_like
+
+    df = _study_like()
+    for m in ("interaction_time", "smoothness", "final_parameter_error"):
+        df[m] = df["cost"] * 2
+    strategies, tasks = ["lqrl", "share", "deform"], ["timing", "global", "local"]
+    d = pipeline.descriptives(df, strategies, tasks)
+    assert list(d.columns) == ["measure", "task", "strategy", "mean", "sd", "sem", "n"]
+    assert len(d) == 4 * 3 * 3
+    assert d[["task", "strategy"]].iloc[:3].values.tolist() == [
+        ["timing", "lqrl"], ["timing", "share"], ["timing", "deform"]]
+    row = d[(d.measure == "smoothness") & (d.task == "local") & (d.strategy == "share")].iloc[0]
+    cell = df[(df.task == "local") & (df.strategy == "share")]["smoothness"]
+    assert row["mean"] == pytest.approx(cell.mean()) and row["sd"] == pytest.approx(cell.std())
+    assert row["sem"] == pytest.approx(cell.std() / np.sqrt(12)) and row["n"] == 12
