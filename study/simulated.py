@@ -2,8 +2,9 @@
 
 Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin; every trial of
 their plan (familiarisation and recorded, at the protocol's 1 kHz) runs through the one
-controller tick (``hardware.controller.run_trial``, via ``study.session.InProcessRunner``) in a
-pool of worker processes; the parent alone writes the study file, through the same
+controller tick (``hardware.controller.run_trial``, via ``study.session.InProcessRunner``);
+each participant is one Dask task (``run_pool_participant``, on ``study.engine.Engine``), seeded
+from a ``SeedSequence``; the parent alone writes the study file, through the same
 ``SessionManager`` as a real session, so the file is a study like any other — with every
 participant, trial and answer marked synthetic. The file is written under a temporary name
 and appears whole at the end.
@@ -31,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,10 +40,11 @@ import numpy as np
 from hardware.participants import RealisticParticipant
 from hardware.samples import INTERACTING, RAMP
 from hardware.sim import LinearJoints
-from hardware.trial import FAMILIES
+from hardware.trial import FAMILIES, TrialSpec
 from hardware.twin import OpenWristTwin
 from lqrl.errors import InputError
 from study.counterbalance import make_plan
+from study.engine import Engine
 from study.protocol import Protocol, load_protocol
 from study.session import InProcessRunner, SessionManager
 from study.store import Store
@@ -64,10 +65,61 @@ def trial_seed(p_seed: int, step: int) -> int:
     return int(np.random.SeedSequence([p_seed, step]).generate_state(1)[0])
 
 
-# --- the simulated person and robot (in the worker processes) -------------------------------
+# --- one simulated participant: a task (in a worker) ------------------------------------------
 
 
 ROBOTS = ("twin", "linear")
+
+
+@dataclass(frozen=True)
+class PlannedTrial:
+    """One trial of a participant's plan, with everything needed to run it."""
+
+    step: int  # index in the participant's plan (``study.counterbalance.make_plan``)
+    strategy: str
+    task: str
+    kind: str  # "practice" | "recorded"
+    spec: TrialSpec
+    seed: int  # ``trial_seed(participant seed, step)``: the robot's and the person's noise
+
+
+@dataclass(frozen=True)
+class PoolJob:
+    """One simulated participant as a task: their seed and their trials, inputs only."""
+
+    number: int
+    seed: int  # ``participant_seed(study seed, number)``
+    robot: str
+    plant: tuple[tuple[float, ...], tuple[float, ...], float]  # inertia, damping, dt
+    trials: tuple[PlannedTrial, ...]
+
+
+def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "twin",
+              every_trial: bool = False) -> list[PoolJob]:
+    """Participants 1..``participants`` of a simulated study as tasks.
+
+    Each job holds the participant's recorded trials (``every_trial``: the familiarisation
+    trials too, as ``simulate study`` runs them), with their steps and seeds from the full
+    plan, so a recorded trial is the same whether or not the practice ran around it.
+    Seeds come from ``SeedSequence([seed, number])`` and ``SeedSequence([that, step])``:
+    never from which worker runs the task.
+    """
+    if participants < 1:
+        raise InputError(f"participants must be >= 1, got {participants}")
+    if robot not in ROBOTS:
+        raise InputError(f"simulated robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
+    plant = (protocol.inertia, protocol.damping, protocol.dt)
+    jobs = []
+    for number in range(1, participants + 1):
+        p_seed = participant_seed(seed, number)
+        trials = tuple(
+            PlannedTrial(step.index, step.strategy, step.task, step.trial_kind,
+                         protocol.trial_spec(step.strategy, step.task),
+                         trial_seed(p_seed, step.index))
+            for step in make_plan(protocol, number)
+            if step.kind == "trial" and (every_trial or step.trial_kind == "recorded"))
+        jobs.append(PoolJob(number, p_seed, robot, plant, trials))
+    return jobs
 
 
 def make_participant(p_seed: int, dt: float):
@@ -85,14 +137,27 @@ def make_robot(robot: str, plant: tuple, seed: int):
     return LinearJoints(inertia, damping, dt=dt)
 
 
-def _run_job(job) -> tuple[tuple[int, int], np.ndarray, float]:
-    """Worker: one trial of one participant -> (key, samples, CPU seconds it took)."""
-    key, spec, p_seed, t_seed, robot, plant = job
-    start = time.process_time()  # CPU time: what the trial costs, whatever else the machine runs
-    runner = InProcessRunner(lambda: make_robot(robot, plant, t_seed),
-                             make_participant(p_seed, spec.dt), seed_for=lambda _spec: t_seed)
-    runner.start_trial(spec)
-    return key, runner.drain(), time.process_time() - start
+def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
+    """Task: the job's trials, in plan order, through the one controller tick.
+
+    Returns ``(info, samples)`` per trial; ``info`` holds participant, step, strategy, task,
+    kind, family, theta0, theta_star, seed and ``cpu_s`` (the trial's CPU seconds in the
+    worker: what it costs, whatever else the machine runs).
+    """
+    out = []
+    for trial in job.trials:
+        start = time.process_time()
+        runner = InProcessRunner(lambda t=trial: make_robot(job.robot, job.plant, t.seed),
+                                 make_participant(job.seed, trial.spec.dt),
+                                 seed_for=lambda _spec, t=trial: t.seed)
+        runner.start_trial(trial.spec)
+        samples = runner.drain()
+        info = {"participant": job.number, "step": trial.step, "strategy": trial.strategy,
+                "task": trial.task, "kind": trial.kind, "family": trial.spec.family,
+                "theta0": trial.spec.theta0, "theta_star": trial.spec.theta_star,
+                "seed": trial.seed, "cpu_s": time.process_time() - start}
+        out.append((info, samples))
+    return out
 
 
 # --- the answer model (in the parent) --------------------------------------------------------
@@ -178,133 +243,107 @@ def recorded_only(protocol: Protocol) -> Protocol:
 
 
 def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: int = 0,
-                   workers: int = 2, protocol: Protocol | None = None,
-                   progress: bool = True, practice: bool = True, robot: str = "twin") -> dict:
+                   workers: int | None = None, protocol: Protocol | None = None,
+                   progress: bool = True, practice: bool = True, robot: str = "twin",
+                   scheduler: str | None = None, engine: Engine | None = None) -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
 
-    ``practice=False`` runs ``recorded_only(protocol)``. Returns a summary: path, trials,
-    simulated seconds, wall seconds, realtime factor.
+    Each participant is one task (``run_pool_participant``) on ``engine``, or on an
+    ``Engine(workers, scheduler)`` made for the run; this process alone writes the file, one
+    participant after another in number order, so the file is the same for the same seed on
+    any number of workers. ``practice=False`` runs ``recorded_only(protocol)``. Returns a
+    summary: path, trials, simulated seconds, wall seconds, realtime factor, the engine.
     """
     protocol = protocol if protocol is not None else load_protocol()
     if not practice:
         protocol = recorded_only(protocol)
-    if participants < 1 or workers < 1:
-        raise InputError("participants and workers must be >= 1")
-    if robot not in ROBOTS:
-        raise InputError(f"simulated robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
+    jobs = pool_jobs(protocol, participants, seed, robot, every_trial=True)
     target = study_path(data_dir, seed)
     _replace_target(target)
+    if engine is None:
+        with Engine(workers=workers, scheduler=scheduler) as own:
+            return _write_study(target, protocol, jobs, own, progress) | {"seed": seed}
+    return _write_study(target, protocol, jobs, engine, progress) | {"seed": seed}
+
+
+def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: Engine,
+                 progress: bool) -> dict:
+    """Run ``jobs`` on ``engine`` and write their participants into ``target`` (whole)."""
     partial = target.with_name(target.name + ".partial")
-    for p in (partial, Path(f"{partial}-wal"), Path(f"{partial}-shm")):
-        p.unlink(missing_ok=True)
+    _remove(partial)
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
     store = Store(partial, create=True, protocol=protocol, durable=False, scratch=True)
-    plant = (protocol.inertia, protocol.damping, protocol.dt)
+    cpu = sim_seconds = 0.0
     try:
-        managers, queues, jobs, extra = {}, {}, [], {}
-        for number in range(1, participants + 1):
-            p_seed = participant_seed(seed, number)
-            sm = SessionManager(store, synthetic=True)
-            sm.register(f"S{number:02d}", number=number, seed=p_seed)
-            managers[number] = sm
-            rng = np.random.default_rng([p_seed, 1])
-            extra[number] = {"rng": rng, "bias": float(rng.normal(0, 0.4)), "block": [],
-                             "family": FAMILIES[protocol.family]()}
-            queues[number] = []
-            for step in make_plan(protocol, number):
-                if step.kind != "trial":
-                    continue
-                spec = protocol.trial_spec(step.strategy, step.task)
-                jobs.append(((number, step.index), spec, p_seed,
-                             trial_seed(p_seed, step.index), robot, plant))
-                queues[number].append(step.index)
-        results: dict[tuple[int, int], np.ndarray] = {}
-        cpu = 0.0
-        sim_seconds = 0.0
-        pool = ProcessPoolExecutor(max_workers=workers)
-        try:
-            with _Progress(progress, len(jobs), participants) as bar:
-                pending = {pool.submit(_run_job, job) for job in jobs}
-                while pending:
-                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        key, samples, seconds = fut.result()
-                        results[key] = samples
-                        cpu += seconds
-                        sim_seconds += len(samples) * protocol.dt
-                        bar.trial_done()
-                    for number, sm in managers.items():
-                        done = _advance(sm, protocol, results, extra[number])
-                        bar.update(done, number, len(sm.steps))
-                    bar.refresh(sim_seconds, time.perf_counter() - wall0)
-        except BaseException:  # Ctrl-C or a failed trial: stop the workers now, not after the queue
-            _stop_pool(pool)
-            raise
-        pool.shutdown()
-        for sm in managers.values():
-            if sm.state != "done":
-                raise RuntimeError(f"{sm.code} did not finish: {sm.state}")
+        waiting: dict[int, list] = {}
+        next_number = 1
+        with _Progress(progress, len(jobs), engine.info) as bar:
+            for number, trials in engine.map(run_pool_participant, jobs,
+                                             keys=[j.number for j in jobs],
+                                             on_done=bar.update):
+                waiting[number] = trials
+                while next_number in waiting:  # in number order: the same file on any cluster
+                    trials = waiting.pop(next_number)
+                    _record_participant(store, protocol, jobs[next_number - 1], trials)
+                    cpu += sum(info["cpu_s"] for info, _ in trials)
+                    sim_seconds += sum(len(s) for _, s in trials) * protocol.dt
+                    next_number += 1
         n_trials = len(store.trials())
-    except BaseException:
+    except BaseException:  # Ctrl-C, a failed task: no partial file is left
         store.close()
-        for p in (partial, Path(f"{partial}-wal"), Path(f"{partial}-shm")):
-            p.unlink(missing_ok=True)
+        _remove(partial)
         raise
     store.close()
-    for p in (target, Path(f"{target}-wal"), Path(f"{target}-shm")):
-        p.unlink(missing_ok=True)
+    _remove(target)
     partial.replace(target)
     wall = time.perf_counter() - wall0
-    return {"path": str(target), "participants": participants, "trials": n_trials,
+    return {"path": str(target), "participants": len(jobs), "trials": n_trials,
             "simulated_s": sim_seconds, "wall_s": wall, "worker_cpu_s": cpu,
             "parent_cpu_s": time.process_time() - cpu0,
             "us_per_tick": 1e6 * cpu / max(sim_seconds / protocol.dt, 1),
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
-            "workers": workers, "seed": seed, "protocol": protocol.name, "robot": robot}
+            "workers": engine.info["workers"], "engine": engine.info,
+            "protocol": protocol.name, "robot": jobs[0].robot}
 
 
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started and end the running trials' worker processes."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in processes:
-        if proc.is_alive():
-            proc.terminate()
-    for proc in processes:
-        proc.join(timeout=5)
+def _remove(path: Path) -> None:
+    for p in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
+        p.unlink(missing_ok=True)
 
 
-def _advance(sm: SessionManager, protocol: Protocol, results: dict, extra: dict) -> int:
-    """Move one participant's session on as far as the finished trials allow."""
+def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: list) -> None:
+    """Walk one participant's session through their plan with the trials their task ran."""
+    sm = SessionManager(store, synthetic=True)
+    sm.register(f"S{job.number:02d}", number=job.number, seed=job.seed)
+    samples_at = {info["step"]: samples for info, samples in trials}
+    rng = np.random.default_rng([job.seed, 1])
+    bias = float(rng.normal(0, 0.4))
+    family = FAMILIES[protocol.family]()
+    block: list[Experience] = []
     while sm.state != "done":
         step = sm.current_step
         if sm.state in ("familiarisation", "recorded"):
-            samples = results.pop((sm.number, step.index), None)
-            if samples is None:
-                break
+            samples = samples_at.pop(step.index)
             sm.start_trial()
             sm.feed(samples, batch_size=SAMPLE_BATCH)
             sm.finish_trial({"paced": False})
             if step.trial_kind == "recorded":
-                extra["block"].append(experience(samples, extra["family"]))
+                block.append(experience(samples, family))
         elif sm.state == "questionnaire":
-            sm.submit_answers(synthetic_answers(protocol, extra["block"], extra["rng"],
-                                                extra["bias"]))
-            extra["block"] = []
+            sm.submit_answers(synthetic_answers(protocol, block, rng, bias))
+            block = []
         elif sm.state == "break":
             sm.end_break()
-    return sm.cursor
 
 
 class _Progress:
-    """A rich progress bar over trials (or nothing when ``enabled`` is False)."""
+    """A rich progress bar over participants, one per finished task (or nothing)."""
 
-    def __init__(self, enabled: bool, total: int, participants: int):
+    def __init__(self, enabled: bool, participants: int, engine: dict):
         self.enabled = enabled
-        self.total, self.participants = total, participants
-        self.cursors: dict[int, int] = {}
-        self.trials = 0
+        self.participants = participants
+        self.where = f"{engine['workers']} Dask workers at {engine['scheduler']}"
 
     def __enter__(self):
         if self.enabled:
@@ -317,24 +356,17 @@ class _Progress:
             )
 
             self.bar = Progress(TextColumn("[bold]simulated study"), BarColumn(),
-                                MofNCompleteColumn(), TextColumn("trials  {task.fields[info]}"),
+                                MofNCompleteColumn(),
+                                TextColumn("participants  {task.fields[info]}"),
                                 TimeElapsedColumn())
             self.bar.__enter__()
-            self.task = self.bar.add_task("trials", total=self.total, info="")
+            self.task = self.bar.add_task("participants", total=self.participants,
+                                          info=self.where)
         return self
 
-    def trial_done(self) -> None:
-        self.trials += 1
-
-    def update(self, cursor: int, number: int, n_steps: int) -> None:
-        self.cursors[number] = cursor >= n_steps
-
-    def refresh(self, sim_seconds: float, wall: float) -> None:
+    def update(self, done: int, total: int) -> None:
         if self.enabled:
-            people = sum(self.cursors.values())
-            self.bar.update(self.task, completed=self.trials,
-                            info=f"{people}/{self.participants} participants done, "
-                                 f"{sim_seconds / max(wall, 1e-9):.0f}x real time")
+            self.bar.update(self.task, completed=done)
 
     def __exit__(self, *exc):
         if self.enabled:
