@@ -101,8 +101,11 @@ def machine() -> str:
         load = Path("/proc/loadavg").read_text().split()[:3]
     except OSError:
         load = ["?"]
+    import numba
+
     return (f"nproc: {run(['nproc'])}\n{lscpu}\npython: {sys.version.split()[0]} "
-            f"({platform.python_implementation()}), numpy {np.__version__}\n"
+            f"({platform.python_implementation()}), numpy {np.__version__}, "
+            f"numba {numba.__version__}\n"
             f"load average during the run: {' '.join(load)}")
 
 
