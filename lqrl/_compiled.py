@@ -1,10 +1,11 @@
 """The numba kernels behind the equations of record: the same operations as the NumPy references,
 in loops, compiled ahead (explicit signatures, on-disk cache, bounds-checked) for the 1 kHz loop.
 
-Each kernel is registered against its reference in the reference's module (a ``KERNELS`` dict:
-``lqrl.learning``, ``lqrl.trajectories``, ``lqrl.strategies.*``) and tested equal to it on
-random inputs (tests/lqrl/test_kernels_match_references.py). Read the references for the
-method; read this file for how it is made fast. ``NUMBA_DISABLE_JIT=1`` runs these as Python.
+Each kernel is registered against its reference in the reference's module (a ``KERNELS``
+dict: ``lqrl.learning``, ``lqrl.lqr``, ``lqrl.trajectories``, ``lqrl.strategies.*``) and tested
+equal to it on random inputs (tests/lqrl/test_kernels_match_references.py). Read the references
+for the method; read this file for how it is made fast. ``NUMBA_DISABLE_JIT=1`` runs these
+as Python.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ def input_problem(x, u_h, n):
 
 @_kernel(types.void(_MAT, _VEC, _VEC, _F64, _OUT))
 def eq12(K, xi, x, scale, out):
-    """``lqrl.strategies.base.eq12``: out = scale · K (ξ − x), the sums in index order."""
+    """``lqrl.lqr.eq12``: out = scale · K (ξ − x), the sums in index order."""
     for i in range(K.shape[0]):
         u = 0.0
         for k in range(K.shape[1]):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
+from lqrl import _compiled
 from lqrl.errors import InputError
 
 
@@ -31,6 +32,16 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     S = linalg.solve_continuous_are(A, B, Q, R)
     K = np.linalg.solve(R, B.T @ S)
     return K, S, np.linalg.eigvals(A - B @ K)
+
+
+def eq12(K, xi, x, scale, out) -> None:
+    """Eq. 12, u_r = −R⁻¹GᵀP (x − ξ(θ, t)) = −K (x − ξ), into ``out``; the gains times
+    ``scale`` (1 for every strategy but Share, whose gains fall to 0 while the person pushes)."""
+    out[:] = scale * (K @ (xi - x))
+
+
+#: each equation of this module and its compiled kernel (``lqrl._compiled``)
+KERNELS = {eq12: _compiled.eq12}
 
 
 def dlqr(Ad, Bd, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

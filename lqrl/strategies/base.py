@@ -12,12 +12,6 @@ from lqrl.layouts import InputProblem
 from lqrl.trajectories import Lookahead, Trajectory
 
 
-def eq12(K, xi, x, scale, out) -> None:
-    """Eq. 12, u_r = −R⁻¹GᵀP (x − ξ(θ)) = −K (x − ξ), into ``out``; the gains times ``scale``
-    (1 for every strategy but Share, whose gains fall to 0 while the person pushes)."""
-    out[:] = scale * (K @ (xi - x))
-
-
 def input_problem(x, u_h, n: int) -> InputProblem:
     """Whether x is a state of 2n values and u_h a torque of n, all finite. Every tick checks
     its inputs before it changes anything."""
@@ -29,7 +23,7 @@ def input_problem(x, u_h, n: int) -> InputProblem:
 
 
 #: each equation of this module and its compiled kernel
-KERNELS = {eq12: _compiled.eq12, input_problem: _compiled.input_problem}
+KERNELS = {input_problem: _compiled.input_problem}
 
 
 class Strategy(ABC):

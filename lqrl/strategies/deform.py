@@ -13,7 +13,8 @@ import numpy as np
 
 from lqrl import _compiled
 from lqrl.errors import InputError
-from lqrl.strategies.base import Strategy, eq12, input_problem
+from lqrl.lqr import eq12
+from lqrl.strategies.base import Strategy, input_problem
 from lqrl.trajectories import Lookahead
 
 

@@ -11,7 +11,8 @@ import numpy as np
 
 from lqrl import _compiled
 from lqrl.learning import LearningRule, eq9
-from lqrl.strategies.base import Strategy, eq12, input_problem
+from lqrl.lqr import eq12
+from lqrl.strategies.base import Strategy, input_problem
 from lqrl.trajectories import Stirring, WristFamily
 
 

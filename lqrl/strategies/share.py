@@ -8,7 +8,8 @@ import numpy as np
 
 from lqrl import _compiled
 from lqrl.layouts import SHARE
-from lqrl.strategies.base import Strategy, eq12, input_problem
+from lqrl.lqr import eq12
+from lqrl.strategies.base import Strategy, input_problem
 
 
 def share_tick(K, xi, x, u_h, t, share, u_r) -> bool:

@@ -15,7 +15,7 @@ from lqrl.strategies.deform import deformation_shape
 from lqrl.strategies.lqr_learning import lqrl_tick
 from lqrl.trajectories import WristFamily
 
-MODULES = ("lqrl.learning", "lqrl.trajectories", "lqrl.strategies.base",
+MODULES = ("lqrl.learning", "lqrl.lqr", "lqrl.trajectories", "lqrl.strategies.base",
            "lqrl.strategies.share", "lqrl.strategies.deform", "lqrl.strategies.lqr_learning")
 #: helpers that only other kernels call, and what stands for them
 HELPERS = {"_pushing"}
