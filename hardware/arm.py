@@ -10,6 +10,14 @@ relative to link 1, each joint driven through a geared motor:
 | reflected rotor inertia (kg·m²) | 0.010 | 0.010 |
 | viscous joint damping (N·m·s/rad) | 0.05 | 0.05 |
 | torque limit (N·m) | 30 | 30 |
+| joint range (rad) | ±π | ±2.8 |
+| velocity limit (rad/s) | 6 | 6 |
+
+The safety supervisor (attached to every run) works on these limits, chosen with the model: a
+shoulder that turns half a revolution either way, an elbow that folds to about ±160° before
+link 2 would meet link 1, 6 rad/s (about 340°/s, the order of a collaborative arm's joint speed
+limits and above every Section 6 run: the fastest, Replan's best case, moves at 2.6 rad/s) and
+30 N·m (the motors' limit above; Section 6's LQR asks at most ~2 N·m outside Replan's jumps).
 
     M(q) q̈ + C(q, q̇) q̇ + b q̇ + G(q) = τ_r + τ_h                      (Eq. 1 with gravity)
 

@@ -185,3 +185,33 @@ def test_the_twins_current_sense_goes_through_the_authors_estimate():
     # held against the push, the motors resist it: u_h ≈ push − the 0.2 N·m FE deadband
     np.testing.assert_allclose(s["u_h"][-1], [0.0, 0.6, 0.0], atol=0.03)
     assert np.all(s["u_h"][:, 0] == 0.0)  # PS: inside its deadband
+
+
+class Lean(Participant):
+    """Leans on PS ever harder, 2 N·m more each second: past what the motor can hold."""
+
+    def torque(self, t, x, xi, xi_star):
+        return np.array([2.0 * t, 0.0, 0.0])
+
+
+def test_an_unpaced_trial_has_the_safety_of_a_real_session():
+    # issue 12: run_trial (simulated studies, Section 6) attached no supervisor, so an unpaced
+    # run skipped the torque clamps and the soft-limit trips a real session has
+    from hardware.motion import HOLD_GAIN
+    from hardware.samples import SAFE, SATURATED
+    from hardware.twin import OpenWristTwin
+
+    spec = TrialSpec("impedance", (0, 0, 0, 0, 0, 0, 1), (0, 0, 0, 0, 0, 0, 1),
+                     tuple(map(tuple, HOLD_GAIN)), duration=4.0, ramp=0.0)
+    twin = OpenWristTwin()
+    s = run_trial(twin, spec, Lean())
+    sat, safe = np.flatnonzero(s["flags"] & SATURATED), np.flatnonzero(s["flags"] & SAFE)
+    # the hold asks more than PS's 4.48 N·m peak: clamped; PS gives way to its soft limit: safe
+    assert len(sat) and len(safe) and sat[0] < safe[0]
+    tau = s["u_r"] + np.array([twin.gravity(q) for q in s["q"]])  # what the motors were asked
+    assert np.all(np.abs(tau[:safe[0]]) <= twin.limits.tau_max + 1e-12)
+    assert s["q"][safe[0], 0] > twin.limits.q_max[0] - np.radians(1.0)
+    assert np.all(s["flags"][safe[0]:] & SAFE)  # and it holds until re-enabled
+    # without the supervisor (the bare tick) neither happens
+    bare = run_trial(OpenWristTwin(), spec, Lean(), safety=False)
+    assert not np.any(bare["flags"] & (SATURATED | SAFE))
