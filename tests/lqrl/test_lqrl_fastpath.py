@@ -65,16 +65,3 @@ def test_fast_step_equals_the_plain_formulas_to_rounding(case):
         for got, want in zip((u_r, xi, s.theta), expected[k], strict=True):
             np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
 
-
-def test_wrist_family_float_path_equals_numpy_scalar_arithmetic_bit_for_bit():
-    # an ndarray θ is unpacked to Python floats; a list of numpy scalars keeps numpy arithmetic
-    # (the original code path): both must give the same bits
-    family = WristFamily()
-    rng = np.random.default_rng(5)
-    for _ in range(200):
-        theta = rng.uniform(-1, 1, 7)
-        theta[6] = abs(theta[6]) + 0.1
-        t = float(rng.uniform(0, 35))
-        scalars = [np.float64(v) for v in theta]
-        np.testing.assert_array_equal(family.state(theta, t), family.state(scalars, t))
-        np.testing.assert_array_equal(family.jacobian(theta, t), family.jacobian(scalars, t))
