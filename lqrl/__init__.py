@@ -9,5 +9,5 @@ Eq. 12, the control law: ``lqrl.lqr.eq12`` (the gains: ``lqrl.lqr.lqr``); one LQ
 then Eq. 12: ``lqrl.strategies.lqr_learning.lqrl_tick``; the families' ξ and ∂ξ/∂θ:
 ``lqrl.trajectories`` (``wrist_state``, ``wrist_jacobian``, ``stirring_basis`` for Eq. 13),
 ``lqrl.dmp`` (Eq. 11); Share's and Deform's ticks: ``share_tick``, ``deform_tick`` in
-``lqrl.strategies``. The cost they are judged by, Eq. 2, is ``analysis.metrics.total_cost``.
+``lqrl.strategies``. The cost they are judged by, Eq. 2, is ``analysis.cost.total_cost``.
 """
