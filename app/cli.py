@@ -44,7 +44,6 @@ def _n_list(text: str) -> list[int]:
     parse = _number(int, 3, "each number of participants")
     return [parse(part.strip()) for part in text.split(",") if part.strip()] or [parse(text)]
 
-
 #: a whole-protocol simulated participant is 21 trials: ~8.5 s of 2 cores and ~190 MB of samples
 #: (benchmarks/results/study.md: 12 in 102 s, 9.2 MB a trial); 1000 is ~2.5 h and ~190 GB
 MAX_SIMULATED_PARTICIPANTS = 1000
@@ -57,7 +56,6 @@ def _participants(text: str) -> int:
             f"at most {MAX_SIMULATED_PARTICIPANTS} simulated participants per study, got {text} "
             "(each takes ~9 s of 2 cores and ~190 MB of samples)")
     return n
-
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,7 +83,11 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--participants", type=_participants, default=12,
                    help=f"(study) how many, 1 to {MAX_SIMULATED_PARTICIPANTS}")
     m.add_argument("--data", default="data", help="(study) data folder")
-    m.add_argument("--workers", type=_positive_int, default=2, help="(study) processes")
+    m.add_argument("--workers", type=_positive_int, default=None,
+                   help="(study) local Dask worker processes (default: the core count)")
+    m.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="(study) an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, "
+                        "else a local cluster)")
     m.add_argument("--protocol", default=None, help="(study) protocol TOML file")
     m.add_argument("--recorded-only", action="store_true",
                    help="(study) skip the familiarisation trials (simulated people do not learn)")

@@ -6,6 +6,7 @@ import json
 import signal
 import sys
 
+from study.engine import Engine
 from study.folder_lock import FolderLock
 from study.protocol import load_protocol
 from study.simulated import simulate_study
@@ -20,12 +21,16 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, no partial file
     as_json = getattr(args, "json", False)
     with FolderLock.acquire(args.data, "lqrl-study simulate study"):  # it writes into --data
-        summary = simulate_study(
-            args.data, participants=args.participants, seed=args.seed, workers=args.workers,
-            protocol=protocol, progress=not as_json and sys.stderr.isatty(),
-            practice=not getattr(args, "recorded_only", False),
-            robot=getattr(args, "sim_robot", "twin"),
-        )
+        with Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None)) as engine:
+            info = engine.info
+            print(f"lqrl-study: simulating on Dask, scheduler {info['scheduler']}, "
+                  f"{info['workers']} workers", file=sys.stderr, flush=True)
+            summary = simulate_study(
+                args.data, participants=args.participants, seed=args.seed, engine=engine,
+                protocol=protocol, progress=not as_json and sys.stderr.isatty(),
+                practice=not getattr(args, "recorded_only", False),
+                robot=getattr(args, "sim_robot", "twin"),
+            )
     if as_json:
         print(json.dumps(summary))
     else:

@@ -11,12 +11,12 @@ kernels are compiled (or loaded from their on-disk cache) once per worker, not o
 Stopping. The terminal's Ctrl-C goes to the whole foreground process group, workers included;
 a worker interrupted mid-task prints tracebacks. So SIGINT is blocked while the local cluster
 starts, and the worker processes inherit that mask (it survives fork and exec): only this
-process sees Ctrl-C. A Ctrl-C that came during the start is delivered as soon as the cluster is
-up. Ctrl-C inside ``map`` cancels the futures, closes the cluster (its nannies end the worker
-processes) and raises ``EngineStopped``. If this process is killed outright (SIGKILL), each
-local worker sees the pipe from its parent close and exits at once (distributed's
-``AsyncProcess``), so nothing is left behind. On a cluster started elsewhere a task already
-running finishes on its worker and its result is dropped.
+process sees Ctrl-C. A Ctrl-C or SIGTERM that came during the start is delivered as soon as
+the cluster is up. Ctrl-C inside ``map`` cancels the futures, closes the cluster (its nannies
+end the worker processes) and raises ``EngineStopped``. If this process is killed outright
+(SIGKILL), each local worker sees the pipe from its parent close and exits at once
+(distributed's ``AsyncProcess``), so nothing is left behind. On a cluster started elsewhere
+a task already running finishes on its worker and its result is dropped.
 """
 
 from __future__ import annotations
@@ -81,8 +81,12 @@ class Engine:
 
         n = self.workers or os.cpu_count() or 1
         main = threading.current_thread() is threading.main_thread()
-        if main:  # the workers (and the cluster's own threads) inherit the blocked SIGINT
+        if main:  # the workers (and the cluster's own threads) inherit the blocked SIGINT;
+            # SIGTERM waits too (a recording handler: exec resets it in the workers), since a
+            # cluster stopped half-built fails its own close
             old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            terms: list = []
+            old_term = signal.signal(signal.SIGTERM, lambda *a: terms.append(a))
         try:
             self.cluster = LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -94,6 +98,11 @@ class Engine:
         finally:
             if main:  # a Ctrl-C pressed meanwhile is delivered here, as KeyboardInterrupt
                 signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+                signal.signal(signal.SIGTERM, old_term)
+                if terms and callable(old_term):
+                    old_term(*terms[0])
+                elif terms and old_term == signal.SIG_DFL:
+                    os.kill(os.getpid(), signal.SIGTERM)
 
     def _connect(self, address: str) -> None:
         from distributed import Client
@@ -130,11 +139,11 @@ class Engine:
         if self.cluster is not None:
             nannies = list(self.cluster.workers.values())
 
-            async def kill_workers():
-                await asyncio.gather(*(n.kill(timeout=STOP_GRACE) for n in nannies),
+            async def close_nannies():  # closing (not killing): a nanny would restart it
+                await asyncio.gather(*(n.close(timeout=STOP_GRACE) for n in nannies),
                                      return_exceptions=True)
 
-            self.cluster.sync(kill_workers)
+            self.cluster.sync(close_nannies)
         self.close()
 
     # --- use --------------------------------------------------------------------------------

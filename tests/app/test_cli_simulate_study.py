@@ -1,0 +1,87 @@
+"""`lqrl-study simulate study` as a person runs it: stopped by Ctrl-C, SIGTERM or kill -9.
+
+The run is the paper's whole protocol, 2 participants on 2 local Dask workers: long enough
+(~16 s of CPU per participant) to be interrupted while both workers are in a task.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+pytestmark = pytest.mark.slow
+
+CLI = [str(Path(sys.executable).with_name("lqrl-study")), "simulate", "study",
+       "--participants", "2", "--workers", "2", "--json"]
+IN_TASK_CPU_S = 4.0  # a worker past its start-up (~1.5 s of CPU) is running its task
+
+
+def _start(data: Path) -> tuple[subprocess.Popen, list[psutil.Process]]:
+    """Start a run in its own session (as a terminal's foreground job); return it and its
+    worker processes once both are busy with a task."""
+    proc = subprocess.Popen(CLI + ["--data", str(data)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    line = proc.stderr.readline()  # the engine's line: the cluster is up
+    assert "simulating on Dask" in line, line + proc.stderr.read()
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        kids = parent.children(recursive=True)
+        if sum(_cpu(k) >= IN_TASK_CPU_S for k in kids) >= 2:
+            return proc, kids
+        time.sleep(0.2)
+    pytest.fail("the workers never got into their tasks")
+
+
+def _cpu(process: psutil.Process) -> float:
+    try:
+        times = process.cpu_times()
+    except psutil.NoSuchProcess:
+        return 0.0
+    return times.user + times.system
+
+
+def _alive(processes):
+    return [p.pid for p in processes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_one_interrupt_stops_the_run_in_5_s_with_one_line(tmp_path, how):
+    proc, kids = _start(tmp_path)
+    t0 = time.monotonic()
+    if how == "ctrl-c":  # the terminal sends SIGINT to the whole foreground process group
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    took = time.monotonic() - t0
+    assert took <= 5.0, f"took {took:.1f} s"
+    assert proc.returncode == 130 and out == ""
+    assert err.splitlines() == ["lqrl-study: interrupted"], err
+    deadline = time.monotonic() + 5
+    while _alive(kids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(kids)
+    assert not list(tmp_path.glob("*.sqlite*"))  # no study file, no .partial
+
+
+def test_after_kill_9_of_the_parent_no_process_of_it_is_left_30_s_later(tmp_path):
+    proc, kids = _start(tmp_path)
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while _alive(kids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _alive(kids)
+    for pid in left:  # do not leave them to the next test
+        os.kill(pid, signal.SIGKILL)
+    assert not left
