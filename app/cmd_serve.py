@@ -3,13 +3,22 @@
 Starts the controller process, opens (or creates) the study file in ``--data``, binds the
 experimenter console to 127.0.0.1:``--console-port`` and the participant display to
 ``--participant-host``:``--participant-port``, prints both addresses and runs until Ctrl-C.
-Ctrl-C (or SIGTERM) stops cleanly: a running trial is stored and marked aborted, the robot is
-left in its safe state, the study file is closed.
+Ctrl-C (or SIGTERM) stops cleanly, in a few seconds, at any moment: a running trial is stored and
+marked aborted ("stopped by the experimenter"), the controller process is stopped by serve (it
+ignores the terminal's Ctrl-C itself) and leaves the robot disabled, nothing is restarted, the
+study file is closed. A second Ctrl-C changes nothing: the stop is already under way.
+
+Exit status: 0 after a clean stop by Ctrl-C or SIGTERM once serve was running; 130 when Ctrl-C
+(or SIGTERM) came during start-up (what had started is stopped again, nothing is served);
+1 when the controller could not confirm that it disabled the robot on the way out (it did not
+answer and was killed; on the OpenWrist the Q8-USB watchdog cuts the amplifiers); 2 for a
+mistake in the command line, the protocol or the data folder (one line says which).
 """
 
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
 import signal
 import sys
@@ -36,13 +45,13 @@ from study.folder_lock import FolderLock
 STUDY_FILE = "lqrl-study.sqlite"
 
 
-def _process_factory(robot: str):
+def _process_factory(robot: str, cancel: threading.Event | None = None):
     from hardware.realtime import ControllerProcess
 
     participant = "spring" if robot == "twin" else "none"
 
-    def make():
-        return ControllerProcess(robot, participant=participant)
+    def make():  # a start in progress gives up when serve is told to stop (``cancel``)
+        return ControllerProcess(robot, participant=participant, cancel=cancel)
 
     return make
 
@@ -144,7 +153,10 @@ class Served:
             write_token_file(Path(token_file), self.urls[0], self.token)
             self.token_file = Path(token_file)
 
-    def close(self, reason: str = "serve stopped (Ctrl-C)") -> None:
+    def close(self, reason: str = "stopped by the experimenter") -> bool:
+        """Stop everything; ``reason`` marks a running trial. False when a controller was
+        running and could not confirm that it released (disabled) the robot."""
+        process = self.app.tee.process if self.app is not None else self.process
         remove_token_file(self.token_file)
         if self.publisher is not None:
             self.publisher.stop()
@@ -160,16 +172,37 @@ class Served:
         if self.store is not None:
             self.store.close()
         self.lock.release()
+        return getattr(process, "released", None) is not False
 
 
 def run(args) -> int:
+    try:
+        return _serve(args)
+    finally:
+        # serve is over: the interpreter's final garbage collections skip frozen objects —
+        # unfrozen, the scientific stack's teardown took 2-6 s of a loaded 2-core machine
+        gc.freeze()
+
+
+def _serve(args) -> int:
     # the display's thread must get the interpreter quickly when it wakes: with the default
     # 5 ms switch interval a few busy threads (store, console, viser) delay it by tens of ms
     sys.setswitchinterval(0.001)
-    served = Served(args, _process_factory(args.robot))
+    stop = threading.Event()
+    signals = _on_signals(stop)  # first: from here on Ctrl-C interrupts nothing half-done
     try:
-        stop = threading.Event()
-        _on_signals(stop)
+        served = Served(args, _process_factory(args.robot, cancel=stop))
+    except InputError:
+        if not stop.is_set():
+            raise
+        served = None  # the controller's start gave up: Served stopped what it had started
+    if served is None or stop.is_set():
+        if served is not None:
+            served.close("serve was stopped while it started")
+        print("lqrl-study: interrupted during start-up; nothing was left running",
+              file=sys.stderr, flush=True)
+        return 130
+    try:
         exposed = ("" if args.participant_host in ("127.0.0.1", "localhost", "::1")
                    else "  (reachable from the network)")
         print(f"experimenter console: {served.urls[0]}", flush=True)
@@ -181,20 +214,32 @@ def run(args) -> int:
         print("stopping: robot to its safe state, storing data…", file=sys.stderr, flush=True)
     finally:
         stats = served.publisher.stats() if served.publisher is not None else {}
-        served.close()
+        released = served.close("stopped by the experimenter" if signals.get("signal") in
+                                (None, signal.SIGINT) else "serve was terminated (SIGTERM)")
     if stats.get("updates"):
         print(f"participant display: {stats['updates']} updates, {stats['rate_hz']:.1f} Hz, "
               f"tick→sent p50 {stats['delay_p50_ms']:.1f} ms, p99 {stats['delay_p99_ms']:.1f} ms, "
               f"max {stats['delay_max_ms']:.1f} ms (of which tick to pull p99 "
               f"{stats['in_ring_p99_ms']:.1f} ms)", file=sys.stderr, flush=True)
+    if not released:
+        print("lqrl-study: the controller did not confirm that it disabled the robot (it was "
+              f"killed); check the robot. Data stored in {served.store.path}", file=sys.stderr,
+              flush=True)
+        return 1
     print(f"stopped: robot safe, data stored in {served.store.path}", file=sys.stderr,
           flush=True)
     return 0
 
 
-def _on_signals(stop: threading.Event) -> None:
+def _on_signals(stop: threading.Event) -> dict:
+    """Ctrl-C (SIGINT) and SIGTERM only set ``stop`` — never an exception in the middle of
+    something — and the returned dict keeps the first one's number under "signal"."""
+    got: dict = {}
+
     def handler(signum, frame):
+        got.setdefault("signal", signum)
         stop.set()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    return got

@@ -130,6 +130,7 @@ class StudyApp:
         self._stop = threading.Event()
         self._recorder = threading.Thread(target=self._record_loop, name="recorder", daemon=True)
         self.restarts = 0
+        self._unrestartable: str | None = None  # why a dead controller could not be replaced
         self.publisher = None  # app.live.Publisher, set by serve
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -139,9 +140,12 @@ class StudyApp:
         self._recorder.start()
 
     def shutdown(self, reason: str) -> None:
-        """Stop: abort a running trial (stored, marked), stop the controller (robot safe)."""
+        """Stop: abort a running trial (stored, marked with ``reason``), stop the controller
+        (robot safe). The stop flag is set first: from then on the recorder never takes the
+        stopping controller for a crashed one and no controller is started again; the
+        controller is stopped under the app's lock, after any recorder round in progress."""
         self._stop.set()
-        if self._recorder.is_alive():
+        if self._recorder.is_alive() and self._recorder is not threading.current_thread():
             self._recorder.join(timeout=2.0)
         with self._lock:
             if self.session.state == "running":
@@ -149,10 +153,10 @@ class StudyApp:
                     self.session.abort_trial(reason)
                 except InputError:
                     pass
-        try:
-            self.tee.process.stop()
-        except Exception:
-            traceback.print_exc()
+            try:
+                self.tee.process.stop()
+            except Exception:
+                traceback.print_exc()
 
     # -- the recorder ---------------------------------------------------------------------------
     def _record_loop(self) -> None:
@@ -167,9 +171,12 @@ class StudyApp:
         if self.console is not None:
             self.console.beat()
         with self._lock:
+            if self._stop.is_set():  # shutting down: the controller is stopped on purpose
+                return
             status = self.tee.status()
             if not status.get("alive", True):
-                self._controller_died(status)
+                if self._unrestartable is None:  # else the console says so: no retry loop
+                    self._controller_died(status)
                 return
             if self.session.state == "running":
                 self.session.poll()
@@ -181,7 +188,15 @@ class StudyApp:
         was_running = self.session.state == "running"
         if was_running:
             self.session.abort_trial("the controller process stopped unexpectedly")
-        self._replace_process()
+        try:
+            self._replace_process()
+        except InputError as exc:  # e.g. the robot cannot be opened, or serve is stopping
+            self._unrestartable = str(exc)
+            self._notice = (f"The controller process stopped and could not be started again "
+                            f"({exc}). The robot is not driven; restart serve.")
+            self.log(f"lqrl-study: {self._notice}")
+            self._changed = True
+            return
         self._notice = ("The controller process stopped unexpectedly"
                         + (" during the trial; that attempt is kept and marked aborted" if
                            was_running else "")
@@ -194,6 +209,10 @@ class StudyApp:
         self._follow_session()
 
     def _replace_process(self) -> None:
+        """A new controller in place of the current one (under the app's lock); never while
+        serve is shutting down."""
+        if self._stop.is_set():
+            raise InputError("serve is stopping: no new controller is started")
         self.tee.stop_recording()
         with self.tee._lock:
             old = self.tee.process
@@ -205,6 +224,7 @@ class StudyApp:
         process.start()
         self.tee.process = process
         self.restarts += 1
+        self._unrestartable = None
 
     def restart_robot(self) -> None:
         """The console's "restart the twin": a fresh simulated robot at rest (between trials).

@@ -15,18 +15,33 @@ process that owns the robot and runs ``hardware.controller.Controller.tick`` at 
 - a trial's life: start-up ramp (``spec.ramp``), the task, then the end — back to rest along a
   minimum-jerk path (``end="rest"``) or hold where it is (``end="hold"``); ``abort_trial`` ends
   it at the next tick; any safety trip ends it too. Between trials the robot holds its pose.
-- safety: ``hardware.safety.Supervisor`` with the monotonic clock (stalled tick > 10 ms, lost
-  heartbeat > 250 ms once the app has sent one, e-stop); the safe state holds until
-  ``reenable()``. ``stop()`` always leaves the robot safe (disabled; on the OpenWrist the
-  Q8-USB watchdog also cuts the amplifiers if the process dies).
+- safety: ``hardware.safety.Supervisor`` with the monotonic clock (a stalled tick beyond the
+  robot's ``stall_limit``, lost heartbeat > 250 ms once the app has sent one, e-stop); the safe
+  state holds until ``reenable()``. ``stop()`` always leaves the robot safe (disabled; on the
+  OpenWrist the Q8-USB watchdog also cuts the amplifiers if the process dies);
+- stalls: a gap between ticks longer than a physical robot allows (``Robot.stall_limit``,
+  10 ms) is counted (status ``stalls``, ``stall_max_ms``) and flags the next sample STALLED;
+  on a simulated robot its time pauses over the gap — the twin and the trial clock advance one
+  period, so the twin does not move while the loop does not run — and the supervisor trips only
+  beyond the twin's own, longer limit; the OpenWrist trips at 10 ms.
+
+The parent owns the child's life (DESIGN.md §3). The child ignores the terminal's SIGINT from
+its first instruction — it is spawned with SIGINT blocked (a blocked mask survives fork and
+exec, and Python leaves a blocked signal alone) and then sets it to SIG_IGN — so Ctrl-C reaches
+only the parent, which stops the child with a "stop" command. The child also stops when its
+parent is gone (checked once a second, against the parent's pid it was given). The shared
+memory is owned by one object (``_Shared``) whose lock every access in the parent holds: it is
+unmapped only once no thread is inside, and a thread that comes later finds it closed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 import traceback
@@ -37,8 +52,9 @@ import numpy as np
 
 from hardware import owparams
 from hardware.ring import Ring
-from hardware.robot import RobotState
-from hardware.samples import LATE, from_rows, row_slices, row_width
+from hardware.robot import Robot, RobotState
+from hardware.samples import LATE, STALLED, from_rows, row_slices, row_width
+from hardware.sim import SimulatedRobot
 from hardware.trial import TrialSpec, build_family, build_strategy
 from lqrl.errors import InputError
 
@@ -49,6 +65,7 @@ N_JOINTS, N_PARAMS = 3, 7  # the OpenWrist and its twin, the wrist family
 (LOOP_BEAT, TICKS, MISSED, STATE, TRIAL_RUNNING, T, Q, QD, U_H) = (0, 1, 2, 3, 4, 5, 6, 9, 12)
 (FAULT_SEQ, PARENT_HB, HANDLE_SEQ, HANDLE_VALID, HANDLE, STARTED, DT, TRIAL_SEQ, PRIORITY) = (
     15, 16, 17, 18, 19, 22, 23, 24, 25)
+(STALLS, STALL_MAX, RELEASED) = (26, 27, 28)
 _SLOTS = 32
 _FAULT_BYTES = 512
 _STATS_CAPACITY = 4096  # ticks of timing history (≈ 4 s at 1 kHz) for rate and lateness
@@ -66,6 +83,7 @@ class _Config:
     robot_options: dict = field(default_factory=dict)
     priority: bool = True
     safety_options: dict = field(default_factory=dict)
+    parent: int = 0  # the parent's pid: the child stops when it is gone
 
 
 def _make_robot(cfg: _Config):
@@ -131,6 +149,8 @@ class _Loop:
         self.robot = _make_robot(cfg)
         self.participant = _make_participant(cfg)
         self.sup = Supervisor(self.robot, clock=time.monotonic, **cfg.safety_options)
+        #: a simulated robot's time pauses over a stall (see the module docstring)
+        self.simulated = isinstance(self.robot, SimulatedRobot)
         sl = row_slices(N_JOINTS, N_PARAMS)
         self.i_flags, self.i_late = sl["flags"].start, sl["late"].start
         self.s_q, self.s_qd, self.s_uh = sl["q"], sl["qd"], sl["u_h"]
@@ -230,7 +250,8 @@ class _Loop:
         v = self.status.v
         conn, ring, stats = self.conn, self.ring, self.stats
         mono, sleep = time.monotonic, time.sleep
-        parent = os.getppid()
+        parent = self.cfg.parent
+        stall_gap, pause = Robot.stall_limit, self.simulated
         next_t = mono() + period
         prev = next_t - period
         self.ctrl_t0 = next_t
@@ -250,6 +271,13 @@ class _Loop:
             late = start - next_t
             dt = start - prev
             prev = start
+            stalled = dt > stall_gap
+            if stalled:
+                v[STALLS] += 1
+                v[STALL_MAX] = max(v[STALL_MAX], dt)
+                if pause:  # the simulated world waits for the loop: one period passes
+                    self.ctrl_t0 += dt - period
+                    dt = period
             # -- inputs that never block (the heartbeat first: a re-enable may follow it)
             hb = v[PARENT_HB]
             if hb != self.hb_seen:
@@ -271,8 +299,9 @@ class _Loop:
             missed = late > 0.5 * period
             if self.mode == "trial":
                 row[self.i_late] = late
-                if missed:
-                    row[self.i_flags] = int(row[self.i_flags]) | LATE
+                if missed or stalled:
+                    row[self.i_flags] = (int(row[self.i_flags]) | (LATE if missed else 0)
+                                         | (STALLED if stalled else 0))
                 ring.push(row)
             robot_fault = self.robot.state is RobotState.FAULT
             if robot_fault and not self.sup.safe:  # e.g. an amplifier fault line
@@ -309,7 +338,7 @@ class _Loop:
                 v[MISSED] += skipped
                 next_t += skipped * period
             if k % 1000 == 0:
-                if os.getppid() != parent:  # the app is gone
+                if os.getppid() != parent:  # the app is gone (also if it died during start-up)
                     break
                 gc.collect(0)
 
@@ -334,6 +363,9 @@ def realtime_priority() -> str:
 def _child_main(cfg: _Config, conn, status_name: str, ring_name: str, ring_capacity: int):
     from multiprocessing import shared_memory
 
+    # spawned with SIGINT blocked (``_spawn``); ignored too, so nothing can ever unblock it: the
+    # terminal's Ctrl-C is the parent's to handle, and the parent stops this process
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     shm = shared_memory.SharedMemory(name=status_name)
     status = _Status(shm)
     ring = stats = loop = None
@@ -358,6 +390,7 @@ def _child_main(cfg: _Config, conn, status_name: str, ring_name: str, ring_capac
         if loop is not None:
             try:
                 loop.robot.close()
+                status.v[RELEASED] = 1.0  # the parent reports the robot safe on this
             except Exception:
                 traceback.print_exc()
         status.v[TRIAL_RUNNING] = 0.0
@@ -376,6 +409,71 @@ def _child_main(cfg: _Config, conn, status_name: str, ring_name: str, ring_capac
 # the parent: the API the app and the session manager use
 
 
+class _Shared:
+    """The parent's shared memory — status block, sample ring, timing ring — and the one lock
+    around every access to it.
+
+    ``with shared as mem:`` holds the lock; ``mem`` is the object, or None once it is closed.
+    ``close()`` takes the same lock, so it unmaps only when no thread is inside, and every
+    later access finds it closed: no reader can outlive the mapping (a read of an unmapped
+    block is a segmentation fault, not an exception).
+    """
+
+    def __init__(self, width: int, capacity: int):
+        from multiprocessing import shared_memory
+
+        self._lock = threading.Lock()
+        self.open = False
+        self.ring = self.stats = None
+        self.shm = shared_memory.SharedMemory(create=True, size=8 * _SLOTS + _FAULT_BYTES)
+        self.status = _Status(self.shm)
+        try:
+            self.status.v[:] = 0.0
+            self.status.text[:] = 0
+            self.ring = Ring.create(width, capacity)
+            self.stats = Ring.create(2, _STATS_CAPACITY, name=self.shm.name + "_t")
+        except BaseException:
+            self._unmap()
+            raise
+        self.open = True
+
+    def __enter__(self):
+        self._lock.acquire()
+        return self if self.open else None
+
+    def __exit__(self, *exc) -> None:
+        self._lock.release()
+
+    def close(self) -> None:
+        with self._lock:
+            if self.open:
+                self.open = False
+                self._unmap()
+
+    def _unmap(self) -> None:
+        for ring in (self.ring, self.stats):
+            if ring is not None:
+                ring.close()
+        self.status.v = self.status.text = None
+        self.shm.close()
+        try:
+            self.shm.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def _spawn(proc) -> None:
+    """Start the child with SIGINT blocked in this thread for the moment of the fork: the child
+    inherits the blocked mask across exec, so a Ctrl-C while it is still bootstrapping (before
+    any of its code runs) cannot interrupt it either. Works from any thread (the recorder
+    restarts controllers), unlike ``signal.signal``."""
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        proc.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 class ControllerProcess:
     """The 1 kHz controller of ``serve`` in its own process (see the module docstring).
 
@@ -383,14 +481,15 @@ class ControllerProcess:
     "realistic" (a simulated person, twin only) or "none" (a real person). robot_options go
     to the robot (e.g. the OpenWrist's ``offsets`` from an earlier calibration: without them
     it calibrates at start), safety_options to ``hardware.safety.Supervisor``; end: "rest"
-    (back to ``rest`` after a trial) or "hold"; priority: ask for real-time scheduling.
+    (back to ``rest`` after a trial) or "hold"; priority: ask for real-time scheduling;
+    cancel: a ``threading.Event`` (serve's stop) that makes a ``start()`` in progress give up.
     """
 
     def __init__(self, robot: str = "twin", *, participant: str = "spring", seed: int = 0,
                  period: float = 1e-3, spin: float = 3e-4, end: str = "rest",
                  rest=(0.0, 0.0, 0.0), ring_seconds: float = 10.0,
                  robot_options: dict | None = None, priority: bool = True,
-                 safety_options: dict | None = None):
+                 safety_options: dict | None = None, cancel: threading.Event | None = None):
         if robot not in ("twin", "openwrist"):
             raise InputError(f"unknown robot {robot!r}; choose 'twin' or 'openwrist'")
         if participant not in ("spring", "realistic", "none"):
@@ -408,58 +507,63 @@ class ControllerProcess:
         self.limits = owparams.LIMITS
         self.n_joints, self.n_params = N_JOINTS, N_PARAMS
         self._capacity = max(1000, int(ring_seconds / period))
-        self._lock = threading.Lock()
+        self._cancel = cancel
+        self._send_lock = threading.Lock()
         self._proc = None
         self._conn = None
-        self._status = None
-        self._ring = None
-        self._stats = None
-        self._shm = None
+        self._mem: _Shared | None = None
         self._finalizer = None
+        #: after ``stop()``: whether the child confirmed that it released (disabled) the robot
+        self.released: bool | None = None
 
     # -- life ------------------------------------------------------------------------------
     def start(self, timeout: float = 60.0) -> None:
         """Spawn the loop and wait until it ticks (InputError with its reason if it cannot).
 
         The first start after an install may compile the numba kernels in the child (a few
-        seconds, more on a loaded machine): the timeout leaves room for that."""
-        from multiprocessing import shared_memory
-
+        seconds, more on a loaded machine): the timeout leaves room for that. A set ``cancel``
+        event ends the wait at once (the child is stopped, InputError)."""
         if self._proc is not None:
             return
+        if self._cancel is not None and self._cancel.is_set():
+            raise InputError("the controller was not started: serve is stopping")
         ctx = mp.get_context("spawn")
-        self._shm = shared_memory.SharedMemory(create=True, size=8 * _SLOTS + _FAULT_BYTES)
-        self._status = _Status(self._shm)
-        self._status.v[:] = 0.0
-        self._status.text[:] = 0
-        self._ring = Ring.create(row_width(N_JOINTS, N_PARAMS), self._capacity)
-        self._stats = _StatsRing.create(self._shm.name + "_t")
+        mem = self._mem = _Shared(row_width(N_JOINTS, N_PARAMS), self._capacity)
+        self.cfg.parent = os.getpid()
         reader, writer = ctx.Pipe(duplex=False)
         self._conn = writer
         self._proc = ctx.Process(
             target=_child_main, name="lqrl-controller",
-            args=(self.cfg, reader, self._shm.name, self._ring.name, self._capacity), daemon=True)
-        self._proc.start()
-        reader.close()  # the child's end
+            args=(self.cfg, reader, mem.shm.name, mem.ring.name, self._capacity), daemon=True)
         self._finalizer = weakref.finalize(self, _cleanup, self._proc, self._conn,
-                                           [self._ring, self._stats], self._status, self._shm)
+                                           self._send_lock, mem)
+        _spawn(self._proc)
+        reader.close()  # the child's end
         deadline = time.monotonic() + timeout
-        while (self._status.v[STARTED] == 0 or (self._status.v[STARTED] == 1.0
-                                                 and self._status.v[TICKS] < 1)) \
-                and time.monotonic() < deadline:
-            if not self._proc.is_alive():
+        reason = None
+        while reason is None:
+            with mem as m:
+                started, ticks = (m.status.v[STARTED], m.status.v[TICKS]) if m else (-1, 0)
+                fault = m.status.fault() if m else None
+            if started == 1.0 and ticks >= 1:
                 break
-            time.sleep(0.005)
-        if self._status.v[STARTED] != 1.0:
-            reason = self._status.fault() or "the controller process did not start in time"
+            if self._cancel is not None and self._cancel.is_set():
+                reason = "the controller's start was cancelled: serve is stopping"
+            elif started < 0 or not self._proc.is_alive() or time.monotonic() > deadline:
+                reason = fault or "the controller process did not start in time"
+            else:
+                time.sleep(0.005)
+        if reason is not None:
             self.stop()
             raise InputError(reason)
 
     def stop(self) -> None:
-        """End the loop; the robot is left disabled (safe). Safe to call more than once."""
-        if self._finalizer is not None:
-            self._finalizer()
-        self._proc = self._ring = self._stats = self._status = None
+        """End the loop; the robot is left disabled (safe). Safe to call more than once, from
+        any thread, while other threads still read: they find the process stopped."""
+        with self._send_lock:  # no command is sent from now on
+            self._proc = None
+        if self._finalizer is not None and self._finalizer.alive:
+            self.released = self._finalizer()
 
     def __enter__(self):
         self.start()
@@ -470,9 +574,9 @@ class ControllerProcess:
 
     # -- commands --------------------------------------------------------------------------
     def _send(self, *msg) -> None:
-        if self._proc is None:
-            raise InputError("the controller is not running: start() it first")
-        with self._lock:
+        with self._send_lock:
+            if self._proc is None:
+                raise InputError("the controller is not running: start() it first")
             try:
                 self._conn.send(msg)
             except (BrokenPipeError, OSError):
@@ -503,49 +607,62 @@ class ControllerProcess:
     def reenable(self) -> None:
         self._send("reenable")
 
+    def _memory(self):
+        """``with self._memory() as mem`` — the shared memory under its lock, None if closed."""
+        return self._mem if self._mem is not None else contextlib.nullcontext()
+
     def heartbeat(self) -> None:
-        if self._status is not None:
-            self._status.v[PARENT_HB] = time.monotonic()
+        with self._memory() as mem:
+            if mem is not None:
+                mem.status.v[PARENT_HB] = time.monotonic()
 
     def set_handle(self, q) -> None:
         """The drag handle (rad, one angle per joint), or None when the participant lets go."""
-        if self._status is None:
-            return
-        v = self._status.v
-        if q is None:
-            v[HANDLE_VALID] = 0.0
-        else:
+        if q is not None:
             q = np.asarray(q, dtype=float)
             if q.shape != (N_JOINTS,) or not np.all(np.isfinite(q)):
                 raise InputError(f"handle must be {N_JOINTS} finite angles in rad, got {q!r}")
-            v[HANDLE:HANDLE + 3] = q
-            v[HANDLE_VALID] = 1.0
-        v[HANDLE_SEQ] += 1
+        with self._memory() as mem:
+            if mem is None:
+                return
+            v = mem.status.v
+            if q is None:
+                v[HANDLE_VALID] = 0.0
+            else:
+                v[HANDLE:HANDLE + 3] = q
+                v[HANDLE_VALID] = 1.0
+            v[HANDLE_SEQ] += 1
 
     # -- outputs ---------------------------------------------------------------------------
     def drain(self) -> np.ndarray:
         """The trial samples written since the last drain (``sample_dtype(3, 7)``)."""
-        if self._ring is None:
-            return from_rows(np.empty((0, row_width(N_JOINTS, N_PARAMS))), N_JOINTS, N_PARAMS)
-        with self._lock:
-            rows = self._ring.drain()
+        rows = None
+        with self._memory() as mem:
+            if mem is not None:
+                rows = mem.ring.drain()
+        if rows is None:
+            rows = np.empty((0, row_width(N_JOINTS, N_PARAMS)))
         return from_rows(rows, N_JOINTS, N_PARAMS)
 
     @property
     def lost(self) -> int:
         """Samples the reader was too slow to take (overwritten in the ring)."""
-        return 0 if self._ring is None else self._ring.lost
+        return 0 if self._mem is None else self._mem.ring.lost
 
     def status(self) -> dict:
         """rate_hz, late_p50_us, late_p99_us, late_max_us, missed, state, fault, trial_running,
         t, alive — and the live q, qd, u_h, the tick count, the last measured dt, the samples
-        ``lost`` (overwritten before a drain took them) and the scheduling ``priority``."""
-        if self._status is None:
+        ``lost`` (overwritten before a drain took them), the scheduling ``priority`` and the
+        loop's ``stalls`` (gaps over 10 ms) with the longest, ``stall_max_ms``."""
+        with self._memory() as mem:
+            if mem is not None:
+                v = mem.status.v.copy()
+                timing = mem.stats.latest(_STATS_CAPACITY)
+                fault = mem.status.fault()
+        if mem is None:
             return {"state": "idle", "alive": False, "trial_running": False, "fault": None,
                     "rate_hz": 0.0, "late_p50_us": 0.0, "late_p99_us": 0.0,
                     "late_max_us": 0.0, "missed": 0, "t": 0.0}
-        v = self._status.v
-        timing = self._stats.latest(_STATS_CAPACITY)
         if len(timing) >= 2 and timing[-1, 0] > timing[0, 0]:
             rate = (len(timing) - 1) / (timing[-1, 0] - timing[0, 0])
             late = timing[:, 1] * 1e6
@@ -553,61 +670,50 @@ class ControllerProcess:
             lmax = float(late.max())
         else:
             rate = p50 = p99 = lmax = 0.0
-        beat = v[LOOP_BEAT]
-        alive = bool(self._proc is not None and self._proc.is_alive()
-                     and v[STARTED] == 1.0 and time.monotonic() - beat < 0.5)
-        # the trial flag before the state: the loop ends a trial by writing the state first
+        proc = self._proc
+        alive = bool(proc is not None and proc.is_alive() and v[STARTED] == 1.0
+                     and time.monotonic() - v[LOOP_BEAT] < 0.5)
         trial_running = bool(v[TRIAL_RUNNING]) and alive
         state = STATES[int(v[STATE])]
         if not alive and v[STARTED] != 0:
             state = "fault"
-        fault = self._status.fault()
-        if not alive and self._proc is not None and fault is None:
+        if not alive and proc is not None and fault is None:
             fault = "the controller process is not running"
         return {
             "rate_hz": float(rate), "late_p50_us": float(p50), "late_p99_us": float(p99),
             "late_max_us": lmax, "missed": int(v[MISSED]), "state": state,
             "fault": fault if state in ("safe", "fault") else None,
             "trial_running": trial_running, "t": float(v[T]),
-            "alive": alive, "q": v[Q:Q + 3].copy(), "qd": v[QD:QD + 3].copy(),
-            "u_h": v[U_H:U_H + 3].copy(), "ticks": int(v[TICKS]), "dt": float(v[DT]),
+            "alive": alive, "q": v[Q:Q + 3], "qd": v[QD:QD + 3],
+            "u_h": v[U_H:U_H + 3], "ticks": int(v[TICKS]), "dt": float(v[DT]),
             "trials_started": int(v[TRIAL_SEQ]), "lost": self.lost,
             "priority": ("normal", "raised (nice)", "real-time (SCHED_FIFO)")[int(v[PRIORITY])],
+            "stalls": int(v[STALLS]), "stall_max_ms": 1e3 * float(v[STALL_MAX]),
         }
 
 
-class _StatsRing(Ring):
-    @classmethod
-    def create(cls, name: str) -> Ring:
-        from multiprocessing import shared_memory
-
-        shm = shared_memory.SharedMemory(name=name, create=True,
-                                         size=8 * (8 + 2 * _STATS_CAPACITY))
-        ring = cls(shm, 2, _STATS_CAPACITY, owner=True)
-        ring._header[:] = 0.0
-        ring._read = 0
-        return ring
-
-
-def _cleanup(proc, conn, rings, status, shm) -> None:
-    """Stop the child (it disables the robot on its way out), then free the shared memory."""
-    try:
-        conn.send(("stop",))
-    except (BrokenPipeError, OSError):
-        pass
-    proc.join(3.0)
-    if proc.is_alive():  # it does not answer: end it (the OpenWrist's watchdog cuts the amps)
-        proc.terminate()
-        proc.join(2.0)
-    if proc.is_alive():
-        proc.kill()
-        proc.join(1.0)
-    conn.close()
-    for ring in rings:
-        ring.close()
-    status.v = status.text = None
-    shm.close()
-    try:
-        shm.unlink()
-    except FileNotFoundError:
-        pass
+def _cleanup(proc, conn, send_lock, mem: _Shared) -> bool:
+    """Stop the child (it disables the robot on its way out), then free the shared memory once
+    no thread reads it. Returns whether the child confirmed it released the robot."""
+    with send_lock:
+        try:
+            conn.send(("stop",))
+        except (BrokenPipeError, OSError):
+            pass
+    with mem as m:
+        booting = m is not None and m.status.v[STARTED] == 0  # it reads no command yet
+    if proc.pid is not None:  # it was spawned
+        if not booting:
+            proc.join(3.0)
+        if proc.is_alive():  # still starting, or it does not answer: end it (on the OpenWrist,
+            proc.terminate()  # once opened, the Q8-USB watchdog cuts the amplifiers)
+            proc.join(2.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(1.0)
+    with send_lock:
+        conn.close()
+    with mem as m:
+        released = m is not None and m.status.v[RELEASED] == 1.0
+    mem.close()
+    return released

@@ -33,9 +33,10 @@ class Ring:
         self.lost = 0
 
     @classmethod
-    def create(cls, width: int, capacity: int) -> Ring:
+    def create(cls, width: int, capacity: int, name: str | None = None) -> Ring:
+        """A new ring (its shared memory named ``name``, or by the OS)."""
         size = 8 * (_HEADER + int(width) * int(capacity))
-        shm = shared_memory.SharedMemory(create=True, size=size)
+        shm = shared_memory.SharedMemory(name=name, create=True, size=size)
         ring = cls(shm, width, capacity, owner=True)
         ring._header[:] = 0.0
         ring._read = 0

@@ -66,6 +66,9 @@ class Robot(ABC):
     #: what the safety supervisor does on a fault: "damp" (zero torque plus damping, for
     #: simulations) or "disable" (amplifiers off, for real robots)
     safe_action: str = "damp"
+    #: the longest gap between two control ticks (s) before the supervisor calls the loop
+    #: stalled and trips: 10 ms protects a physical robot (DESIGN.md §3, the project's limit)
+    stall_limit: float = 0.010
 
     @abstractmethod
     def enable(self) -> None:

@@ -6,7 +6,9 @@ Whatever a strategy asks, the supervisor
     * a reading that is NaN or ±inf, or jumps further than the velocity limit allows,
     * a joint beyond its soft limit (``soft_margin`` inside the hard stops),
     * a joint faster than the velocity limit,
-    * a stalled tick (no tick for more than ``stall`` s, on the supervisor's clock),
+    * a stalled tick (no tick for more than ``stall`` s, on the supervisor's clock; by default
+      the robot's ``stall_limit``: 10 ms for a physical robot, longer for the twin, whose
+      time pauses over a stall in ``hardware.realtime``),
     * the app's heartbeat lost for more than ``heartbeat_timeout`` s (armed by the first one),
     * an e-stop (``estop()``).
 
@@ -46,7 +48,7 @@ class Supervisor:
         tau_max=None,
         soft_margin: float = math.radians(1.0),
         qd_max=None,
-        stall: float = 0.010,
+        stall: float | None = None,
         heartbeat_timeout: float = 0.250,
         damping=0.05,
         clock=None,
@@ -70,7 +72,7 @@ class Supervisor:
         self._lo, self._hi = self.q_lo, self.q_hi  # the soft limits in force (see recovery)
         self.qd_max = np.broadcast_to(
             np.asarray(lim.qd_max if qd_max is None else qd_max, dtype=float), (n,)).copy()
-        self.stall = float(stall)
+        self.stall = float(robot.stall_limit if stall is None else stall)
         self.heartbeat_timeout = float(heartbeat_timeout)
         self.damping = np.broadcast_to(np.asarray(damping, dtype=float), (n,)).copy()
         self.clock = clock

@@ -11,6 +11,7 @@ RAMP = 1 << 1  # start-up ramp: gains rising, no learning, no interaction
 SAFE = 1 << 2  # the supervisor holds the robot in its safe state
 SATURATED = 1 << 3  # a torque was clamped by the supervisor
 LATE = 1 << 4  # this tick started later than the period allows (a missed deadline)
+STALLED = 1 << 5  # the loop stalled before this tick (> 10 ms); a simulated robot's time paused
 
 
 def sample_dtype(n_joints: int, n_params: int) -> np.dtype:

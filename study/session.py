@@ -31,7 +31,7 @@ import threading
 
 import numpy as np
 
-from hardware.samples import INTERACTING, LATE, SAFE
+from hardware.samples import INTERACTING, LATE, SAFE, STALLED
 from hardware.trial import TrialSpec, build_family
 from lqrl.errors import InputError
 from study.counterbalance import Step, format_plan, make_plan, orders
@@ -56,6 +56,7 @@ class _Active:
         self.events: list[tuple[float, str, str]] = []
         self.late: list[np.ndarray] = []
         self.missed = 0
+        self.stalls, self.stall_late = 0, 0.0  # STALLED ticks, the latest start of one (s)
         self.t_first = self.t_last = None
         self.seen_running = False
         self.trials_started = None  # the runner's trial counter before this one, if it has one
@@ -70,6 +71,10 @@ class _Active:
         self.n += len(samples)
         flags = samples["flags"]
         self.missed += int(np.count_nonzero(flags & LATE))
+        stalled = (flags & STALLED) != 0
+        if stalled.any():
+            self.stalls += int(np.count_nonzero(stalled))
+            self.stall_late = max(self.stall_late, float(samples["late"][stalled].max()))
         self.late.append(np.asarray(samples["late"], dtype=np.float32))
         for bit, attr, on, off in _EDGES:
             now = (flags & bit) != 0
@@ -370,6 +375,9 @@ class SessionManager:
         if a.interacting:
             events.append((a.t_last, "interaction_end", "trial ended"))
         t_end = a.t_last
+        if a.stalls:  # the real-time loop stopped for > 10 ms (a simulated robot's time paused)
+            events.append((t_end, "stalls", f"{a.stalls} stall(s) of the loop over 10 ms, the "
+                                            f"longest {1e3 * a.stall_late:.1f} ms late"))
         events += [(t_end, kind, detail) for kind, detail in extra_events]
         self.store.finish_trial(a.trial_id, status, stats, events)
         self._active = None

@@ -1,5 +1,7 @@
 """The serve runtime with a stand-in controller: trials reach the store, faults are handled."""
 
+import time
+
 import numpy as np
 import pytest
 from app_helpers import ThreadProcess
@@ -132,3 +134,39 @@ def test_the_twin_can_be_restarted_between_trials_but_not_during_one(app):
     app.start_next()
     _finish(app)
     assert list(app.store.trials()["status"]) == ["aborted", "complete"]
+
+
+def test_a_controller_gone_while_serve_stops_is_not_restarted(app):
+    app.register("P08")
+    app.start_next()
+    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.made[-1].die()  # the controller goes as serve stops
+    app.shutdown("stopped by the experimenter")
+    app.record_round()  # a recorder round that comes late
+    assert len(app.made) == 1 and app.restarts == 0
+    events = app.store.events()
+    assert "controller_restart" not in set(events["kind"])
+    with pytest.raises(InputError, match="stopping"):
+        app.restart_robot()
+    assert len(app.made) == 1
+
+
+def test_a_controller_that_cannot_be_started_again_is_reported_once(tmp_path, protocol_file):
+    store = Store(tmp_path / "s.sqlite", create=True, protocol=load_protocol(protocol_file))
+    made, logged = [], []
+
+    def make():  # the first controller runs; no later one can start (a robot unplugged)
+        made.append(ThreadProcess(fail_start=None if not made else "the card is gone"))
+        return made[-1]
+
+    a = StudyApp(store, make, SessionManager, log=logged.append)
+    a.start()
+    try:
+        made[0].die()
+        assert wait_for(lambda: len(made) == 2, 3)
+        assert wait_for(lambda: "could not be started again" in a.session_view()["next"], 3)
+        time.sleep(0.5)  # ten recorder rounds: no retry loop
+        assert len(made) == 2 and len(logged) == 1 and "the card is gone" in logged[0]
+    finally:
+        a.shutdown("test over")
+        store.close()

@@ -9,6 +9,7 @@ import pytest
 
 from hardware import owparams as ow
 from hardware.controller import Controller
+from hardware.openwrist import OpenWrist
 from hardware.robot import RobotState
 from hardware.safety import Supervisor
 from hardware.samples import SAFE, SATURATED, row_slices
@@ -137,13 +138,29 @@ def test_velocity_limit_trips_and_damping_slows_the_joint():
     assert abs(tw.qd[2]) < v0
 
 
-def test_stalled_tick_trips():
+def test_stalled_tick_trips_a_physical_robot_at_10_ms():
     clock = FakeClock()
-    tw, sup, c = _setup(clock=clock)
+    tw = OpenWristTwin(q0=[0.0, 0.2, 0.0])
+    tw.stall_limit = OpenWrist.stall_limit  # as the OpenWrist: 10 ms
+    tw, sup, c = _setup(clock=clock, robot=tw)
     _ticks(c, 0, 100, clock)
     assert not sup.safe
     clock.now += 0.015  # the loop froze for 15 ms
     c.tick(0.1)
+    _assert_safe_now(tw, sup, "stalled tick", c)
+
+
+def test_the_twin_trips_only_beyond_its_own_stall_limit():
+    clock = FakeClock()
+    tw, sup, c = _setup(clock=clock)
+    assert sup.stall == OpenWristTwin.stall_limit == 0.250
+    _ticks(c, 0, 100, clock)
+    clock.now += 0.015  # a loaded machine's stall: its time pauses (hardware.realtime)
+    c.tick(0.1)
+    assert not sup.safe
+    _ticks(c, 101, 110, clock)
+    clock.now += 0.3
+    c.tick(0.11)
     _assert_safe_now(tw, sup, "stalled tick", c)
 
 

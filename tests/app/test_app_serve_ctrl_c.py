@@ -1,0 +1,184 @@
+"""Ctrl-C in the terminal that runs ``lqrl-study serve`` (issue 11), through a real
+pseudo-terminal: the terminal sends SIGINT to serve's whole process group, the controller
+process included. At any moment — idle, mid-trial, during start-up — serve stops within 3 s,
+with no traceback, no controller restart, the robot released by the controller, a running trial
+stored aborted "stopped by the experimenter", and the documented exit status (0 once serving,
+130 during start-up).
+"""
+
+import os
+import pty
+import select
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from app_helpers import short_protocol
+
+from study.store import Store
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+SERVE = ROOT / ".venv" / "bin" / "lqrl-study"
+
+pytestmark = pytest.mark.skipif(not SERVE.exists(), reason="needs the venv's lqrl-study")
+
+
+def _port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Terminal:
+    """A command on its own pseudo-terminal (its controlling terminal, as in a shell)."""
+
+    def __init__(self, argv):
+        self.pid, self.fd = pty.fork()
+        if self.pid == 0:  # the child: the pty's slave is its controlling terminal
+            try:
+                os.chdir(ROOT)
+                os.execv(argv[0], argv)
+            finally:
+                os._exit(127)
+        self.out = b""
+        self.status = None
+
+    def _read(self, timeout) -> None:
+        ready, _, _ = select.select([self.fd], [], [], timeout)
+        if ready:
+            try:
+                self.out += os.read(self.fd, 65536)
+            except OSError:  # the other side closed
+                time.sleep(timeout)
+
+    def _reap(self) -> bool:
+        if self.status is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.status = os.waitstatus_to_exitcode(status)
+        return self.status is not None
+
+    def wait_for(self, text: bytes, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while text not in self.out:
+            assert time.monotonic() < deadline and not self._reap(), (
+                f"no {text!r} within {timeout} s; output:\n{self.text}")
+            self._read(0.05)
+
+    def ctrl_c(self) -> None:
+        os.write(self.fd, b"\x03")  # the terminal turns it into SIGINT for the process group
+
+    def wait_exit(self, timeout: float) -> float:
+        start = time.monotonic()
+        while not self._reap():
+            if time.monotonic() - start > timeout:
+                os.kill(self.pid, signal.SIGKILL)
+                os.waitpid(self.pid, 0)
+                raise AssertionError(f"still running {timeout} s after Ctrl-C:\n{self.text}")
+            self._read(0.02)
+        for _ in range(20):  # what is left in the pty
+            self._read(0.01)
+        os.close(self.fd)
+        return time.monotonic() - start
+
+    @property
+    def text(self) -> str:
+        return self.out.decode("utf-8", "replace")
+
+    def children(self) -> list[int]:
+        """serve's controller processes (multiprocessing spawns, not its resource tracker)."""
+        out = []
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+                cmd = Path(f"/proc/{entry}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == self.pid and b"spawn_main" in cmd:
+                out.append(int(entry))
+        return out
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def _args(data: Path, *extra):
+    return ["--data", str(data), "--console-port", str(_port()),
+            "--participant-port", str(_port()), *extra]
+
+
+def _check_stopped(term: Terminal, took: float, controllers: list[int], code: int = 0):
+    assert term.status == code, f"exit {term.status}\n{term.text}"
+    assert took <= 3.0, f"took {took:.1f} s to stop\n{term.text}"
+    assert "Traceback" not in term.text and "KeyboardInterrupt" not in term.text, term.text
+    assert all(_gone(pid) for pid in controllers), "a controller process outlived serve"
+
+
+def _events(data: Path):
+    with Store(data / "lqrl-study.sqlite") as store:
+        return store.events(), store.trials()
+
+
+def test_ctrl_c_while_idle_stops_serve_and_its_controller(tmp_path):
+    term = Terminal([str(SERVE), "serve", *_args(tmp_path)])
+    term.wait_for(b"Ctrl-C to stop", 120)
+    controllers = term.children()
+    assert len(controllers) == 1
+    time.sleep(0.5)
+    term.ctrl_c()
+    took = term.wait_exit(10)
+    _check_stopped(term, took, controllers)
+    assert "stopped: robot safe" in term.text
+    events, _ = _events(tmp_path)
+    assert "controller_restart" not in set(events["kind"])
+    print(f"\nidle: stopped {took:.2f} s after Ctrl-C")
+
+
+def test_ctrl_c_mid_trial_stores_it_aborted_stopped_by_the_experimenter(tmp_path):
+    protocol = short_protocol(tmp_path, duration=30.0)
+    term = Terminal([sys.executable, str(HERE / "serve_driver.py"), "serve",
+                     *_args(tmp_path / "data", "--protocol", str(protocol))])
+    term.wait_for(b"trial running", 120)
+    controllers = term.children()
+    term.ctrl_c()
+    took = term.wait_exit(10)
+    _check_stopped(term, took, controllers)
+    assert "stopped: robot safe" in term.text
+    events, trials = _events(tmp_path / "data")
+    assert list(trials["status"]) == ["aborted"]
+    abort = events[(events["kind"] == "abort")]
+    assert list(abort["detail"]) == ["stopped by the experimenter"]
+    assert "controller_restart" not in set(events["kind"])
+    assert "stopped unexpectedly" not in " ".join(events["detail"].astype(str))
+    print(f"\nmid-trial: stopped {took:.2f} s after Ctrl-C")
+
+
+@pytest.mark.parametrize("when", ["just after launch", "while the controller starts"])
+def test_ctrl_c_during_start_up_stops_with_status_130(tmp_path, when):
+    term = Terminal([str(SERVE), "serve", *_args(tmp_path)])
+    controllers = []
+    if when == "just after launch":
+        time.sleep(0.5)
+    else:
+        deadline = time.monotonic() + 120
+        while not controllers and time.monotonic() < deadline:
+            term._read(0.01)
+            controllers = term.children()
+        assert controllers, term.text
+    term.ctrl_c()
+    took = term.wait_exit(10)
+    if b"Ctrl-C to stop" in term.out:  # start-up was over after all (a fast machine)
+        pytest.skip("serve was already up when Ctrl-C came")
+    _check_stopped(term, took, controllers, code=130)
+    assert "interrupted" in term.text
+    print(f"\nstart-up ({when}): stopped {took:.2f} s after Ctrl-C")
