@@ -1,0 +1,95 @@
+"""`simulate study` on a Dask cluster started separately (`dask scheduler`, two `dask worker`),
+on loopback: the same study file as on a local cluster, and the engine it used reported."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from app_helpers import short_protocol
+
+from app.cli import main
+from study.store import Store, find_studies
+
+pytestmark = pytest.mark.slow
+
+DASK = str(Path(sys.executable).with_name("dask"))
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A scheduler and two one-thread workers, each in its own session, on 127.0.0.1."""
+    from distributed import Client
+
+    root = tmp_path_factory.mktemp("cluster")
+    info = root / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL,
+             "start_new_session": True, "cwd": root}
+    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(info)], **quiet)]
+    try:
+        deadline = time.monotonic() + 60
+        while not (info.exists() and info.read_text().strip()):
+            assert time.monotonic() < deadline, "dask scheduler did not start"
+            time.sleep(0.2)
+        address = json.loads(info.read_text())["address"]
+        for _ in range(2):
+            procs.append(subprocess.Popen([DASK, "worker", address, "--host", "127.0.0.1",
+                                           "--nthreads", "1", "--no-dashboard"], **quiet))
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def tiny_toml(tmp_path):
+    return short_protocol(tmp_path, strategies=("share", "deform", "lqrl"), duration=0.3,
+                          ramp=0.1)
+
+
+def _content(folder: Path):
+    (path,) = find_studies(folder)
+    with Store(path) as store:
+        trials = store.trials()
+        samples = [store.samples(int(t)).tobytes() for t in trials["trial_id"]]
+        return store.answers()["value"].tolist(), trials["n_samples"].tolist(), samples
+
+
+def test_a_separate_cluster_gives_the_same_study_as_a_local_one(cluster, tiny_toml, tmp_path,
+                                                                 capsys, monkeypatch):
+    common = ["simulate", "study", "--participants", "3", "--seed", "5", "--json",
+              "--protocol", str(tiny_toml)]
+    assert main(common + ["--data", str(tmp_path / "remote"), "--scheduler", cluster]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["engine"] == {"scheduler": cluster, "workers": 2}
+    assert f"scheduler {cluster}, 2 workers" in captured.err
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", cluster)  # the same, by the environment
+    assert main(common + ["--data", str(tmp_path / "by-env")]) == 0
+    assert json.loads(capsys.readouterr().out)["engine"]["scheduler"] == cluster
+    monkeypatch.delenv("DASK_SCHEDULER_ADDRESS")
+    assert main(common + ["--data", str(tmp_path / "local"), "--workers", "1"]) == 0
+    local = json.loads(capsys.readouterr().out)["engine"]
+    assert local["workers"] == 1 and local["scheduler"] != cluster
+    remote = _content(tmp_path / "remote")
+    assert remote == _content(tmp_path / "by-env") == _content(tmp_path / "local")
+    assert len(remote[2]) >= 3 * 3
+
+
+def test_workers_with_a_scheduler_is_a_one_line_error(cluster, tiny_toml, tmp_path, capsys):
+    code = main(["simulate", "study", "--participants", "1", "--workers", "2",
+                 "--scheduler", cluster, "--data", str(tmp_path), "--protocol", str(tiny_toml)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "local cluster" in err[0]
+    assert not list(tmp_path.glob("*.sqlite*"))
