@@ -117,10 +117,13 @@ class Access:
     # -- requests ----------------------------------------------------------------------------
     def refusal(self, request) -> str | None:
         """Why ``request`` (a websockets ``Request``) is refused, or None if it may pass."""
-        host = request.headers.get("Host", "")
+        hosts, origins = (request.headers.get_all(h) for h in ("Host", "Origin"))
+        if len(hosts) > 1 or len(origins) > 1:
+            return "more than one Host or Origin header"
+        host = hosts[0] if hosts else ""
         if not self._host_ok(host):
             return f"Host {host!r} is not this server's address"
-        origin = request.headers.get("Origin")
+        origin = origins[0] if origins else None
         if origin is not None and origin != f"http://{host}":
             return f"Origin {origin!r} is not this server's own page"
         if self.token is not None and not self._has_token(request):

@@ -171,11 +171,11 @@ CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position
 
 
 def raw_page(port: int, *, origin: str | None, query: str = "", host: str | None = None,
-             cookie: str | None = None):
+             cookie: str | None = None, headers: dict | None = None):
     """A websocket to a viser server on 127.0.0.1:``port`` as a page would open it (viser's
-    subprotocol), with the given ``Origin`` (None: none), query string, ``Cookie`` and the
-    name it is reached by (``host``, default 127.0.0.1: the ``Host`` header). Raises
-    websockets' InvalidStatus when the server refuses the upgrade."""
+    subprotocol), with the given ``Origin`` (None: none), query string, ``Cookie``, further
+    ``headers`` and the name it is reached by (``host``, default 127.0.0.1: the ``Host``
+    header). Raises websockets' InvalidStatus when the server refuses the upgrade."""
     import socket
 
     import viser
@@ -184,7 +184,8 @@ def raw_page(port: int, *, origin: str | None, query: str = "", host: str | None
     sock = socket.create_connection(("127.0.0.1", port), timeout=10)
     return connect(f"ws://{host or '127.0.0.1'}:{port}/{query}", sock=sock, origin=origin,
                    subprotocols=[f"viser-v{viser.__version__}"], open_timeout=10,
-                   additional_headers={"Cookie": cookie} if cookie else None)
+                   additional_headers={**({"Cookie": cookie} if cookie else {}),
+                                       **(headers or {})})
 
 
 def send(ws, message: dict) -> None:

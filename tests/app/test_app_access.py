@@ -102,6 +102,13 @@ def test_a_rebound_host_name_is_refused_even_with_the_token(console):
                                                host="evil.example", query=f"?token={TOKEN}"))
 
 
+def test_a_second_origin_header_is_refused(console):
+    # websockets' Headers.get raises on a repeated header: checked, not an error
+    assert "more than one" in _refused(lambda: raw_page(
+        console.port, origin=console.origin, query=f"?token={TOKEN}",
+        headers={"Origin": "http://evil.example"}))
+
+
 @pytest.mark.parametrize("how", ["query", "cookie", "lab script, no Origin", "localhost"])
 def test_the_console_page_with_its_token_gets_gui_messages_and_can_press(console, how):
     kw = {"query": {"origin": console.origin, "query": f"?token={TOKEN}"},

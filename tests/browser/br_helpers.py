@@ -99,12 +99,13 @@ def short_protocol(folder: Path, **kw) -> Path:
 
 
 class Served:
-    """A running ``lqrl-study serve`` subprocess and where to reach it."""
+    """A running ``lqrl-study serve`` subprocess and where to reach it: ``console`` is the URL
+    serve printed (with its per-run token), as the experimenter opens it."""
 
     def __init__(self, data: Path, extra: list[str] | None = None):
         self.data = data
         self.console_port, self.participant_port = free_port(), free_port()
-        self.console = f"http://127.0.0.1:{self.console_port}"
+        self.console = None
         self.participant = f"http://127.0.0.1:{self.participant_port}"
         self.log = open(data / "serve.log", "w+b")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
@@ -115,11 +116,25 @@ class Served:
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
         try:
-            wait_http(self.console, 60.0, self.proc)
+            self.console = self._printed_console_url(60.0)
+            wait_http(self.console, 10.0, self.proc)
             wait_http(self.participant, 10.0, self.proc)
         except Exception:
             self.stop()
             raise
+
+    def _printed_console_url(self, timeout: float) -> str:
+        prefix = "experimenter console: "
+        deadline = time.monotonic() + timeout
+        while True:
+            for line in self.output().splitlines():
+                if line.startswith(prefix):
+                    return line.removeprefix(prefix).strip()
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"serve exited early with code {self.proc.returncode}")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"serve printed no console URL within {timeout} s")
+            time.sleep(0.1)
 
     def output(self) -> str:
         self.log.flush()
@@ -195,7 +210,8 @@ def open_page(browser, url: str, timeout: float = 30.0):
 def register(console, code: str) -> None:
     field(console, "New code").fill(code)
     press(console.get_by_role("button", name="Register new participant"))
-    console.get_by_text(f"Participant: {code}").wait_for(timeout=15000)
+    # generous: with ~6 test runs on 2 cores a GUI round trip took 30 s here
+    console.get_by_text(f"Participant: {code}").wait_for(timeout=60000)
 
 
 def green_pixels(png: bytes) -> int:
@@ -280,7 +296,7 @@ def run_trial(console, served, start_label: str, during=None, attempts: int = 4)
         before = len(trials(served))
         make_ready(console)
         press(console.get_by_role("button", name=start_label))
-        assert wait_until(lambda n=before: len(trials(served)) > n, 15, 0.3), \
+        assert wait_until(lambda n=before: len(trials(served)) > n, 60, 0.3), \
             "the trial did not start"
         if during is not None:
             during()

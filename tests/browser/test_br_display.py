@@ -80,7 +80,7 @@ def test_closing_the_console_mid_trial_stops_the_trial_and_makes_the_robot_safe(
     make_ready(console)
     before = len(trials(served))
     press(console.get_by_role("button", name="Start recorded trial"))
-    assert wait_until(lambda: len(trials(served)) > before, 15)
+    assert wait_until(lambda: len(trials(served)) > before, 60)
     console.close()  # the experimenter closes the last console tab mid-trial
     assert wait_until(lambda: trials(served)["status"].iloc[-1] == "aborted", 15)
     assert wait_until(lambda: "the experimenter console was closed" in served.output()
@@ -88,3 +88,32 @@ def test_closing_the_console_mid_trial_stops_the_trial_and_makes_the_robot_safe(
     console = open_page(browser, served.console)
     console.get_by_text("Fault:").first.wait_for(timeout=15000)  # safe state, in plain words
     console.close()
+
+
+def test_only_the_printed_console_url_reaches_the_console(browser, served):
+    """Without the token the console is a 403 page; a page of another origin — the participant
+    display, same site, with the console's cookie in this browser — cannot open its websocket."""
+    browser.clear_cookies()  # as a browser that never opened the printed URL
+    plain = browser.new_page()
+    for url in (f"http://127.0.0.1:{served.console_port}/",
+                f"http://127.0.0.1:{served.console_port}/?token=guess"):
+        response = plain.goto(url)
+        assert response.status == 403 and "token" in plain.locator("body").inner_text()
+    plain.close()
+    console = open_page(browser, served.console)  # the printed URL: sets the cookie
+    console.get_by_role("button", name="EMERGENCY STOP").wait_for(timeout=30000)
+    console.close()
+    participant = open_page(browser, served.participant)
+    import viser
+
+    outcome = participant.evaluate(
+        """([url, protocol]) => new Promise(done => {
+            const ws = new WebSocket(url, [protocol]);
+            ws.onopen = () => { ws.close(); done("open"); };
+            ws.onerror = () => done("refused");
+        })""", [f"ws://127.0.0.1:{served.console_port}", f"viser-v{viser.__version__}"])
+    assert outcome == "refused"
+    assert (f"console: refused a websocket from 127.0.0.1: Origin "
+            f"'http://127.0.0.1:{served.participant_port}' is not this server's own page"
+            in served.output())
+    participant.close()
