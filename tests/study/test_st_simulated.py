@@ -62,8 +62,10 @@ def test_the_same_seed_gives_the_same_study(simulated, tmp_path):
     with Store(find_studies(root / "data")[0]) as a, Store(find_studies(tmp_path)[0]) as b:
         assert a.answers()["value"].tolist() == b.answers()["value"].tolist()
         ta, tb = a.trials(), b.trials()
-        last_a, last_b = int(ta["trial_id"].iloc[-1]), int(tb["trial_id"].iloc[-1])
-        assert a.samples(last_a).tobytes() == b.samples(last_b).tobytes()
+        columns = ["trial_id", "participant", "step", "strategy", "task", "kind", "n_samples"]
+        assert ta[columns].equals(tb[columns])  # written in the same order, whoever finished
+        for trial in ta["trial_id"]:
+            assert a.samples(int(trial)).tobytes() == b.samples(int(trial)).tobytes()
 
 
 def test_export_writes_tidy_csv(simulated, tmp_path):
