@@ -61,25 +61,25 @@ _F = types.float64
 # --- the wrist model ------------------------------------------------------------------------
 
 
-@njit(_F(types.float64[::1], types.int64, _V3, _V3), cache=True, boundscheck=True)
-def _quad(p, k, u, w):
-    """uᵀ I_k w with I_k link k's inertia about the centre (symmetric, in ``MODEL_PARAMS``)."""
-    i = _M.inertia + 6 * k
-    xx, yy, zz, xy, xz, yz = p[i], p[i + 1], p[i + 2], p[i + 3], p[i + 4], p[i + 5]
+_I6 = types.UniTuple(_F, 6)
+
+
+@njit(_F(_I6, _V3, _V3), cache=True, boundscheck=True, inline="always")
+def _quad(i, u, w):
+    """uᵀ I w for a symmetric I given as (xx, yy, zz, xy, xz, yz)."""
+    xx, yy, zz, xy, xz, yz = i
     return (u[0] * (xx * w[0] + xy * w[1] + xz * w[2]) + u[1] * (xy * w[0] + yy * w[1] + yz * w[2])
             + u[2] * (xz * w[0] + yz * w[1] + zz * w[2]))
 
 
-@njit(_V3(types.float64[::1], types.int64, _V3, _V3, _V3), cache=True, boundscheck=True)
-def _euler(p, k, om, al, g):
-    """n_k = I_k ω̇ + ω × I_k ω − m_k p_k × g, all in link k's frame."""
-    i = _M.inertia + 6 * k
-    xx, yy, zz, xy, xz, yz = p[i], p[i + 1], p[i + 2], p[i + 3], p[i + 4], p[i + 5]
+@njit(_V3(_I6, _V3, _V3, _V3, _V3), cache=True, boundscheck=True, inline="always")
+def _euler(i, mp, om, al, g):
+    """n = I ω̇ + ω × I ω − m p × g, all in the link's frame."""
+    xx, yy, zz, xy, xz, yz = i
     h0 = xx * om[0] + xy * om[1] + xz * om[2]
     h1 = xy * om[0] + yy * om[1] + yz * om[2]
     h2 = xz * om[0] + yz * om[1] + zz * om[2]
-    m = _M.mp + 3 * k
-    a, b, c = p[m], p[m + 1], p[m + 2]
+    a, b, c = mp
     return (xx * al[0] + xy * al[1] + xz * al[2] + om[1] * h2 - om[2] * h1 - (b * g[2] - c * g[1]),
             xy * al[0] + yy * al[1] + yz * al[2] + om[2] * h0 - om[0] * h2 - (c * g[0] - a * g[2]),
             xz * al[0] + yz * al[1] + zz * al[2] + om[0] * h1 - om[1] * h0 - (a * g[1] - b * g[0]))
@@ -92,6 +92,13 @@ def dynamics(p, q0, q1, q2, v0, v1, v2):
     """M(q) as (m11, m22, m33, m12, m13, m23) and the bias τ_g − c (``wrist_model``), in the
     links' own frames, where each inertia is constant: link 1 turns about x, link 2 about z after
     it, link 3 about y after that; a vector goes from frame k−1 to frame k by R_kᵀ."""
+    k = _M.inertia
+    i1 = (p[k], p[k + 1], p[k + 2], p[k + 3], p[k + 4], p[k + 5])
+    i2 = (p[k + 6], p[k + 7], p[k + 8], p[k + 9], p[k + 10], p[k + 11])
+    i3 = (p[k + 12], p[k + 13], p[k + 14], p[k + 15], p[k + 16], p[k + 17])
+    k = _M.mp
+    mp1, mp2, mp3 = (p[k], p[k + 1], p[k + 2]), (p[k + 3], p[k + 4], p[k + 5]), \
+        (p[k + 6], p[k + 7], p[k + 8])
     s0, c0 = math.sin(q0), math.cos(q0)
     s1, c1 = math.sin(q1), math.cos(q1)
     s2, c2 = math.sin(q2), math.cos(q2)
@@ -99,13 +106,12 @@ def dynamics(p, q0, q1, q2, v0, v1, v2):
     x1 = (1.0, 0.0, 0.0)
     x2, z2 = (c1, -s1, 0.0), (0.0, 0.0, 1.0)
     x3, z3, y3 = (c2 * c1, -s1, s2 * c1), (-s2, 0.0, c2), (0.0, 1.0, 0.0)
-    r0, r1, r2 = p[_M.rotor], p[_M.rotor + 1], p[_M.rotor + 2]
-    m11 = _quad(p, 0, x1, x1) + _quad(p, 1, x2, x2) + _quad(p, 2, x3, x3) + r0
-    m22 = _quad(p, 1, z2, z2) + _quad(p, 2, z3, z3) + r1
-    m33 = _quad(p, 2, y3, y3) + r2
-    m12 = _quad(p, 1, x2, z2) + _quad(p, 2, x3, z3)
-    m13 = _quad(p, 2, x3, y3)
-    m23 = _quad(p, 2, z3, y3)
+    m11 = _quad(i1, x1, x1) + _quad(i2, x2, x2) + _quad(i3, x3, x3) + p[_M.rotor]
+    m22 = _quad(i2, z2, z2) + _quad(i3, z3, z3) + p[_M.rotor + 1]
+    m33 = _quad(i3, y3, y3) + p[_M.rotor + 2]
+    m12 = _quad(i2, x2, z2) + _quad(i3, x3, z3)
+    m13 = _quad(i3, x3, y3)
+    m23 = _quad(i3, z3, y3)
     # Newton-Euler with q̈ = 0: angular velocity and acceleration outwards, moments inwards
     gz = -p[_M.gravity]
     g1 = (0.0, s0 * gz, c0 * gz)  # R_x(q0)ᵀ (0, 0, −g)
@@ -117,7 +123,8 @@ def dynamics(p, q0, q1, q2, v0, v1, v2):
     a1 = (0.0, 0.0, 0.0)
     a2 = (w2[1] * v1, -w2[0] * v1, 0.0)  # ω_2 × z q̇_FE
     a3 = (c2 * a2[0] - s2 * a2[2] - w3[2] * v2, a2[1], s2 * a2[0] + c2 * a2[2] + w3[0] * v2)
-    n1, n2, n3 = _euler(p, 0, w1, a1, g1), _euler(p, 1, w2, a2, g2), _euler(p, 2, w3, a3, g3)
+    n1, n2 = _euler(i1, mp1, w1, a1, g1), _euler(i2, mp2, w2, a2, g2)
+    n3 = _euler(i3, mp3, w3, a3, g3)
     f2 = (n2[0] + c2 * n3[0] + s2 * n3[2], n2[1] + n3[1], n2[2] - s2 * n3[0] + c2 * n3[2])
     f1x = n1[0] + c1 * f2[0] - s1 * f2[1]
     return (m11, m22, m33, m12, m13, m23), (-f1x, -f2[2], -n3[1])

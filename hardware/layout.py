@@ -14,21 +14,23 @@ from collections import namedtuple
 import numpy as np
 
 
-def field_sizes(dtype: np.dtype) -> dict[str, int]:
-    """Each field's number of elements, in the dtype's order."""
-    return {name: int(np.prod(dtype[name].shape)) if dtype[name].shape else 1
-            for name in dtype.names}
+def field_slices(dtype: np.dtype) -> dict[str, slice]:
+    """Where each field of ``dtype`` sits in a flat row of its elements, in the dtype's order
+    (one slot per element, whatever the field's type)."""
+    out, k = {}, 0
+    for name in dtype.names:
+        size = int(np.prod(dtype[name].shape)) if dtype[name].shape else 1
+        out[name] = slice(k, k + size)
+        k += size
+    return out
 
 
 def flat_layout(dtype: np.dtype, name: str = "Layout"):
-    """Where each field of ``dtype`` starts in a flat row of its elements (in order), plus the
-    row's ``size``: e.g. ``L.q + j`` is element j of field q."""
-    sizes = field_sizes(dtype)
-    starts, k = [], 0
-    for size in sizes.values():
-        starts.append(k)
-        k += size
-    return namedtuple(name, (*dtype.names, "size"))(*starts, k)
+    """Where each field of ``dtype`` starts in a flat row (``field_slices``), plus the row's
+    ``size``: e.g. ``L.q + j`` is element j of field q."""
+    slices = field_slices(dtype)
+    size = list(slices.values())[-1].stop
+    return namedtuple(name, (*dtype.names, "size"))(*(s.start for s in slices.values()), size)
 
 
 def named(flat: np.ndarray, dtype: np.dtype) -> np.void:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, types
 
+from hardware.layout import field_slices
+
 # bits of the ``flags`` field
 INTERACTING = 1 << 0  # the participant's torque is above the interaction threshold
 RAMP = 1 << 1  # start-up ramp: gains rising, no learning, no interaction
@@ -39,13 +41,7 @@ def row_slices(n_joints: int, n_params: int) -> dict[str, slice]:
     The controller fills such a row every tick (cheaper than a structured record) and the ring
     buffer carries rows; ``from_rows`` turns them into samples.
     """
-    out, k = {}, 0
-    dtype = sample_dtype(n_joints, n_params)
-    for name in dtype.names:
-        size = int(np.prod(dtype[name].shape)) if dtype[name].shape else 1
-        out[name] = slice(k, k + size)
-        k += size
-    return out
+    return field_slices(sample_dtype(n_joints, n_params))
 
 
 def row_width(n_joints: int, n_params: int) -> int:

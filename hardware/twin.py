@@ -38,17 +38,19 @@ import math
 
 import numpy as np
 
-from hardware import _compiled as kernels
 from hardware import owparams as ow
 from hardware import wrist_model as wm
-from hardware._compiled import TWIN_PARAMS, TWIN_READING, TWIN_VARS
-from hardware.layout import flat_layout, named
+from hardware._compiled import TWIN_PARAMS, TWIN_READING, TWIN_VARS, gravity_torque
+from hardware._compiled import advance as advance_kernel
+from hardware._compiled import read as read_kernel
+from hardware.layout import field_slices, flat_layout, named
 from hardware.robot import Reading
 from hardware.sim import SimulatedRobot
 from lqrl.errors import InputError
 
 _W = flat_layout(TWIN_VARS)
 _R = flat_layout(TWIN_READING)
+_X, _G, _TAU_H = (field_slices(TWIN_READING)[f] for f in ("x", "g", "tau_h"))
 I2T_TIME_CONSTANT = 2.0  # s, an assumption (a typical amplifier's i²t window)
 
 
@@ -169,7 +171,7 @@ class OpenWristTwin(SimulatedRobot):
         reading's q, the one ``read`` computed with it: do not modify it)."""
         if q is self._read_q:
             return self._read_g
-        return -np.array(kernels.gravity_torque(self._p, float(q[0]), float(q[1]), float(q[2])))
+        return -np.array(gravity_torque(self._p, float(q[0]), float(q[1]), float(q[2])))
 
     def passive(self, q, v) -> np.ndarray:
         """Friction, damping and hard-stop torques at (q, q̇): the terms of ``control_period``'s
@@ -213,8 +215,8 @@ class OpenWristTwin(SimulatedRobot):
     def advance(self, dt: float | None = None) -> None:
         dt = self.dt if dt is None else float(dt)
         self._reading = np.empty(_R.size)
-        kernels.advance(self._w, self._p, self._reading, dt, self.dt, self.substeps,
-                        self.i2t_time_constant)
+        advance_kernel(self._w, self._p, self._reading, dt, self.dt, self.substeps,
+                       self.i2t_time_constant)
         self.t += dt
 
     @property
@@ -226,10 +228,10 @@ class OpenWristTwin(SimulatedRobot):
         buf = self._reading
         if buf is None:  # nothing advanced since the state was set
             buf = self._reading = np.empty(_R.size)
-            kernels.read(self._w, self._p, buf)
-        x, g = buf[_R.x:_R.x + 6], buf[_R.g:_R.g + 3]
+            read_kernel(self._w, self._p, buf)
+        x, g = buf[_X], buf[_G]
         if self.sensor == "ideal":
-            tau_h = buf[_R.tau_h:_R.tau_h + 3]
+            tau_h = buf[_TAU_H]
         else:
             amps = self.tau_motor / ow.TORQUE_PER_AMP + self.rng.normal(0.0, self.current_noise, 3)
             tau_h = amps * ow.TORQUE_PER_AMP - g
