@@ -6,15 +6,24 @@ desired state ξ(θ) and the correct state ξ(θ*).
 
 from __future__ import annotations
 
-import enum
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, types
 
-from hardware.layout import flat_layout, indices, named
+from hardware._compiled import (
+    COUNTER,
+    GAIN,
+    GAIN_ROWS,
+    LAG,
+    PERSON,
+    SEEN,
+    TRAIT,
+    Need,
+    realistic_torque,
+)
+from hardware.layout import named
 from lqrl.errors import InputError
 
 
@@ -126,89 +135,55 @@ class Traits:
         )
 
 
-# ``_realistic_torque``'s packed arguments, each named where it is built: the scalar traits
-# (``PERSON``), the per-joint rows of the gains and of the lag, the columns of a seen row (ξ*
-# from ``xi`` on), the ring and holding counters (int64)
-PERSON = np.dtype([("delay", "f8"), ("release", "f8"), ("engage", "f8"), ("lag", "f8"),
-                   ("gain", "f8"), ("noise", "f8"), ("noise_rel", "f8")])
-GAIN_ROWS = ("kp", "kv", "strength")
-LAG_ROWS = ("u", "noise")
-SEEN_COLUMNS = ("t", "dist", "xi")
-COUNTERS = ("head", "count", "holding", "draw")
-_P, _G, _L = flat_layout(PERSON), indices("GainRows", GAIN_ROWS), indices("LagRows", LAG_ROWS)
-_S, _C = indices("SeenColumns", SEEN_COLUMNS), indices("Counters", COUNTERS)
+def realistic_push(t, x, xi_star, seen, state, p, gains, lag, draws, out) -> Need:
+    """One tick of the realistic person (``RealisticParticipant``'s model), in place on its
+    packed state (named by ``hardware._compiled``'s ``TRAIT``, ``GAIN``, ``LAG``, ``SEEN``,
+    ``COUNTER``): remember what they see now, look at what they saw ``delay`` ago, take hold or
+    let go by the error then (hysteresis), and push
 
+        u ← u + a (clip(kp (ξ*_p,then − q) + kv ξ*_v,then, ±strength) − u)
+        ν ← ν + a (w σ g − ν),  σ = noise + noise_rel |u|,   u_h = u − kv q̇ + ν
 
-class Need(enum.IntEnum):
-    """What ``_realistic_torque`` returns: done, or what it needs before it can run."""
-
-    DONE = 0
-    DRAWS = 1  # the standard normals are used up: refill and call again
-    ROOM = 2  # the ring of what the person saw is full: grow it and call again
-
-
-_V, _M = types.float64[:], types.float64[:, ::1]
-
-
-@njit(types.int64(types.float64, _V, _V, _M, types.int64[::1], _V, _M, _M, _M,
-                  types.float64[::1]), cache=True, boundscheck=True)
-def _realistic_torque(t, x, xi_star, seen, state, p, gains, lag, draws, out):
-    """One tick of ``RealisticParticipant`` into ``out`` (compiled: it runs every tick).
-
-    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, ‖ξ*_p − q‖,
-    ξ*(t)), its head and count in ``state`` (``COUNTERS``). p: the traits (``PERSON``). gains:
-    rows ``GAIN_ROWS``. lag: rows ``LAG_ROWS`` (the lagged push and noise). draws: standard
-    normals, one row per holding tick (``state[draw]`` is the next). Returns ``Need.DONE``; or,
-    having changed nothing, ``Need.ROOM`` or ``Need.DRAWS`` (the caller grows or refills and
-    calls again).
-    """
-    n = gains.shape[1]
-    cap = seen.shape[0]
-    head, count = state[_C.head], state[_C.count]
+    while holding (a the muscle's lag per tick, w a standard normal, g the gain that keeps the
+    lagged noise's σ); once let go, u and ν fade with the lag and u_h = u + ν. Returns
+    ``Need.DONE``, or, having changed nothing, what it needs first (room, draws)."""
+    n, cap = gains.shape[1], seen.shape[0]
+    person = named(p, PERSON)
+    head, count = state[COUNTER.head], state[COUNTER.count]
     if count == cap:
         return Need.ROOM
-    if state[_C.draw] >= draws.shape[0]:
+    if state[COUNTER.draw] >= len(draws):
         return Need.DRAWS
-    k = (head + count) % cap
-    dist_now = 0.0
-    for j in range(n):
-        d = xi_star[j] - x[j]
-        dist_now += d * d
-    seen[k, _S.t] = t
-    seen[k, _S.dist] = math.sqrt(dist_now)
-    for j in range(2 * n):
-        seen[k, _S.xi + j] = xi_star[j]
+    xi = slice(SEEN.xi, SEEN.xi + 2 * n)
+    row = seen[(head + count) % cap]
+    row[SEEN.t], row[SEEN.dist] = t, np.sqrt(np.sum((xi_star[:n] - x[:n]) ** 2))
+    row[xi] = xi_star[:2 * n]
     count += 1
-    # what they saw ``delay`` ago: the newest observation at least that old
-    then = t - p[_P.delay] + 1e-9
-    while count > 1 and seen[(head + 1) % cap, _S.t] <= then:
+    then = t - person["delay"] + 1e-9  # the newest observation at least ``delay`` old
+    while count > 1 and seen[(head + 1) % cap, SEEN.t] <= then:
         head, count = (head + 1) % cap, count - 1
-    state[_C.head], state[_C.count] = head, count
-    if seen[head, _S.t] <= then:
-        if state[_C.holding] and seen[head, _S.dist] < p[_P.release]:
-            state[_C.holding] = 0
-        elif not state[_C.holding] and seen[head, _S.dist] > p[_P.engage]:
-            state[_C.holding] = 1
-    a = p[_P.lag]
-    u, noise = lag[_L.u], lag[_L.noise]
-    if state[_C.holding]:
-        w = draws[state[_C.draw]]
-        state[_C.draw] += 1
-        gain, noise0, noise_rel = p[_P.gain], p[_P.noise], p[_P.noise_rel]
-        for j in range(n):
-            kv, strength = gains[_G.kv, j], gains[_G.strength, j]
-            f = gains[_G.kp, j] * (seen[head, _S.xi + j] - x[j]) + kv * seen[head, _S.xi + n + j]
-            f = strength if f > strength else (-strength if f < -strength else f)
-            u[j] = u[j] + a * (f - u[j])
-            sigma = noise0 + noise_rel * abs(u[j])
-            noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
-            out[j] = u[j] + -kv * x[n + j] + noise[j]  # push, the arm's viscosity, noise
-        return Need.DONE
-    # letting go: the push fades with the muscle's lag
-    for j in range(n):
-        u[j] -= a * u[j]
-        noise[j] -= a * noise[j]
-        out[j] = u[j] + noise[j]
+    state[COUNTER.head], state[COUNTER.count] = head, count
+    view = seen[head]
+    if view[SEEN.t] <= then:
+        if state[COUNTER.holding] and view[SEEN.dist] < person["release"]:
+            state[COUNTER.holding] = 0
+        elif not state[COUNTER.holding] and view[SEEN.dist] > person["engage"]:
+            state[COUNTER.holding] = 1
+    kp, kv, strength = gains[GAIN.kp], gains[GAIN.kv], gains[GAIN.strength]
+    u, noise, a = lag[LAG.u], lag[LAG.noise], person["lag"]
+    if state[COUNTER.holding]:
+        w = draws[state[COUNTER.draw]]
+        state[COUNTER.draw] += 1
+        seen_xi = view[xi]
+        push = np.clip(kp * (seen_xi[:n] - x[:n]) + kv * seen_xi[n:], -strength, strength)
+        u += a * (push - u)
+        noise += a * (w * (person["noise"] + person["noise_rel"] * np.abs(u)) * person["gain"]
+                      - noise)
+        out[:] = u - kv * x[n:2 * n] + noise
+    else:
+        u -= a * u
+        noise -= a * noise
+        out[:] = u + noise
     return Need.DONE
 
 
@@ -247,7 +222,7 @@ class RealisticParticipant(Participant):
         # per-person constants of the tick: the muscle's lag a per tick, and the gain that gives
         # the lagged noise a stationary σ
         a = min(1.0, self.dt / tr.muscle)
-        self._p = np.zeros(_P.size)
+        self._p = np.zeros(TRAIT.size)
         person = named(self._p, PERSON)
         person["delay"], person["release"], person["engage"] = tr.delay, tr.release, tr.engage
         person["lag"], person["gain"] = a, math.sqrt((2.0 - a) / a)
@@ -258,23 +233,23 @@ class RealisticParticipant(Participant):
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
         cap = 2 * int(math.ceil(self.traits.delay / self.dt)) + 16  # grown if ticks come faster
-        self._seen = np.zeros((cap, _S.xi + 2 * self.n))  # one row per tick: SEEN_COLUMNS
-        self._state = np.zeros(len(COUNTERS), dtype=np.int64)
-        self._lag = np.zeros((len(LAG_ROWS), self.n))
+        self._seen = np.zeros((cap, SEEN.xi + 2 * self.n))  # one row per tick: SEEN
+        self._state = np.zeros(len(COUNTER), dtype=np.int64)
+        self._lag = np.zeros((len(LAG), self.n))
         self._draws = np.zeros((0, self.n))
 
     @property
     def holding(self) -> bool:
         """Whether the person has hold of the handle (pushing)."""
-        return bool(self._state[_C.holding])
+        return bool(self._state[COUNTER.holding])
 
     def torque(self, t, x, xi, xi_star):
         out = np.empty(self.n)
-        while need := _realistic_torque(float(t), x, xi_star, self._seen, self._state, self._p,
+        while need := realistic_torque(float(t), x, xi_star, self._seen, self._state, self._p,
                                         self._gains, self._lag, self._draws, out):
             if need == Need.DRAWS:  # standard normals, 1000 ticks at a time
                 self._draws = self._rng.normal(0.0, 1.0, (1000, self.n))
-                self._state[_C.draw] = 0
+                self._state[COUNTER.draw] = 0
             else:
                 self._grow_delay_line()
         return out
@@ -282,11 +257,11 @@ class RealisticParticipant(Participant):
     def _grow_delay_line(self) -> None:
         """Twice the room, the observations in order from the start (ticks came faster than
         the nominal period: more of them fit in one delay)."""
-        seen, head, count = self._seen, self._state[_C.head], self._state[_C.count]
+        seen, head, count = self._seen, self._state[COUNTER.head], self._state[COUNTER.count]
         grown = np.zeros((2 * seen.shape[0], seen.shape[1]))
         grown[:count] = seen[(head + np.arange(count)) % seen.shape[0]]
         self._seen = grown
-        self._state[_C.head] = 0
+        self._state[COUNTER.head] = 0
 
 
 class VirtualSpringParticipant(Participant):

@@ -30,7 +30,7 @@ def _kernels():
 def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
     kernels = _kernels()
     assert {"hardware._compiled.advance", "lqrl._compiled.eq9", "lqrl._compiled.eq12",
-            "hardware.participants._realistic_torque"} <= set(kernels)
+            "hardware._compiled.realistic_torque"} <= set(kernels)
     for name, kernel in kernels.items():
         assert kernel.signatures, f"{name}: no signature given (it would compile on first call)"
         assert not kernel._can_compile, f"{name}: may still compile lazily"

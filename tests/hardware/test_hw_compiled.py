@@ -120,12 +120,46 @@ def test_clamp_is_the_supervisors_torque_clamp():
     assert len(codes) == 3
 
 
+def test_realistic_torque_is_the_persons_push():
+    from hardware._compiled import Need
+    from hardware.participants import RealisticParticipant, Traits, realistic_push
+
+    outcomes = set()
+    for k in range(300):
+        n = int(RNG.integers(2, 4))
+        base = Traits.sample(k)
+        traits = Traits(base.delay, base.kp[:n], base.kv[:n], base.strength[:n], base.engage,
+                        base.release, base.muscle, base.noise, base.noise_rel)
+        person = RealisticParticipant(seed=k, traits=traits)
+        t = 0.0
+        for _ in range(int(RNG.integers(0, 400))):  # a history: ring, holding, lag, draws
+            t += 1e-3
+            xs = RNG.normal(0, 0.3, 2 * n)
+            person.torque(t, RNG.normal(0, 0.3, 2 * n), xs, xs)
+        args = [t + 1e-3, RNG.normal(0, 0.3, 2 * n), RNG.normal(0, 0.3, 2 * n), person._seen,
+                person._state, person._p, person._gains, person._lag, person._draws]
+        if RNG.random() < 0.1:  # the draws used up
+            args[8] = np.zeros((0, n))
+        elif RNG.random() < 0.1:  # the ring full
+            args[4] = args[4].copy()
+            args[4][kernels.COUNTER.count] = len(args[3])
+        mine = [a.copy() if isinstance(a, np.ndarray) else a for a in args] + [np.zeros(n)]
+        ref = [a.copy() if isinstance(a, np.ndarray) else a for a in args] + [np.zeros(n)]
+        got, expected = kernels.realistic_torque(*mine), realistic_push(*ref)
+        assert got == expected
+        for a, b in zip(mine, ref, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+        outcomes.add((int(got), bool(person._state[kernels.COUNTER.holding])))
+    assert {o for o, _ in outcomes} == set(Need) and {h for _, h in outcomes} == {0, 1}
+
+
 COVERED = {"dynamics": test_dynamics_is_the_mass_matrix_and_bias_of_the_model,
            "gravity_torque": test_gravity_torque_is_the_models,
            "advance": test_advance_is_one_control_period,
            "read": test_read_is_the_encoder_reading,
            "reading_fault": test_reading_fault_is_the_supervisors_reading_check,
-           "clamp": test_clamp_is_the_supervisors_torque_clamp}
+           "clamp": test_clamp_is_the_supervisors_torque_clamp,
+           "realistic_torque": test_realistic_torque_is_the_persons_push}
 
 
 @pytest.mark.parametrize("name", sorted(kernels.REFERENCES))
