@@ -9,7 +9,8 @@ the safety supervisor.
 - ``estimator``: the human-torque estimate from current sense (the authors' program).
 - ``participants``: ideal, actual, realistic and virtual-spring simulated people.
 - ``safety``: the ``Supervisor`` below every strategy.
-- ``realtime`` (``ControllerProcess``) with ``ring``: the 1 kHz loop in its own process;
+- ``realtime`` (``ControllerProcess``, the parent's side), ``loop`` (the child's 1 kHz loop),
+  ``loop_status`` (the status block they share) and ``ring``: the loop in its own process;
   ``motion``: hold / go-to between trials.
 - ``samples``: the per-tick record; ``trial``: the picklable ``TrialSpec``.
 """

@@ -6,7 +6,7 @@ safety check → human torque u_h (the robot's measurement, through the estimato
 strategy.step → gravity compensation → safety clamp → write torque → record. The supervisor is
 attached to every run, paced or not (DESIGN.md §3: a simulated session is a session).
 
-``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.realtime`` paces the
+``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.loop`` paces the
 same ``tick`` at 1 kHz in its own process.
 """
 
