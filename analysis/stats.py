@@ -87,26 +87,21 @@ def _anova_table(res: pd.DataFrame, effects: list[str]) -> pd.DataFrame:
     and Mauchly's test does not apply (NaN). Partial η² = F·df1 / (F·df1 + df2).
     """
     # pingouin leaves out the columns it cannot compute (e.g. no variance at all): NaN here
-    r = res.reindex(columns=["F", "ddof1", "ddof2", "p_unc", "p_GG_corr", "eps", "W_spher",
-                             "p_spher", "ng2"]).astype(float)
-    one = (r["ddof1"] == 1).to_numpy()
-    F, df1, df2 = r["F"], r["ddof1"], r["ddof2"]
-    eps = r["eps"].mask(one & r["eps"].isna().to_numpy(), 1.0)
+    F, df1, df2, p, p_gg, eps, W, p_spher, ng2 = res.reindex(columns=[
+        "F", "ddof1", "ddof2", "p_unc", "p_GG_corr", "eps", "W_spher", "p_spher", "ng2",
+    ]).to_numpy(dtype=float).T
+    one = df1 == 1
+    eps = np.where(one & np.isnan(eps), 1.0, eps)
+    with np.errstate(invalid="ignore"):  # F = inf (no error variance): η²_p undefined
+        np2 = np.where(np.isfinite(F), F * df1 / (F * df1 + df2), np.nan)
     return pd.DataFrame({
-        "effect": effects,
-        "F": F,
-        "df1": df1,
-        "df2": df2,
-        "p": r["p_unc"],
-        "p_gg": r["p_GG_corr"].mask(one & r["p_GG_corr"].isna().to_numpy(), r["p_unc"]),
-        "eps": eps,
-        "df1_gg": df1 * eps,
-        "df2_gg": df2 * eps,
-        "mauchly_W": r["W_spher"].where(df1 > 1),
-        "mauchly_p": r["p_spher"].where(df1 > 1),
-        "effect_size": r["ng2"],  # generalised eta squared
-        "np2": (F * df1 / (F * df1 + df2)).where(np.isfinite(F)),
-    }).reset_index(drop=True)
+        "effect": effects, "F": F, "df1": df1, "df2": df2, "p": p,
+        "p_gg": np.where(one & np.isnan(p_gg), p, p_gg), "eps": eps,
+        "df1_gg": df1 * eps, "df2_gg": df2 * eps,
+        "mauchly_W": np.where(df1 > 1, W, np.nan), "mauchly_p": np.where(df1 > 1, p_spher, np.nan),
+        "effect_size": ng2,  # generalised eta squared
+        "np2": np2,
+    })
 
 
 def rm_anova_two_way(
@@ -175,21 +170,22 @@ def paired_tests(
     wide = df.pivot(index=subject, columns=within, values=dv)
     if pairs is None:
         pairs = comparison_pairs(wide.columns)
-    rows = []
-    for a, b in pairs:
+    n = len(pairs)
+    mean_a, mean_b, T, p, d = (np.full(n, np.nan) for _ in range(5))
+    dof = np.full(n, float(len(wide) - 1))
+    for k, (a, b) in enumerate(pairs):
         x, y = wide[a].to_numpy(float), wide[b].to_numpy(float)
-        row = {"A": a, "B": b, "mean_A": x.mean(), "mean_B": y.mean(), "T": np.nan,
-               "dof": float(len(x) - 1), "p": 1.0, "effect_size": 0.0}
-        if not np.allclose(x - y, 0.0):
-            with _quiet():
-                t = pg.ttest(x, y, paired=True).iloc[0]
-            row.update(T=t["T"], dof=t["dof"], p=t["p_val"], effect_size=t["cohen_d"])
-        rows.append(row)
-    numbers = ["mean_A", "mean_B", "T", "dof", "p", "effect_size"]
-    out = pd.DataFrame(rows, columns=["A", "B", *numbers]).astype(dict.fromkeys(numbers, float))
-    out["p_holm"] = pg.multicomp(out["p"].to_numpy(), method="holm")[1] if len(out) else []
-    out["significant"] = out["p_holm"] < ALPHA
-    return out
+        mean_a[k], mean_b[k] = x.mean(), y.mean()
+        if np.allclose(x - y, 0.0):
+            p[k], d[k] = 1.0, 0.0
+            continue
+        with _quiet():
+            t = pg.ttest(x, y, paired=True).iloc[0]
+        T[k], dof[k], p[k], d[k] = t["T"], t["dof"], t["p_val"], t["cohen_d"]
+    p_holm = pg.multicomp(p, method="holm")[1] if n else p
+    return pd.DataFrame({"A": [a for a, _ in pairs], "B": [b for _, b in pairs],
+                         "mean_A": mean_a, "mean_B": mean_b, "T": T, "dof": dof, "p": p,
+                         "effect_size": d, "p_holm": p_holm, "significant": p_holm < ALPHA})
 
 
 @dataclass(frozen=True)
