@@ -14,6 +14,8 @@ from hardware.robot import Limits, Reading, Robot, RobotState
 from lqrl.errors import InputError
 from lqrl.lqr import discretize, joint_space_model
 
+_ENABLED = RobotState.ENABLED  # every tick compares with it (a module name is 10x faster)
+
 
 class SimulatedRobot(Robot):
     """Base of the simulations: state, enable/disable, torque command, external torque, reading.
@@ -52,7 +54,7 @@ class SimulatedRobot(Robot):
         return r if self.reading_fault is None else self.reading_fault(r)
 
     def write(self, tau) -> None:
-        if self.state is RobotState.ENABLED:
+        if self.state is _ENABLED:
             self.tau_cmd[:] = tau
         else:
             self.tau_cmd[:] = 0.0

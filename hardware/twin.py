@@ -49,7 +49,7 @@ from hardware.sim import SimulatedRobot
 from lqrl.errors import InputError
 
 _W = flat_layout(TWIN_VARS)
-_R = flat_layout(TWIN_READING)
+_READING_SIZE = flat_layout(TWIN_READING).size
 _X, _G, _TAU_H = (field_slices(TWIN_READING)[f] for f in ("x", "g", "tau_h"))
 I2T_TIME_CONSTANT = 2.0  # s, an assumption (a typical amplifier's i²t window)
 
@@ -214,7 +214,7 @@ class OpenWristTwin(SimulatedRobot):
 
     def advance(self, dt: float | None = None) -> None:
         dt = self.dt if dt is None else float(dt)
-        self._reading = np.empty(_R.size)
+        self._reading = np.empty(_READING_SIZE)
         advance_kernel(self._w, self._p, self._reading, dt, self.dt, self.substeps,
                        self.i2t_time_constant)
         self.t += dt
@@ -227,7 +227,7 @@ class OpenWristTwin(SimulatedRobot):
     def read(self) -> Reading:
         buf = self._reading
         if buf is None:  # nothing advanced since the state was set
-            buf = self._reading = np.empty(_R.size)
+            buf = self._reading = np.empty(_READING_SIZE)
             read_kernel(self._w, self._p, buf)
         x, g = buf[_X], buf[_G]
         if self.sensor == "ideal":
