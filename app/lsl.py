@@ -1,0 +1,249 @@
+"""Lab Streaming Layer outlets for ``serve --lsl`` (issue 15): the study's samples and markers on
+the lab's common clock, beside EMG, motion capture or EEG (LabRecorder writes them all to one
+XDF file).
+
+Two outlets:
+
+- ``lqrl-study samples``: one float64 sample per 1 kHz tick of a trial (nominal rate 1000 Hz),
+  ``CHANNELS``: t, q, q̇, u_h, u_r, ξ(θ), ξ(θ*), θ (the paper's Eq. 1 family parameters) and
+  the flags — named as ``lqrl-study export`` names its samples CSV columns, with their units,
+  and the participant code and protocol in the stream's XML description. It is opened when a
+  participant's session starts (the description is fixed for an outlet's life) and keeps one
+  ``source_id`` so a recorder that was connected finds it again.
+- ``lqrl-study markers``: irregular string markers, one JSON object each (``"event"``, the
+  stored ``"detail"`` and the trial's participant, step, strategy, task, attempt, trial_id and
+  kind when there is one): session start and end, trial start and end, abort with its reason,
+  fault, e-stop, questionnaire submitted. Open for the whole run.
+
+Time stamps: each sample carries its controller tick's own time. The loop stamps a trial's
+ticks with ``time.monotonic()`` in its process; a sample's tick is the trial's origin (the
+monotonic time of trial time 0, which the controller reports, ``origin``) plus its ``t``, and
+it is put on the LSL clock (``pylsl.local_clock()``) with an offset measured at start (both are
+CLOCK_MONOTONIC on Linux: the offset is then ~0). On the twin a loop stall over 10 ms pauses
+simulated time, so the origin moves on at the STALLED tick: samples before it keep the old
+origin, from it on the new one (two stalls within one batch of ≤ 50 ms give the samples between
+them the later origin). A trial-start marker carries its trial's first tick's time, a
+trial-end marker its last tick's; other markers the moment they are reported.
+
+The recorder hands over every batch it stores (``samples``) and every event (``event``): both
+only queue, and one thread of this module does all LSL work (outlets, pushes in chunks), so
+neither the recorder nor the 1 kHz loop (another process) ever waits on the network.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import socket
+import threading
+import time
+import traceback
+from collections.abc import Callable
+
+import numpy as np
+import pylsl
+
+from app.cmd_export import WRIST_JOINTS, WRIST_PARAMS
+from hardware.samples import INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
+from lqrl.errors import InputError
+
+SAMPLES_STREAM = "lqrl-study samples"
+MARKERS_STREAM = "lqrl-study markers"
+RATE_HZ = 1000.0
+#: the sample fields on the stream, in order (the stored record's, without its lateness)
+FIELDS = ("t", "q", "qd", "u_h", "u_r", "xi", "xi_star", "theta", "flags")
+FLAG_BITS = {"interacting": INTERACTING, "ramp": RAMP, "safe": SAFE, "saturated": SATURATED,
+             "late": LATE, "stalled": STALLED}
+TRIAL_START, TRIAL_END = "trial_start", "trial_end"
+#: units of the wrist family's θ = (a, b, c, d, e, f, g): angles, and the frequency g of cos(g t)
+THETA_UNITS = ("rad",) * 6 + ("rad/s",)
+
+
+def channels(joints=WRIST_JOINTS, params=WRIST_PARAMS,
+             theta_units=THETA_UNITS) -> list[tuple[str, str, str]]:
+    """(label, unit, type) of every channel of the samples stream, in ``FIELDS`` order."""
+    out = [("t", "s", "time")]
+    for field, unit, kind in (("q", "rad", "position"), ("qd", "rad/s", "velocity"),
+                              ("u_h", "N·m", "torque"), ("u_r", "N·m", "torque")):
+        out += [(f"{field}_{j}", unit, kind) for j in joints]
+    for field in ("xi", "xi_star"):
+        out += [(f"{field}_q_{j}", "rad", "position") for j in joints]
+        out += [(f"{field}_qd_{j}", "rad/s", "velocity") for j in joints]
+    out += [(f"theta_{p}", u, "parameter") for p, u in zip(params, theta_units, strict=True)]
+    out.append(("flags", "bitmask", "flags"))
+    return out
+
+
+def rows(batch: np.ndarray) -> np.ndarray:
+    """The stored samples (``hardware.samples.sample_dtype``) as the stream's float64 rows."""
+    cols = [np.asarray(batch[f], dtype=np.float64).reshape(len(batch), -1) for f in FIELDS]
+    return np.hstack(cols)
+
+
+def clock_offset(tries: int = 25) -> float:
+    """``pylsl.local_clock() − time.monotonic()``, from the closest of ``tries`` reads of one
+    clock between two of the other (0 within a microsecond when both are CLOCK_MONOTONIC)."""
+    best = None
+    for _ in range(tries):
+        a = time.monotonic()
+        lsl = pylsl.local_clock()
+        b = time.monotonic()
+        if best is None or b - a < best[0]:
+            best = (b - a, lsl - 0.5 * (a + b))
+    return best[1]
+
+
+def tick_times(t: np.ndarray, flags: np.ndarray, origin: float, before: float | None) -> np.ndarray:
+    """Each sample's tick on the monotonic clock: ``origin + t``; with ``before`` (the origin
+    the trial had at its previous batch) and a STALLED sample in the batch, the samples before
+    the first STALLED one keep ``before`` (the origin moved on at that stall)."""
+    out = origin + np.asarray(t, dtype=np.float64)
+    if before is not None and before != origin:
+        stalled = np.flatnonzero(np.asarray(flags) & STALLED)
+        if len(stalled):
+            k = stalled[0]
+            out[:k] = before + np.asarray(t[:k], dtype=np.float64)
+    return out
+
+
+class _Trial:
+    """What the outlets keep about the trial whose samples are coming."""
+
+    def __init__(self, info: dict):
+        self.info = info
+        self.origin: float | None = None
+        self.last: float | None = None  # the LSL time of its last sample pushed
+        self.start_marker: str | None = None  # waits for the first sample's time
+
+
+class LslOutlets:
+    """The listener ``serve --lsl`` gives the recorder (``samples``, ``event``); ``close()``.
+
+    ``origin()`` returns the running trial's origin on the monotonic clock (the controller's
+    status ``origin``), or None when it cannot tell; ``protocol`` names the protocol in the
+    samples stream's description; ``source`` keeps the streams' ``source_id`` the same across
+    serve's runs on one study file (a recorder reconnects to them).
+    """
+
+    def __init__(self, protocol: str, origin: Callable[[], float | None], *,
+                 source: str = "", joints=WRIST_JOINTS, params=WRIST_PARAMS):
+        self.protocol = protocol
+        self.origin = origin
+        self.channels = channels(joints, params)
+        self.source = f"lqrl-study@{socket.gethostname()}:{source}"
+        self.offset = clock_offset()
+        self.participant: str | None = None
+        self._trials: dict[int, _Trial] = {}
+        self._lock = threading.Lock()  # the recorder and the console's threads report
+        self._work: queue.SimpleQueue = queue.SimpleQueue()
+        self._samples: pylsl.StreamOutlet | None = None
+        self.pushed = 0  # samples pushed (read by tests and the benchmark)
+        try:
+            info = pylsl.StreamInfo(MARKERS_STREAM, "Markers", 1, pylsl.IRREGULAR_RATE,
+                                    pylsl.cf_string, f"{self.source}:markers")
+            info.desc().append_child_value("protocol", protocol)
+            self._markers = pylsl.StreamOutlet(info)
+        except Exception as exc:  # e.g. a lab's lsl_api.cfg that liblsl cannot use
+            raise InputError(f"--lsl: could not open the LSL outlets ({exc}); check the LSL "
+                             "configuration (lsl_api.cfg, LSLAPICFG)") from None
+        self._thread = threading.Thread(target=self._run, name="lsl-outlets", daemon=True)
+        self._thread.start()
+
+    # -- what the recorder calls ----------------------------------------------------------------
+    def samples(self, batch: np.ndarray, trial: dict) -> None:
+        """A batch of a trial's samples as stored: queued with each tick's LSL time."""
+        if batch is None or len(batch) == 0:
+            return
+        now = self.origin()
+        with self._lock:
+            tr = self._trial(trial)
+            before = tr.origin
+            if now is None:  # the controller cannot say: keep what it said, else the newest
+                now = before if before is not None else time.monotonic() - float(batch["t"][-1])
+            tr.origin = now
+            stamps = tick_times(batch["t"], batch["flags"], now, before) + self.offset
+            self._work.put(("samples", rows(batch), stamps, tr))
+
+    def event(self, kind: str, detail: str = "", info: dict | None = None) -> None:
+        """One marker (see the module docstring); a session start opens the samples outlet."""
+        info = dict(info or {})
+        code = info.get("participant")
+        text = json.dumps({"event": kind, "detail": detail or "", **info}, default=str,
+                          ensure_ascii=False)
+        trial_id = info.get("trial_id")
+        with self._lock:
+            if code is not None and code != self.participant:
+                self.participant = code
+                self._work.put(("open", code))
+            if kind == TRIAL_START and trial_id is not None:
+                self._trial(info).start_marker = text  # stamped with its first sample
+            elif kind == TRIAL_END and trial_id is not None:
+                self._work.put(("end", text, self._trials.pop(int(trial_id), None)))
+            else:
+                self._work.put(("marker", text, None))
+
+    def close(self) -> None:
+        """Push what is queued, then close both outlets (recorders see the streams end)."""
+        self._work.put(("close",))
+        self._thread.join(5.0)
+
+    # -- the LSL thread ---------------------------------------------------------------------------
+    def _trial(self, info: dict) -> _Trial:  # under the lock
+        trial_id = int(info["trial_id"])
+        tr = self._trials.get(trial_id)
+        if tr is None:
+            tr = self._trials[trial_id] = _Trial(dict(info))
+        return tr
+
+    def _run(self) -> None:
+        while True:
+            job = self._work.get()
+            try:
+                if job[0] == "close":
+                    break
+                self._do(job)
+            except Exception:  # one bad push must not end the streams
+                traceback.print_exc()
+        self._samples = self._markers = None
+
+    def _do(self, job) -> None:
+        what = job[0]
+        if what == "open":
+            self._samples = self._open_samples(job[1])
+        elif what == "samples":
+            _, data, stamps, tr = job
+            if tr.start_marker is not None:
+                self._markers.push_sample([tr.start_marker], float(stamps[0]))
+                tr.start_marker = None
+            if self._samples is None:  # samples before any session start: open for them
+                self._samples = self._open_samples(tr.info.get("participant"))
+            self._samples.push_chunk(data, stamps)
+            tr.last = float(stamps[-1])
+            self.pushed += len(data)
+        elif what == "end":
+            _, text, tr = job
+            if tr is not None and tr.start_marker is not None:  # a trial with no samples
+                self._markers.push_sample([tr.start_marker], pylsl.local_clock())
+            at = tr.last if tr is not None and tr.last is not None else pylsl.local_clock()
+            self._markers.push_sample([text], at)
+        else:
+            self._markers.push_sample([job[1]], pylsl.local_clock())
+
+    def _open_samples(self, participant: str | None) -> pylsl.StreamOutlet:
+        info = pylsl.StreamInfo(SAMPLES_STREAM, "Robot", len(self.channels), RATE_HZ,
+                                pylsl.cf_double64, f"{self.source}:samples")
+        desc = info.desc()
+        desc.append_child_value("participant", participant or "")
+        desc.append_child_value("protocol", self.protocol)
+        desc.append_child_value("manufacturer", "lqrl-study")
+        chans = desc.append_child("channels")
+        for label, unit, kind in self.channels:
+            ch = chans.append_child("channel")
+            ch.append_child_value("label", label)
+            ch.append_child_value("unit", unit)
+            ch.append_child_value("type", kind)
+        bits = desc.append_child("flags")
+        for name, bit in FLAG_BITS.items():
+            bits.append_child_value(name, str(bit))
+        self._samples = None  # the old outlet (another participant) closes as it is dropped
+        return pylsl.StreamOutlet(info)
