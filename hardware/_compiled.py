@@ -233,36 +233,43 @@ def advance(w, p, reading, dt, nominal_dt, substeps, i2t_tc):
 _A = types.float64[:]
 
 
+#: the rows of the supervisor's per-joint bounds, as ``reading_fault`` takes them (one array:
+#: numba's dispatch costs ~75 ns per array, every tick)
+BOUND_ROWS = ("lo", "hi", "qd_max", "jump_rate")
+BOUND = indices("BoundRows", BOUND_ROWS)
+
+
 @_of("hardware.safety_checks:reading_fault")
-@njit(types.int64(_A, _A, _A, _A, _F, _A, _F, _A, _A, _A, types.int64[::1]), cache=True,
+@njit(types.int64(_A, _A, _A, _F, types.float64[:, ::1], _F, types.int64[::1]), cache=True,
       boundscheck=True)
-def reading_fault(q, qd, tau_h, prev_q, elapsed, jump_rate, jump_floor, lo, hi, qd_max, joint):
-    """``safety_checks.reading_fault``: returns the problem, its joint into ``joint[0]``."""
+def reading_fault(x, tau_h, prev_q, elapsed, bounds, jump_floor, joint):
+    """``safety_checks.reading_fault`` of the reading x = [q; q̇] with the bounds' rows
+    ``BOUND_ROWS``: returns the problem, its joint into ``joint[0]``."""
     joint[0] = -1
-    n = q.shape[0]
+    n = x.shape[0] // 2
     for j in range(n):
-        if not math.isfinite(q[j]):
+        if not math.isfinite(x[j]):
             return Problem.Q_NOT_FINITE
     for j in range(n):
-        if not math.isfinite(qd[j]):
+        if not math.isfinite(x[n + j]):
             return Problem.QD_NOT_FINITE
     for j in range(tau_h.shape[0]):
         if not math.isfinite(tau_h[j]):
             return Problem.TAU_H_NOT_FINITE
     worst = -math.inf
     for j in range(prev_q.shape[0]):
-        step = abs(q[j] - prev_q[j])
-        allowed = jump_rate[j] * elapsed + jump_floor
+        step = abs(x[j] - prev_q[j])
+        allowed = bounds[BOUND.jump_rate, j] * elapsed + jump_floor
         if step > allowed and step - allowed > worst:
             worst, joint[0] = step - allowed, j
     if joint[0] >= 0:
         return Problem.JUMP
     for j in range(n):
-        if q[j] < lo[j] or q[j] > hi[j]:
+        if x[j] < bounds[BOUND.lo, j] or x[j] > bounds[BOUND.hi, j]:
             joint[0] = j
             return Problem.SOFT_LIMIT
     for j in range(n):
-        if abs(qd[j]) > qd_max[j]:
+        if abs(x[n + j]) > bounds[BOUND.qd_max, j]:
             joint[0] = j
             return Problem.TOO_FAST
     return Problem.NONE

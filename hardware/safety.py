@@ -87,6 +87,7 @@ class Supervisor:
         self._zeros = np.zeros(n)
         self._joint, self._clamped = np.zeros(1, np.int64), np.zeros(n)  # the checks' outputs
         self._problem = Problem.NONE  # what the last reading check found
+        self._bounds_of = (None, None)  # the soft limits ``_bounds`` holds
         # the jump check: the most a joint can move per second, plus a few encoder counts
         self._jump_rate = 1.5 * self.qd_max
         self._jump_floor = 1e-3
@@ -197,12 +198,15 @@ class Supervisor:
             self._lo = np.minimum(self.q_lo, np.maximum(self._lo, q - self.recover_tol))
             self._hi = np.maximum(self.q_hi, np.minimum(self._hi, q + self.recover_tol))
             self.recovering = bool(np.any(self._lo < self.q_lo) or np.any(self._hi > self.q_hi))
+        lo, hi = self._lo, self._hi
+        if lo is not self._bounds_of[0] or hi is not self._bounds_of[1]:  # the limits moved
+            self._bounds = np.array([lo, hi, self.qd_max, self._jump_rate])  # BOUND_ROWS
+            self._bounds_of = (lo, hi)
         tau_h = _NONE if r.tau_h is None else r.tau_h
         jump = check_jump and self._prev_q is not None
         prev, elapsed = (self._prev_q, max(t - self._prev_t, 0.0)) if jump else (_NONE, 0.0)
         problem = self._problem = checks.reading_fault(
-            q, qd, tau_h, prev, elapsed, self._jump_rate, self._jump_floor, self._lo, self._hi,
-            self.qd_max, self._joint)
+            r.x, tau_h, prev, elapsed, self._bounds, self._jump_floor, self._joint)
         if not problem:  # Problem.NONE (an enum member's lookup costs a tick's µs)
             return None
         j = int(self._joint[0])

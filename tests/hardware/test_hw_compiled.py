@@ -96,7 +96,9 @@ def test_reading_fault_is_the_supervisors_reading_check():
         elapsed, rate, floor = RNG.uniform(0, 2e-3), RNG.uniform(5, 10, n), 1e-3
         lo, hi, qd_max = -RNG.uniform(1, 2, n), RNG.uniform(1, 2, n), RNG.uniform(4, 10, n)
         joint = np.zeros(1, np.int64)
-        got = kernels.reading_fault(q, qd, tau_h, prev, elapsed, rate, floor, lo, hi, qd_max,
+        bounds = np.array([{"lo": lo, "hi": hi, "qd_max": qd_max, "jump_rate": rate}[row]
+                           for row in kernels.BOUND_ROWS])
+        got = kernels.reading_fault(np.concatenate((q, qd)), tau_h, prev, elapsed, bounds, floor,
                                     joint)
         expected = safety_checks.reading_fault(q, qd, tau_h, prev, elapsed, rate, floor, lo, hi,
                                                qd_max)
