@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--console-token-file", default=None, metavar="PATH",
                    help="write the console's URL and per-run token there (JSON, mode 0600) "
                         "for lab scripts; removed when serve stops")
+    s.add_argument("--lsl", action="store_true",
+                   help="open Lab Streaming Layer outlets 'lqrl-study samples' (1 kHz) and "
+                        "'lqrl-study markers' for LabRecorder (off by default)")
 
     m = sub.add_parser("simulate", help="the paper's Section 6 simulations, or a simulated study")
     m.add_argument("scenario", choices=SCENARIOS, metavar="SCENARIO",

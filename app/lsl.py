@@ -59,6 +59,16 @@ TRIAL_START, TRIAL_END = "trial_start", "trial_end"
 THETA_UNITS = ("rad",) * 6 + ("rad/s",)
 
 
+def use_loopback_only(session: str) -> None:
+    """Keep this process's LSL on the machine (loopback, IPv4, machine-scope discovery, its own
+    session id: another program's streams are not seen, nor its own elsewhere) — for the
+    benchmark and the tests. Effective only before the process's first LSL call; ``serve``
+    never calls it: there liblsl reads the lab's own configuration (lsl_api.cfg, LSLAPICFG)."""
+    pylsl.set_config_content(
+        "[ports]\nIPv6 = disable\n[multicast]\nResolveScope = machine\n"
+        f"ListenAddress = 127.0.0.1\n[lab]\nSessionID = {session}\n[log]\nlevel = -3\n")
+
+
 def channels(joints=WRIST_JOINTS, params=WRIST_PARAMS,
              theta_units=THETA_UNITS) -> list[tuple[str, str, str]]:
     """(label, unit, type) of every channel of the samples stream, in ``FIELDS`` order."""

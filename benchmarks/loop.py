@@ -1,10 +1,13 @@
 """What ``lqrl-study bench --loop`` measures: the 1 kHz controller with the twin, in its own
 process, (a) bare and (b) while a viser server in this process streams the state at 50 Hz to
-a connected client — in the same run — and the twin's speed unpaced.
+a connected client and, when the caller gives a listener, (c) while every drained batch also
+goes to that listener (``serve --lsl``'s outlets, with an inlet reading them) — in the same
+run — and the twin's speed unpaced.
 
-Both phases run the same trial (LQR+L, the realistic simulated participant pushing) and this
-process drains the ring at the same rate; only the viser streaming differs. The numbers come
-from the recorded samples (their measured times and lateness) and the loop's miss counter.
+All phases run the same trial (LQR+L, the realistic simulated participant pushing) and this
+process drains the ring at the same rate; only the viser streaming or the listener differs.
+The numbers come from the recorded samples (their measured times and lateness) and the loop's
+miss counter.
 """
 
 from __future__ import annotations
@@ -62,11 +65,17 @@ def twin_speed(seconds: float = 35.0) -> dict:
 
 
 class _Streamer(threading.Thread):
-    """Drains the controller at ``hz``; with a viser server, also streams to it."""
+    """Drains the controller at ``hz``; with a viser server, also streams to it; with a
+    listener, hands it every batch (as the recorder does, ``listener.samples(batch, trial)``)."""
 
-    def __init__(self, proc: ControllerProcess, hz: float, server=None):
+    #: the trial the listener is told the samples belong to
+    TRIAL = {"participant": "bench", "step": 0, "strategy": "lqrl", "task": "training",
+             "attempt": 1, "trial_id": 1, "kind": "practice"}
+
+    def __init__(self, proc: ControllerProcess, hz: float, server=None, listener=None):
         super().__init__(daemon=True)
         self.proc, self.period, self.server = proc, 1.0 / hz, server
+        self.listener = listener
         self.chunks: list[np.ndarray] = []
         self.frames = 0
         self.running = threading.Event()
@@ -86,6 +95,8 @@ class _Streamer(threading.Thread):
             s = self.proc.drain()
             if self.collect and len(s):
                 self.chunks.append(s)
+            if self.listener is not None and len(s):
+                self.listener.samples(s, self.TRIAL)
             if self.server is not None and len(s):
                 q = s["q"][-500:]
                 trail = np.roll(trail, -len(q), axis=0)
@@ -160,8 +171,10 @@ def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict
     }
 
 
-def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
-    """The loop's rate, lateness and misses, bare and with the viser server streaming."""
+def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -> dict:
+    """The loop's rate, lateness and misses, bare, with the viser server streaming and, given
+    ``listener(proc)`` (it returns an object with ``samples``, ``close()`` and a ``stats()``
+    dict), with that listener fed."""
     import viser
 
     proc = ControllerProcess("twin", participant="realistic", seed=0)
@@ -185,6 +198,17 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
         with_ui["frames_per_s"] = streamer.frames / (seconds + 0.5)
         streamer.running.clear()
         streamer.join()
+        if listener is not None:
+            sink = listener(proc)
+            try:
+                feeder = _Streamer(proc, stream_hz, listener=sink)
+                feeder.start()
+                with_listener = _phase(proc, feeder, seconds)
+                feeder.running.clear()
+                feeder.join()
+            finally:
+                sink.close()
+            with_listener.update(sink.stats())
         priority = proc.status().get("priority")
     finally:
         if stop_client is not None:
@@ -194,8 +218,13 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0) -> dict:
                 server.stop()
         proc.stop()
     p99_ratio = with_ui["late_p99_us"] / max(bare["late_p99_us"], 1e-3)
-    return {"loop": {"bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
-                     "priority": priority, "stream_hz": stream_hz}}
+    out = {"bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
+           "priority": priority, "stream_hz": stream_hz}
+    if listener is not None:
+        out["with_listener"] = with_listener
+        out["p99_ratio_listener_over_bare"] = (with_listener["late_p99_us"]
+                                               / max(bare["late_p99_us"], 1e-3))
+    return {"loop": out}
 
 
 def python_speed(n: int = 20000) -> float:
@@ -216,10 +245,10 @@ def machine() -> dict:
             "load_avg_1min": float(load[0]), "python_100_flops_us": python_speed()}
 
 
-def measure(seconds: float = 5.0) -> dict:
-    """Everything ``bench --loop`` reports, in one run."""
+def measure(seconds: float = 5.0, listener=None) -> dict:
+    """Everything ``bench --loop`` reports, in one run (``listener``: see ``measure_loop``)."""
     out = {"machine": machine()}
-    out.update(measure_loop(seconds))
+    out.update(measure_loop(seconds, listener=listener))
     out.update(twin_speed())
     # the twin's step in units of "100 Python float multiply-adds" on this machine: divide a
     # machine's own python_100_flops_us into 1e3 / this to estimate its real-time factor

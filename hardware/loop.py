@@ -181,6 +181,7 @@ class Loop:
             self.ctrl.fresh = False
             self.ctrl_t0 = now
             self.trial_end = spec.duration
+            self.status.f.origin[0] = now  # a sample's tick is origin + t
             self.mode = "trial"
             self.status.f.trial_running[0] = 1.0
             self.status.f.trial_seq[0] += 1
@@ -242,6 +243,8 @@ class Loop:
                 if pause:  # the simulated world waits for the loop: one period passes
                     self.ctrl_t0 += dt - period
                     dt = period
+                    if self.mode == "trial":
+                        f.origin[0] = self.ctrl_t0
             # -- inputs that never block (the heartbeat first: a re-enable may follow it)
             hb = f.parent_hb[0]
             if hb != self.hb_seen:

@@ -65,6 +65,7 @@ STATUS = np.dtype([
     ("state", "f8"),  # a State
     ("trial_running", "f8"),  # 1 while a trial runs
     ("t", "f8"),  # the controller's time (s)
+    ("origin", "f8"),  # monotonic time of the running (or last) trial's t = 0 (s)
     ("q", *_VEC), ("qd", *_VEC), ("u_h", *_VEC),  # the last tick's sample
     ("dt", "f8"),  # the last tick's measured dt (s)
     ("trial_seq", "f8"),  # trials started

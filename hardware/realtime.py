@@ -294,7 +294,9 @@ class ControllerProcess:
         """rate_hz, late_p50_us, late_p99_us, late_max_us, missed, state, fault, trial_running,
         t, alive — and the live q, qd, u_h, the tick count, the last measured dt, the samples
         ``lost`` (overwritten before a drain took them), the scheduling ``priority`` and the
-        loop's ``stalls`` (gaps over 10 ms) with the longest, ``stall_max_ms``."""
+        loop's ``stalls`` (gaps over 10 ms) with the longest, ``stall_max_ms``; ``origin``: the
+        monotonic time of the running (or last) trial's t = 0, so a sample's tick is origin + t
+        (it moves on at a STALLED sample when a simulated robot's time paused)."""
         with self._memory() as mem:
             if mem is not None:
                 v = mem.status.snapshot()
@@ -325,7 +327,7 @@ class ControllerProcess:
             "rate_hz": float(rate), "late_p50_us": float(p50), "late_p99_us": float(p99),
             "late_max_us": lmax, "missed": int(v["missed"]), "state": state,
             "fault": fault if state in ("safe", "fault") else None,
-            "trial_running": trial_running, "t": float(v["t"]),
+            "trial_running": trial_running, "t": float(v["t"]), "origin": float(v["origin"]),
             "alive": alive, "q": v["q"], "qd": v["qd"], "u_h": v["u_h"],
             "ticks": int(v["ticks"]), "dt": float(v["dt"]),
             "trials_started": int(v["trial_seq"]), "lost": self.lost,

@@ -9,15 +9,18 @@ import numpy as np
 import pylsl
 import pytest
 
-from app.lsl import MARKERS_STREAM, SAMPLES_STREAM, LslOutlets, channels, rows, tick_times
+from app.lsl import (
+    MARKERS_STREAM,
+    SAMPLES_STREAM,
+    LslOutlets,
+    channels,
+    rows,
+    tick_times,
+    use_loopback_only,
+)
 from hardware.samples import STALLED, sample_dtype
 
-#: loopback only, and a session of this test run's own: no stream leaves the machine or meets
-#: another run's (liblsl reads its configuration once, at its first use in the process)
-LSL_CONFIG = (f"[ports]\nIPv6 = disable\n[multicast]\nResolveScope = machine\n"
-              f"ListenAddress = 127.0.0.1\n[lab]\nSessionID = lqrl-test-{os.getpid()}\n"
-              "[log]\nlevel = -3\n")
-pylsl.set_config_content(LSL_CONFIG)
+use_loopback_only(f"lqrl-test-{os.getpid()}")  # before this process's first LSL call
 
 
 def inlet(name: str, timeout: float = 10.0) -> pylsl.StreamInlet:
