@@ -34,9 +34,9 @@ from app.access import (
     write_token_file,
 )
 from app.console import Console
+from app.controller_keeper import ControllerKeeper
 from app.display import ParticipantDisplay
 from app.live import Publisher
-from app.questionnaire_view import QuestionnaireDesk
 from app.runtime import StudyApp
 from app.servers import bind, check_free
 from lqrl.errors import InputError
@@ -69,9 +69,12 @@ def _open_store(data: Path, protocol):
 
 
 class Served:
-    """Everything ``serve`` runs, built and started; ``close()`` stops it all (robot safe)."""
+    """Everything ``serve`` runs, built and started; ``close()`` stops it all (robot safe).
 
-    def __init__(self, args, make_process):
+    ``listeners`` hear every stored sample batch and the session's events (app.listeners).
+    """
+
+    def __init__(self, args, make_process, listeners=()):
         from study.session import SessionManager
 
         console_host = "127.0.0.1"  # never another interface (and a token for other pages)
@@ -84,6 +87,7 @@ class Served:
         data = Path(args.data)
         protocol = load_protocol(args.protocol) if args.protocol else None
         self.store = self.app = self.publisher = self.console = None
+        self.listeners = list(listeners)
         self.process = None
         self.servers = []
         self.token = new_token()  # the console's per-run secret (app.access)
@@ -121,32 +125,29 @@ class Served:
         self.process = make_process()
         self.process.start()
         self.store = _open_store(data, protocol)
-        app = self.app = StudyApp(self.store, make_process, session_cls, process=self.process,
-                                  log=log)
+        keeper = ControllerKeeper(make_process, process=self.process)
         limits = getattr(self.process, "limits", None)
         twin = args.robot == "twin"
         display = self.display = ParticipantDisplay(
-            participant_server, limits=limits, on_handle=app.set_handle if twin else None)
+            participant_server, limits=limits, on_handle=keeper.set_handle if twin else None)
         mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
         mirror.show_learned(True)  # the experimenter sees what the robot has learned
-        app.mirror = mirror
-        app.display = display
-        console = self.console = Console(console_server, app, twin=twin)
-        app.console = console
-        app.questionnaires = QuestionnaireDesk(participant_server, app.due_questionnaire,
-                                               app.submit_answers)
+        app = self.app = StudyApp(self.store, keeper, session_cls, log=log,
+                                  listeners=self.listeners, display=display, mirror=mirror,
+                                  participant_server=participant_server)
+        console = self.console = Console(console_server, desk=app.desk, model=app.model,
+                                         presence=app.presence,
+                                         show_learned=app.participant.show_learned, twin=twin)
 
-        def slow(frame, status):
-            console.beat()
-            console.update(frame, status)
+        def slow(frame, status, display_stats):
+            app.presence.beat()
+            console.update(frame, status, display_stats)
             if frame is not None:
                 mirror.update(frame)
-            display.set_message(app.participant_message(status.get("state", "idle"))
-                                or display.message_for(status))
+            display.set_message(app.participant.message() or display.message_for(status))
 
-        self.publisher = Publisher(app.tee.pull, app.tee.status, display=display.update,
+        self.publisher = Publisher(keeper.tee.pull, keeper.tee.status, display=display.update,
                                    console=slow)
-        app.publisher = self.publisher
         app.start()
         self.publisher.start()
         if token_file is not None:  # last: a lab script waiting for it finds serve ready
@@ -156,12 +157,10 @@ class Served:
     def close(self, reason: str = "stopped by the experimenter") -> bool:
         """Stop everything; ``reason`` marks a running trial. False when a controller was
         running and could not confirm that it released (disabled) the robot."""
-        process = self.app.tee.process if self.app is not None else self.process
+        process = self.app.keeper.tee.process if self.app is not None else self.process
         remove_token_file(self.token_file)
         if self.publisher is not None:
             self.publisher.stop()
-        if self.console is not None:
-            self.console.stop()
         if self.app is not None:
             self.app.shutdown(reason)
         elif self.process is not None:

@@ -5,10 +5,9 @@ ticks, the interaction indicator, faults in plain words) and tabs for the sessio
 plan and progress, start / abort / redo, questionnaire progress, end of session) and θ against
 θ*. The console's scene shows what the participant sees.
 
-Only one console at a time: a second tab is told so and gets no controls (it takes over when the
-first one closes). While a console is open it sends the controller's heartbeat; when the last
-console tab closes (and none comes back within ``GRACE_S``, e.g. a reload) the heartbeat stops
-and the app aborts any trial and puts the robot in its safe state.
+Only one console at a time (app.console_presence): a second tab is told so and gets no controls
+(it takes over when the first one closes); the presence sends the controller's heartbeat while a
+console is open.
 """
 
 from __future__ import annotations
@@ -16,16 +15,12 @@ from __future__ import annotations
 import html
 import math
 import threading
-import time
 
 import numpy as np
 
 from app.display import Frame
 from lqrl.errors import InputError
 
-HEARTBEAT_HZ = 20.0
-#: a console that reconnects within this time (a reload, a network blip) keeps the robot going
-GRACE_S = 1.0
 THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
 
 
@@ -88,39 +83,31 @@ def status_text(status: dict, frame: Frame | None, duration: float | None,
 
 
 class Console:
-    """The console on ``server`` (bound to 127.0.0.1 by the caller) driving ``app``.
+    """The console on ``server`` (bound to 127.0.0.1 by the caller).
 
-    ``app`` is the serve command's runtime (app.cmd_serve.StudyApp): it owns the controller
-    process and the session manager; the console only calls it.
+    Its buttons call ``desk`` (app.study_desk.StudyDesk); what it shows comes from ``model``
+    (app.console_model.ConsoleModel); ``presence`` (app.console_presence.ConsolePresence) says
+    which tab has the controls; ``show_learned(on)`` is the participant side's switch for the
+    learned trajectory.
     """
 
-    def __init__(self, server, app, *, twin: bool = True):
+    def __init__(self, server, *, desk, model, presence, show_learned, twin: bool = True):
         self.server = server
-        self.app = app
+        self.desk = desk
+        self.model = model
+        self.presence = presence
+        self.show_learned = show_learned
         self.twin = twin
         self._lock = threading.RLock()
-        self.active = None  # the client that has the controls
-        self.waiting: list = []
         self.h: dict = {}  # the active client's handles
-        self._lost_at: float | None = None  # when the last console tab went away
         self._last_plan = None
-        self._stop = threading.Event()
-        self._heartbeat = threading.Thread(target=self._beat, name="heartbeat", daemon=True)
         server.gui.set_panel_label("lqrl-study — experimenter console")
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
-        self._heartbeat.start()
 
     # -- who has the console ----------------------------------------------------------------
     def _connect(self, client) -> None:
-        with self._lock:
-            first = self.active is None
-            if first:
-                self.active = client
-                self._lost_at = None
-            else:
-                self.waiting.append(client)
-        if first:  # built outside the lock: the heartbeat must never wait for a GUI build
+        if self.presence.connect(client):  # built outside any lock: the heartbeat never waits
             self._build(client)
             return
         client.gui.add_markdown(
@@ -130,51 +117,19 @@ class Console:
         )
 
     def _disconnect(self, client) -> None:
-        with self._lock:
-            if client in self.waiting:
-                self.waiting.remove(client)
-                return
-            if self.active is None or client.client_id != self.active.client_id:
-                return
-            self.active, self.h = None, {}
-            promoted = self.waiting.pop(0) if self.waiting else None
-            if promoted is not None:
-                self.active = promoted
-            else:
-                self._lost_at = time.monotonic()
+        active = self.presence.active
+        was_active = active is not None and active.client_id == client.client_id
+        promoted = self.presence.disconnect(client)
+        if was_active:
+            with self._lock:
+                self.h = {}
         if promoted is not None:
             promoted.gui.reset()
             self._build(promoted)
 
     @property
     def connected(self) -> bool:
-        with self._lock:
-            return self.active is not None
-
-    def beat(self) -> None:
-        """Send the controller's heartbeat if a console is open (or within the grace time);
-        after the grace, the console is lost. Called by the heartbeat thread and, so that one
-        starved thread cannot stop the robot on a busy machine, by the app's other threads."""
-        lost = self._lost_at  # plain reads: never wait for a lock to send the heartbeat
-        gone = lost is not None and time.monotonic() - lost > GRACE_S
-        beat = self.active is not None or (lost is not None and not gone)
-        if gone:
-            with self._lock:
-                if self._lost_at is not lost or self.active is not None:
-                    gone = False  # a console came back meanwhile
-                else:
-                    self._lost_at = None
-        if beat:
-            self.app.heartbeat()
-        elif gone:
-            self.app.console_lost()
-
-    def _beat(self) -> None:
-        while not self._stop.wait(1.0 / HEARTBEAT_HZ):
-            self.beat()
-
-    def stop(self) -> None:
-        self._stop.set()
+        return self.presence.connected
 
     # -- building the controls --------------------------------------------------------------
     def _build(self, client) -> None:
@@ -182,18 +137,18 @@ class Console:
         h = {}
         h["estop"] = gui.add_button("EMERGENCY STOP", color="red", icon=None,
                                     hint="stop the robot now (safe state)")
-        h["estop"].on_click(lambda _e: self._act(self.app.estop))
+        h["estop"].on_click(lambda _e: self._act(self.desk.estop))
         # make the e-stop large: viser buttons have one size, so style this one by its id
         gui.add_html(f"<style>[id='{h['estop']._impl.uuid}']{{height:4.2em !important;"
                      "font-size:1.35em !important;font-weight:700 !important}</style>")
         h["reenable"] = gui.add_button("Re-enable the robot", color="orange", disabled=True,
                                        hint="leave the safe state (when its cause is gone)")
-        h["reenable"].on_click(lambda _e: self._act(self.app.reenable))
+        h["reenable"].on_click(lambda _e: self._act(self.desk.reenable))
         if self.twin:
             h["restart"] = gui.add_button(
                 "Restart the simulated robot", disabled=True,
                 hint="when the twin cannot be re-enabled (it fell outside its soft limits)")
-            h["restart"].on_click(lambda _e: self._act(self.app.restart_robot))
+            h["restart"].on_click(lambda _e: self._act(self.desk.restart_robot))
         h["status"] = gui.add_html(_box(["<b>Robot:</b> starting…"], 8.6))
         h["message"] = gui.add_html(_box([], 4.3))
         tabs = gui.add_tab_group()
@@ -204,7 +159,7 @@ class Console:
                 h["open"] = gui.add_button("Open this participant")
                 h["code"] = gui.add_text("New code", "", hint="pseudonymous code, no names")
                 h["register"] = gui.add_button("Register new participant")
-            h["open"].on_click(lambda _e: self._act(self.app.select, h["pick"].value))
+            h["open"].on_click(lambda _e: self._act(self.desk.select, h["pick"].value))
             h["register"].on_click(lambda _e: self._act(self._register))
             with gui.add_folder("Trial", expand_by_default=True):
                 h["next"] = gui.add_markdown("")
@@ -215,16 +170,16 @@ class Console:
                 h["learned"] = gui.add_checkbox(
                     "Show learned trajectory to participant", False,
                     hint="off by default, as in the paper")
-            h["start"].on_click(lambda _e: self._act(self.app.start_next))
-            h["abort"].on_click(lambda _e: self._act(self.app.abort))
-            h["redo"].on_click(lambda _e: self._act(self.app.redo))
-            h["learned"].on_update(lambda _e: self.app.show_learned(h["learned"].value))
+            h["start"].on_click(lambda _e: self._act(self.desk.start_next))
+            h["abort"].on_click(lambda _e: self._act(self.desk.abort))
+            h["redo"].on_click(lambda _e: self._act(self.desk.redo))
+            h["learned"].on_update(lambda _e: self.show_learned(h["learned"].value))
             with gui.add_folder("Questionnaires", expand_by_default=True):
                 h["quest"] = gui.add_markdown("")
             with gui.add_folder("Plan", expand_by_default=False):
                 h["plan"] = gui.add_markdown("")
             h["end"] = gui.add_button("End session", disabled=True)
-            h["end"].on_click(lambda _e: self._act(self.app.end_session))
+            h["end"].on_click(lambda _e: self._act(self.desk.end_session))
         with tabs.add_tab("θ vs θ*"):
             h["theta"] = gui.add_markdown("no trial yet")
         with self._lock:
@@ -233,7 +188,7 @@ class Console:
 
     def _register(self) -> None:
         code = self.h["code"].value.strip()
-        self.app.register(code)
+        self.desk.register(code)
         self.h["code"].value = ""
 
     def _act(self, fn, *args) -> None:
@@ -258,7 +213,7 @@ class Console:
             h = self.h
         if not h:
             return
-        view = self.app.session_view()
+        view = self.model.session_view()
         codes = view["participants"] or ["—"]
         h["pick"].options = codes
         if view["participant"] in codes:
@@ -276,15 +231,15 @@ class Console:
             h["plan"].content = view["plan"]
             self._last_plan = view["plan"]
 
-    def update(self, frame: Frame | None, status: dict) -> None:
-        """Live status (from the publisher, a few times a second)."""
+    def update(self, frame: Frame | None, status: dict, display_stats: dict) -> None:
+        """Live status (from the publisher, a few times a second, with its own numbers)."""
         with self._lock:
             h = self.h
         if not h:
             return
-        trial = self.app.trial_info()
+        trial = self.model.trial_info()
         h["status"].content = status_text(status, frame, trial.get("duration"),
-                                          self.app.display_stats())
+                                          display_stats)
         safe = status.get("state") in ("safe", "fault") and status.get("alive", True)
         h["reenable"].disabled = not (safe and not status.get("trial_running"))
         if "restart" in h:
@@ -293,5 +248,5 @@ class Console:
         if frame is not None and trial.get("theta_star") is not None:
             h["theta"].content = (f"**{trial.get('label', '')}**\n\n"
                                   + theta_table(frame.theta, np.asarray(trial["theta_star"])))
-        if self.app.session_changed():
+        if self.model.session_changed():
             self.refresh_session()

@@ -27,8 +27,8 @@ class Publisher:
 
     ``status()`` is the controller's status dict. ``display(frame)`` runs every round that has a
     sample (and should hand its messages to the network before it returns);
-    ``console(frame, status)`` about ``console_hz`` times a second, in its own thread (frame
-    may be None).
+    ``console(frame, status, stats)`` about ``console_hz`` times a second, in its own thread
+    (frame may be None; stats: ``stats()``, the display's rate and delays).
 
     The delay of a round is the newest sample's age when the display update has left: the
     controller's clock at the pull (status ``t``, its latest tick) minus the sample's time, plus
@@ -37,7 +37,7 @@ class Publisher:
 
     def __init__(self, pump: Callable[[], np.ndarray], status: Callable[[], dict], *,
                  display: Callable[[Frame], None] | None = None,
-                 console: Callable[[Frame | None, dict], None] | None = None,
+                 console: Callable[[Frame | None, dict, dict], None] | None = None,
                  rate_hz: float = 60.0, console_hz: float = 8.0, trail_points: int = 120):
         self.pump, self.status = pump, status
         self.display, self.console = display, console
@@ -71,7 +71,7 @@ class Publisher:
     def _run_console(self) -> None:
         while not self._stop.wait(self.console_period):
             try:
-                self.console(self.frame, self.status_now or self.status())
+                self.console(self.frame, self.status_now or self.status(), self.stats())
             except Exception:
                 self.errors += 1
                 if self.errors <= 3:

@@ -15,9 +15,9 @@ from app.cli import main
 
 
 def _start_a_trial(app) -> None:
-    app.register("P01")
-    app.start_next()
-    if runtime.wait_for(lambda: app.session.progress()["samples"] > 200, 60):
+    app.desk.register("P01")
+    app.desk.start_next()
+    if runtime.wait_for(lambda: app.desk.session.progress()["samples"] > 200, 60):
         print("trial running", flush=True)
 
 

@@ -273,7 +273,7 @@ def test_a_foreign_page_cannot_register_a_participant_or_press_the_estop_of_serv
         _refused(lambda: raw_page(args.participant_port, origin="http://evil.example"))
         time.sleep(0.5)
         assert not served.console.connected and served.console.h == {}
-        assert "estop" not in made[0].calls and served.app.session.participant_id is None
+        assert "estop" not in made[0].calls and served.app.desk.session.participant_id is None
         # the console's own page (the printed URL) has every control: e-stop pressed
         with raw_page(port, origin=origin, query=f"?token={served.token}") as ws:
             become_client(ws)

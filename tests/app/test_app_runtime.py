@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from app_helpers import ThreadProcess
 
+from app.controller_keeper import ControllerKeeper
 from app.runtime import StudyApp, wait_for
 from lqrl.errors import InputError
 from study.protocol import load_protocol
@@ -22,7 +23,7 @@ def app(tmp_path, protocol_file):
         made.append(ThreadProcess(speed=4.0))
         return made[-1]
 
-    a = StudyApp(store, make, SessionManager, log=lambda m: None)
+    a = StudyApp(store, ControllerKeeper(make), SessionManager, log=lambda m: None)
     a.made = made
     a.start()
     yield a
@@ -31,16 +32,16 @@ def app(tmp_path, protocol_file):
 
 
 def _finish(app, timeout=5.0):
-    assert wait_for(lambda: app.session.state != "running", timeout)
+    assert wait_for(lambda: app.desk.session.state != "running", timeout)
 
 
 def test_a_trial_is_stored_whole_and_the_session_moves_on(app):
-    app.register("P01")
-    assert app.session_view()["can_start"]
-    app.start_next()
+    app.desk.register("P01")
+    assert app.model.session_view()["can_start"]
+    app.desk.start_next()
     shown = []
-    while app.session.state == "running":  # the display pulls at the same time
-        s = app.tee.pull()
+    while app.desk.session.state == "running":  # the display pulls at the same time
+        s = app.keeper.tee.pull()
         if s is not None:
             shown.append(s)
     _finish(app)
@@ -50,17 +51,17 @@ def test_a_trial_is_stored_whole_and_the_session_moves_on(app):
     assert len(stored) == 1000  # 1 s at 1 kHz: nothing lost between display and store
     assert np.array_equal(stored["t"], np.arange(1000) * 1e-3)
     assert sum(len(s) for s in shown) > 0
-    assert "2/" in app.session_view()["next"]
+    assert "2/" in app.model.session_view()["next"]
 
 
 def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
-    app.register("P02")
-    app.start_next()
-    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
-    app.abort()
-    view = app.session_view()
+    app.desk.register("P02")
+    app.desk.start_next()
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    app.desk.abort()
+    view = app.model.session_view()
     assert "attempt 2" in view["start_label"]
-    app.redo()
+    app.desk.redo()
     _finish(app)
     trials = app.store.trials()
     assert list(trials["status"]) == ["aborted", "complete"]
@@ -69,35 +70,35 @@ def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
 
 
 def test_controller_dying_mid_trial_marks_it_and_the_study_goes_on(app):
-    app.register("P03")
-    app.start_next()
-    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.desk.register("P03")
+    app.desk.start_next()
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
     app.made[-1].die()
     assert wait_for(lambda: len(app.made) == 2, 3)
     assert list(app.store.trials()["status"]) == ["aborted"]
-    assert "stopped unexpectedly" in app.session_view()["next"]
-    app.start_next()  # the new controller runs the redo
+    assert "stopped unexpectedly" in app.model.session_view()["next"]
+    app.desk.start_next()  # the new controller runs the redo
     _finish(app)
     assert list(app.store.trials()["status"]) == ["aborted", "complete"]
 
 
 def test_closing_the_console_mid_trial_makes_the_robot_safe(app):
-    app.register("P04")
-    app.start_next()
-    app.console_lost()
+    app.desk.register("P04")
+    app.desk.start_next()
+    app.desk.console_lost()
     assert app.made[-1].status()["state"] == "safe"
     assert list(app.store.trials()["status"]) == ["aborted"]
     with pytest.raises(InputError, match="re-enable"):
-        app.start_next()
-    app.reenable()
-    app.start_next()
+        app.desk.start_next()
+    app.desk.reenable()
+    app.desk.start_next()
     _finish(app)
 
 
 def test_stopping_serve_mid_trial_stores_it_marked(app):
-    app.register("P05")
-    app.start_next()
-    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.desk.register("P05")
+    app.desk.start_next()
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
     app.shutdown("serve stopped (Ctrl-C)")
     trials = app.store.trials()
     assert list(trials["status"]) == ["aborted"]
@@ -106,48 +107,48 @@ def test_stopping_serve_mid_trial_stores_it_marked(app):
 
 
 def test_questionnaire_is_due_after_the_block_and_stored_once(app):
-    app.register("P06")
-    while app.session.state in ("familiarisation", "recorded"):
-        app.start_next()
+    app.desk.register("P06")
+    while app.desk.session.state in ("familiarisation", "recorded"):
+        app.desk.start_next()
         _finish(app)
-    assert app.session.state == "questionnaire"
-    strategy, items = app.due_questionnaire()
+    assert app.desk.session.state == "questionnaire"
+    strategy, items = app.participant.due_questionnaire()
     assert strategy == "lqrl" and len(items) == 8
-    app.submit_answers({it.id: 5 for it in items})
+    app.desk.submit_answers({it.id: 5 for it in items})
     answers = app.store.answers()
     assert len(answers) == 8 and set(answers["value"]) == {5}
-    assert app.due_questionnaire() is None
+    assert app.participant.due_questionnaire() is None
     with pytest.raises(InputError):
-        app.submit_answers({it.id: 5 for it in items})
+        app.desk.submit_answers({it.id: 5 for it in items})
 
 
 def test_the_twin_can_be_restarted_between_trials_but_not_during_one(app):
-    app.register("P07")
-    app.start_next()
+    app.desk.register("P07")
+    app.desk.start_next()
     with pytest.raises(InputError, match="abort it first"):
-        app.restart_robot()
-    app.abort()
+        app.desk.restart_robot()
+    app.desk.abort()
     app.made[-1].estop()
-    app.restart_robot()
+    app.desk.restart_robot()
     assert len(app.made) == 2 and app.made[-1].status()["state"] == "idle"
     assert "stop" in app.made[0].calls and "start" in app.made[-1].calls
-    app.start_next()
+    app.desk.start_next()
     _finish(app)
     assert list(app.store.trials()["status"]) == ["aborted", "complete"]
 
 
 def test_a_controller_gone_while_serve_stops_is_not_restarted(app):
-    app.register("P08")
-    app.start_next()
-    assert wait_for(lambda: app.tee.status()["t"] > 0.1, 3)
+    app.desk.register("P08")
+    app.desk.start_next()
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
     app.made[-1].die()  # the controller goes as serve stops
     app.shutdown("stopped by the experimenter")
-    app.record_round()  # a recorder round that comes late
-    assert len(app.made) == 1 and app.restarts == 0
+    app.recorder.round()  # a recorder round that comes late
+    assert len(app.made) == 1 and app.keeper.restarts == 0
     events = app.store.events()
     assert "controller_restart" not in set(events["kind"])
     with pytest.raises(InputError, match="stopping"):
-        app.restart_robot()
+        app.desk.restart_robot()
     assert len(app.made) == 1
 
 
@@ -159,12 +160,12 @@ def test_a_controller_that_cannot_be_started_again_is_reported_once(tmp_path, pr
         made.append(ThreadProcess(fail_start=None if not made else "the card is gone"))
         return made[-1]
 
-    a = StudyApp(store, make, SessionManager, log=logged.append)
+    a = StudyApp(store, ControllerKeeper(make), SessionManager, log=logged.append)
     a.start()
     try:
         made[0].die()
         assert wait_for(lambda: len(made) == 2, 3)
-        assert wait_for(lambda: "could not be started again" in a.session_view()["next"], 3)
+        assert wait_for(lambda: "could not be started again" in a.model.session_view()["next"], 3)
         time.sleep(0.5)  # ten recorder rounds: no retry loop
         assert len(made) == 2 and len(logged) == 1 and "the card is gone" in logged[0]
     finally:

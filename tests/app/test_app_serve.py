@@ -61,11 +61,11 @@ def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_s
         robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path, duration=5.0)),
         console_port=_port(), participant_port=_port(), participant_host="127.0.0.1")
     served = Served(args, _process_factory("twin"))
-    process = served.app.tee.process
+    process = served.app.keeper.tee.process
     try:
-        served.app.register("P01")
-        served.app.start_next()
-        assert wait_for(lambda: served.app.session.progress()["samples"] > 300, 20)
+        served.app.desk.register("P01")
+        served.app.desk.start_next()
+        assert wait_for(lambda: served.app.desk.session.progress()["samples"] > 300, 20)
     finally:
         served.close("serve stopped (Ctrl-C)")
     assert not process.status()["alive"]  # the loop is gone: the robot was disabled on exit
@@ -92,18 +92,18 @@ def test_the_controller_process_dying_mid_trial_is_marked_and_the_study_resumes(
     served = _served(tmp_path)
     app = served.app
     try:
-        app.register("P01")
-        app.start_next()
-        assert wait_for(lambda: app.session.progress()["samples"] > 200, 20)
-        dead = app.tee.process
+        app.desk.register("P01")
+        app.desk.start_next()
+        assert wait_for(lambda: app.desk.session.progress()["samples"] > 200, 20)
+        dead = app.keeper.tee.process
         os.kill(dead._proc.pid, signal.SIGKILL)
-        assert wait_for(lambda: app.tee.process is not dead, 20)
+        assert wait_for(lambda: app.keeper.tee.process is not dead, 20)
         assert list(app.store.trials()["status"]) == ["aborted"]
-        assert "stopped unexpectedly" in app.session_view()["next"]
+        assert "stopped unexpectedly" in app.model.session_view()["next"]
         assert "controller_restart" in set(app.store.events()["kind"])
-        assert wait_for(lambda: app.tee.status().get("alive"), 10)
-        app.start_next()  # the redo runs on the new controller
-        assert wait_for(lambda: app.session.progress()["samples"] > 100, 20)
+        assert wait_for(lambda: app.keeper.tee.status().get("alive"), 10)
+        app.desk.start_next()  # the redo runs on the new controller
+        assert wait_for(lambda: app.desk.session.progress()["samples"] > 100, 20)
     finally:
         served.close()
 
