@@ -37,6 +37,7 @@ from app.console import Console
 from app.controller_keeper import ControllerKeeper
 from app.display import ParticipantDisplay
 from app.live import Publisher
+from app.review_view import ReviewView
 from app.runtime import StudyApp
 from app.servers import bind, check_free
 from lqrl.errors import InputError
@@ -88,6 +89,7 @@ class Served:
         protocol = load_protocol(args.protocol) if args.protocol else None
         self.store = self.app = self.publisher = self.console = None
         self.listeners = list(listeners)
+        self.lsl = None  # serve --lsl's outlets (app.lsl)
         self.process = None
         self.servers = []
         self.token = new_token()  # the console's per-run secret (app.access)
@@ -126,18 +128,29 @@ class Served:
         self.process.start()
         self.store = _open_store(data, protocol)
         keeper = ControllerKeeper(make_process, process=self.process)
+        if getattr(args, "lsl", False):  # liblsl is loaded only when asked for
+            from app.lsl import LslOutlets
+
+            self.lsl = LslOutlets(self.store.protocol().name,
+                                  lambda: keeper.status().get("origin"),
+                                  source=str(self.store.path.resolve()))
+            self.listeners.append(self.lsl)
         limits = getattr(self.process, "limits", None)
         twin = args.robot == "twin"
         display = self.display = ParticipantDisplay(
             participant_server, limits=limits, on_handle=keeper.set_handle if twin else None)
-        mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
+        mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False,
+                                    root="/live")
         mirror.show_learned(True)  # the experimenter sees what the robot has learned
         app = self.app = StudyApp(self.store, keeper, session_cls, log=log,
                                   listeners=self.listeners, display=display, mirror=mirror,
                                   participant_server=participant_server)
+        review = ReviewView(console_server, self.store, live=mirror, busy=app.desk.running,
+                            limits=limits)
         console = self.console = Console(console_server, desk=app.desk, model=app.model,
                                          presence=app.presence,
-                                         show_learned=app.participant.show_learned, twin=twin)
+                                         show_learned=app.participant.show_learned,
+                                         review=review, twin=twin)
 
         def slow(frame, status, display_stats):
             app.presence.beat()
@@ -165,6 +178,8 @@ class Served:
             self.app.shutdown(reason)
         elif self.process is not None:
             self.process.stop()
+        if self.lsl is not None:  # after the last trial's markers
+            self.lsl.close()
         for server in self.servers:
             with contextlib.redirect_stdout(io.StringIO()):  # viser's "Server stopped"
                 server.stop()
@@ -208,6 +223,9 @@ def _serve(args) -> int:
         print(f"participant display:  {served.urls[1]}{exposed}", flush=True)
         print(f"study file: {served.store.path}   robot: {args.robot}   Ctrl-C to stop",
               flush=True)
+        if served.lsl is not None:
+            print("LSL outlets: 'lqrl-study markers' now, 'lqrl-study samples' from a "
+                  "participant's session on", flush=True)
         while not stop.wait(0.5):
             pass
         print("stopping: robot to its safe state, storing data…", file=sys.stderr, flush=True)
