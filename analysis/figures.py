@@ -49,13 +49,14 @@ def fig8(descriptives: pd.DataFrame, measures: dict[str, MeasureAnalysis], strat
     fig, axes = plt.subplots(1, len(ANOVA_MEASURES), figsize=(3.6 * len(ANOVA_MEASURES), 3.4))
     _margins(fig)
     width = 0.8 / len(strategies)
+    # (measure, task, strategy) -> mean, sem: plain lookups while drawing
+    cells = descriptives.set_index(["measure", "task", "strategy"])[["mean", "sem"]]
+    cell = dict(zip(cells.index, cells.itertuples(index=False, name=None), strict=True))
     for ax, m in zip(np.atleast_1d(axes), ANOVA_MEASURES, strict=True):
-        desc = descriptives[descriptives["measure"] == m].set_index(["task", "strategy"])
         offsets = {s: (k - (len(strategies) - 1) / 2) * width for k, s in enumerate(strategies)}
         tops = {}
         for k, s in enumerate(strategies):
-            means = desc.loc[[(t, s) for t in tasks], "mean"].to_numpy()
-            sems = desc.loc[[(t, s) for t in tasks], "sem"].to_numpy()
+            means, sems = np.array([cell[(m, t, s)] for t in tasks]).T
             xs = np.arange(len(tasks)) + offsets[s]
             ax.bar(xs, means, width * 0.95, yerr=sems, capsize=2, label=labels.strategy(s),
                    color=labels.color(s, k), error_kw={"lw": 0.8})
@@ -69,19 +70,21 @@ def fig8(descriptives: pd.DataFrame, measures: dict[str, MeasureAnalysis], strat
         lo, hi = ax.get_ylim()
         span = hi - lo
         posthoc = measures[m].posthoc
+        significant = list(posthoc.loc[posthoc["significant"], ["task", "A", "B"]]
+                           .itertuples(index=False, name=None))
         down = all(mu <= 0 for _, mu, _ in tops.values())
         sign = -1.0 if down else 1.0
         for t in tasks:
             reach = max(sign * mu + se for _, mu, se in (tops[(t, s)] for s in strategies))
             level = max(reach, 0.0) + 0.04 * span
-            for r in posthoc[(posthoc["task"] == t) & posthoc["significant"]].itertuples():
-                _bracket(ax, tops[(t, r.A)][0], tops[(t, r.B)][0], sign * level,
+            for a, b in [(a, b) for task, a, b in significant if task == t]:
+                _bracket(ax, tops[(t, a)][0], tops[(t, b)][0], sign * level,
                          sign * 0.02 * span, "*", down)
                 level += 0.09 * span
-        marginal = posthoc[(posthoc["task"] == "all") & posthoc["significant"]]
-        if len(marginal):
-            text = "; ".join(f"{labels.strategy(r.A)} vs {labels.strategy(r.B)}*"
-                             for r in marginal.itertuples())
+        marginal = [(a, b) for task, a, b in significant if task == "all"]
+        if marginal:
+            text = "; ".join(f"{labels.strategy(a)} vs {labels.strategy(b)}*"
+                             for a, b in marginal)
             ax.text(0.5, 1.0, f"(all tasks) {text}", transform=ax.transAxes, ha="center",
                     va="bottom", fontsize=7)
         ax.relim()

@@ -201,10 +201,11 @@ def _posthoc_rows(table: pd.DataFrame, tasks: list[str]) -> list[list]:
 
 def _mean_sem_rows(desc: pd.DataFrame, measure: str, tasks, strategies) -> list[list]:
     """"mean ± SEM" per task (rows) × strategy (columns) of one measure."""
-    d = desc[desc["measure"] == measure].set_index(["task", "strategy"])
-    return [[labels.task(t, tasks)] + [f"{_f(d.loc[(t, s), 'mean'], 3)} ± "
-                                       f"{_f(d.loc[(t, s), 'sem'], 3)}" for s in strategies]
-            for t in tasks]
+    d = desc[desc["measure"] == measure]
+    cell = {(t, s): (mu, se) for t, s, mu, se in
+            d[["task", "strategy", "mean", "sem"]].itertuples(index=False, name=None)}
+    return [[labels.task(t, tasks)] + [f"{_f(cell[(t, s)][0], 3)} ± {_f(cell[(t, s)][1], 3)}"
+                                       for s in strategies] for t in tasks]
 
 
 def _svg(data: bytes) -> str:
