@@ -1,12 +1,16 @@
 """``serve --lsl`` on the twin with the real controller process: pylsl inlets resolve both
 streams; every stored sample arrives once, in order, 33 channels, each stamped with its own
-tick's time (within 2 ms); the markers are the stored trials and their abort."""
+tick's time (within 2 ms); the markers are the stored trials and their abort. Without --lsl
+no LSL library is even loaded."""
 
 import argparse
 import json
 import os
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pylsl
@@ -19,6 +23,7 @@ from app.runtime import wait_for
 from study.store import Store
 
 use_loopback_only(f"lqrl-test-{os.getpid()}")  # before this process's first LSL call
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _port():
@@ -130,3 +135,12 @@ def test_serve_lsl_streams_every_stored_sample_on_its_tick_and_the_trials_as_mar
     aborts = [m for m, _ in got if m["event"] == "abort"]
     assert [m["detail"] for m in aborts] == list(events.loc[events["kind"] == "abort", "detail"])
     assert [m["detail"] for m in aborts] == ["aborted by the experimenter"]
+
+
+def test_without_lsl_serve_loads_no_lsl_library():
+    code = ("import sys; from app.cli import build_parser; import app.cmd_serve; "
+            "assert build_parser().parse_args(['serve']).lsl is False; "
+            "assert 'pylsl' not in sys.modules, 'pylsl was imported'")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
