@@ -37,6 +37,7 @@ from app.console import Console
 from app.controller_keeper import ControllerKeeper
 from app.display import ParticipantDisplay
 from app.live import Publisher
+from app.review_view import ReviewView
 from app.runtime import StudyApp
 from app.servers import bind, check_free
 from lqrl.errors import InputError
@@ -138,14 +139,18 @@ class Served:
         twin = args.robot == "twin"
         display = self.display = ParticipantDisplay(
             participant_server, limits=limits, on_handle=keeper.set_handle if twin else None)
-        mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False)
+        mirror = ParticipantDisplay(console_server, limits=limits, on_handle=None, panel=False,
+                                    root="/live")
         mirror.show_learned(True)  # the experimenter sees what the robot has learned
         app = self.app = StudyApp(self.store, keeper, session_cls, log=log,
                                   listeners=self.listeners, display=display, mirror=mirror,
                                   participant_server=participant_server)
+        review = ReviewView(console_server, self.store, live=mirror, busy=app.desk.running,
+                            limits=limits)
         console = self.console = Console(console_server, desk=app.desk, model=app.model,
                                          presence=app.presence,
-                                         show_learned=app.participant.show_learned, twin=twin)
+                                         show_learned=app.participant.show_learned,
+                                         review=review, twin=twin)
 
         def slow(frame, status, display_stats):
             app.presence.beat()

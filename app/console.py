@@ -88,11 +88,13 @@ class Console:
     Its buttons call ``desk`` (app.study_desk.StudyDesk); what it shows comes from ``model``
     (app.console_model.ConsoleModel); ``presence`` (app.console_presence.ConsolePresence) says
     which tab has the controls; ``show_learned(on)`` is the participant side's switch for the
-    learned trajectory.
+    learned trajectory; ``review`` (app.review_view.ReviewView), when given, is the Review tab.
     """
 
-    def __init__(self, server, *, desk, model, presence, show_learned, twin: bool = True):
+    def __init__(self, server, *, desk, model, presence, show_learned, review=None,
+                 twin: bool = True):
         self.server = server
+        self.review = review
         self.desk = desk
         self.model = model
         self.presence = presence
@@ -123,6 +125,8 @@ class Console:
         if was_active:
             with self._lock:
                 self.h = {}
+            if self.review is not None:
+                self.review.forget()
         if promoted is not None:
             promoted.gui.reset()
             self._build(promoted)
@@ -182,6 +186,9 @@ class Console:
             h["end"].on_click(lambda _e: self._act(self.desk.end_session))
         with tabs.add_tab("θ vs θ*"):
             h["theta"] = gui.add_markdown("no trial yet")
+        if self.review is not None:
+            with tabs.add_tab("Review"):
+                self.review.build(gui)
         with self._lock:
             self.h = h
         self.refresh_session()
@@ -230,6 +237,9 @@ class Console:
         if view["plan"] != self._last_plan:
             h["plan"].content = view["plan"]
             self._last_plan = view["plan"]
+        if self.review is not None:
+            self.review.set_busy(view["running"])
+            self.review.set_participants(view["participants"])
 
     def update(self, frame: Frame | None, status: dict, display_stats: dict) -> None:
         """Live status (from the publisher, a few times a second, with its own numbers)."""

@@ -66,6 +66,7 @@ class ConsoleModel:
             notice = self.notices.text
             codes = [str(c) for c in store.participants()["participant"]]
             view = {"participants": codes, "participant": s.code, "plan": "",
+                    "running": state == "running",
                     "questionnaires": "", "can_start": False, "can_abort": state == "running",
                     "can_redo": state in ("running", "familiarisation", "recorded")
                     and self._has_attempt(), "can_end": state == "done",

@@ -26,8 +26,8 @@ import viser
 UNIT = 0.01
 RAD = 180.0 / math.pi * UNIT  # scene units per radian
 PS_ROW = -0.62  # y of the PS gauge (below the RU lower limit, -42° → -0.42)
-PS_SCALE = 0.7
-LEARNED_HZ = 5.0  # the PS gauge's ±86° drawn as wide as the FE axis
+PS_SCALE = 0.7  # the PS gauge's ±86° drawn as wide as the FE axis
+LEARNED_HZ = 5.0
 
 GREEN = (22, 163, 74)
 BLUE = (37, 99, 235)
@@ -102,12 +102,20 @@ class ParticipantDisplay:
 
     ``on_handle(q)`` is called with the handle's joint position (rad, PS/FE/RU) while the
     participant drags it, and with None when they let go; pass None to draw no handle.
+    ``root`` puts the whole scene under one frame of that name (the console's live mirror and
+    its trial review share a server: each can be shown alone, ``visible``); ``learned_hz`` None
+    redraws the learned trajectory on every update (a review's scrubber).
     """
 
     def __init__(self, server: viser.ViserServer, *, limits=None,
                  on_handle: Callable[[np.ndarray | None], None] | None = None,
-                 trail_points: int = 120, panel: bool = True):
+                 trail_points: int = 120, panel: bool = True, root: str = "",
+                 learned_hz: float | None = LEARNED_HZ, visible: bool = True):
         self.server = server
+        self.root = root
+        self._root_frame = (server.scene.add_frame(root, show_axes=False, visible=visible)
+                            if root else None)
+        self._learned_period = 0.0 if learned_hz is None else 1.0 / learned_hz
         self._lock = threading.Lock()
         self._on_handle = on_handle
         self._dragging: set[int] = set()
@@ -136,7 +144,7 @@ class ParticipantDisplay:
         self.server.scene.set_up_direction("+y")
 
     def _build_static(self, limits) -> None:
-        scene = self.server.scene
+        scene, r = self.server.scene, self.root
         if limits is not None:
             q_min, q_max = np.asarray(limits.q_min), np.asarray(limits.q_max)
         else:  # the OpenWrist's limits (DESIGN.md §4)
@@ -149,64 +157,64 @@ class ParticipantDisplay:
                 if fe0 < x < fe1]
         grid += [[[fe0, y, 0], [fe1, y, 0]] for y in np.arange(-40, 31, 10) * UNIT
                  if ru0 < y < ru1]
-        scene.add_line_segments("/grid", np.array(grid, np.float32), (225, 225, 225),
+        scene.add_line_segments(f"{r}/grid", np.array(grid, np.float32), (225, 225, 225),
                                 thickness=1.0, thickness_units="screen")
         box = np.array([[fe0, ru0, 0], [fe1, ru0, 0], [fe1, ru1, 0], [fe0, ru1, 0]])
-        scene.add_line_segments("/limits", polyline(box, closed=True), GREY,
+        scene.add_line_segments(f"{r}/limits", polyline(box, closed=True), GREY,
                                 thickness=2.0, thickness_units="screen")
         # axes through the neutral posture
         axes = np.array([[[fe0, 0, 0], [fe1, 0, 0]], [[0, ru0, 0], [0, ru1, 0]]], np.float32)
-        scene.add_line_segments("/axes", axes, (170, 170, 170), thickness=1.0,
+        scene.add_line_segments(f"{r}/axes", axes, (170, 170, 170), thickness=1.0,
                                 thickness_units="screen")
         for deg in range(-60, 61, 20):
-            scene.add_label(f"/ticks/fe{deg}", f"{deg}°", position=(deg * UNIT, ru0 - 0.02, 0),
+            scene.add_label(f"{r}/ticks/fe{deg}", f"{deg}°", position=(deg * UNIT, ru0 - 0.02, 0),
                             anchor="top-center", font_screen_scale=0.8)
         for deg in (-40, -20, 0, 20):
-            scene.add_label(f"/ticks/ru{deg}", f"{deg}°", position=(fe0 - 0.02, deg * UNIT, 0),
+            scene.add_label(f"{r}/ticks/ru{deg}", f"{deg}°", position=(fe0 - 0.02, deg * UNIT, 0),
                             anchor="center-right", font_screen_scale=0.8)
-        scene.add_label("/ticks/fe", "FE: flexion / extension (°)", position=(0, ru0 - 0.07, 0),
+        scene.add_label(f"{r}/ticks/fe", "FE: flexion / extension (°)", position=(0, ru0 - 0.07, 0),
                         anchor="top-center")
-        scene.add_label("/ticks/ru", "RU: radial / ulnar deviation (°)",
+        scene.add_label(f"{r}/ticks/ru", "RU: radial / ulnar deviation (°)",
                         position=(fe0 - 0.02, ru1 + 0.04, 0), anchor="bottom-left")
         # the PS gauge
         ps0, ps1 = gauge(q_min[0])[0], gauge(q_max[0])[0]
-        scene.add_line_segments("/ps/bar", np.array([[[ps0, PS_ROW, 0], [ps1, PS_ROW, 0]]],
+        scene.add_line_segments(f"{r}/ps/bar", np.array([[[ps0, PS_ROW, 0], [ps1, PS_ROW, 0]]],
                                                     np.float32), GREY, thickness=3.0,
                                 thickness_units="screen")
         for deg in range(-80, 81, 40):
             x = deg * UNIT * PS_SCALE
-            scene.add_line_segments(f"/ps/tick{deg}",
+            scene.add_line_segments(f"{r}/ps/tick{deg}",
                                     np.array([[[x, PS_ROW - 0.015, 0], [x, PS_ROW + 0.015, 0]]],
                                              np.float32), GREY, thickness=1.5,
                                     thickness_units="screen")
-            scene.add_label(f"/ps/label{deg}", f"{deg}°", position=(x, PS_ROW - 0.025, 0),
+            scene.add_label(f"{r}/ps/label{deg}", f"{deg}°", position=(x, PS_ROW - 0.025, 0),
                             anchor="top-center", font_screen_scale=0.8)
-        scene.add_label("/ps/name", "PS: pronation / supination (°)",
+        scene.add_label(f"{r}/ps/name", "PS: pronation / supination (°)",
                         position=(0, PS_ROW - 0.07, 0), anchor="top-center")
 
     def _build_dynamic(self) -> None:
-        scene = self.server.scene
+        scene, r = self.server.scene, self.root
         empty = np.zeros((2, 2, 3), np.float32)
-        self.correct = scene.add_line_segments("/correct", empty, GREEN, thickness=4.0,
+        self.correct = scene.add_line_segments(f"{r}/correct", empty, GREEN, thickness=4.0,
                                                thickness_units="screen", visible=False)
-        self.learned = scene.add_line_segments("/learned", empty, ORANGE, thickness=2.5,
+        self.learned = scene.add_line_segments(f"{r}/learned", empty, ORANGE, thickness=2.5,
                                                thickness_units="screen", visible=False)
         self.trail = scene.add_line_segments(
-            "/trail", np.zeros((self._trail_points - 1, 2, 3), np.float32), LIGHT_BLUE,
+            f"{r}/trail", np.zeros((self._trail_points - 1, 2, 3), np.float32), LIGHT_BLUE,
             thickness=5.0, thickness_units="screen", visible=False)
-        self.target = scene.add_icosphere("/target", radius=0.032, color=GREEN, visible=False)
-        self.robot = scene.add_icosphere("/robot", radius=0.026, color=BLUE)
-        self.ps_target = scene.add_icosphere("/ps/target", radius=0.024, color=GREEN,
+        self.target = scene.add_icosphere(f"{r}/target", radius=0.032, color=GREEN, visible=False)
+        self.robot = scene.add_icosphere(f"{r}/robot", radius=0.026, color=BLUE)
+        self.ps_target = scene.add_icosphere(f"{r}/ps/target", radius=0.024, color=GREEN,
                                              position=gauge(0.0), visible=False)
-        self.ps_robot = scene.add_icosphere("/ps/robot", radius=0.02, color=BLUE,
+        self.ps_robot = scene.add_icosphere(f"{r}/ps/robot", radius=0.02, color=BLUE,
                                             position=gauge(0.0))
         self.handle = self.ps_handle = None
         if self._on_handle is not None:
             self.handle = scene.add_transform_controls(
-                "/handle", scale=0.2, active_axes=(True, True, False), disable_rotations=True,
+                f"{r}/handle", scale=0.2, active_axes=(True, True, False), disable_rotations=True,
                 depth_test=False, line_width=3.0)
             self.ps_handle = scene.add_transform_controls(
-                "/ps/handle", scale=0.14, active_axes=(True, False, False),
+                f"{r}/ps/handle", scale=0.14, active_axes=(True, False, False),
                 disable_rotations=True, disable_sliders=True, depth_test=False,
                 position=gauge(0.0), line_width=3.0)
             self.handle.on_update(self._handle_moved)
@@ -227,6 +235,17 @@ class ParticipantDisplay:
         x, y, _ = self.handle.position
         ps = self.ps_handle.position[0]
         self._on_handle(np.array([ps / (RAD * PS_SCALE), x / RAD, y / RAD]))
+
+    @property
+    def visible(self) -> bool:
+        return self._root_frame is None or self._root_frame.visible
+
+    @visible.setter
+    def visible(self, on: bool) -> None:
+        """Show or hide the whole scene (only a display with a ``root``)."""
+        if self._root_frame is None:
+            raise ValueError("a display without a root frame is always shown")
+        self._root_frame.visible = bool(on)
 
     @property
     def dragging(self) -> bool:
@@ -292,7 +311,7 @@ class ParticipantDisplay:
                 self.ps_target.position = gauge(frame.xi_star[0])
                 self.target.visible = self.ps_target.visible = True
                 now = time.monotonic()
-                if show_learned and now - self._learned_at > 1.0 / LEARNED_HZ:
+                if show_learned and now - self._learned_at >= self._learned_period:
                     self._learned_at = now
                     points, _ = trajectory_curve(family, frame.theta)
                     self.learned.points = polyline(points, closed=True)

@@ -34,6 +34,10 @@ class StudyDesk:
         self.lock = threading.RLock()
         self.spec = None  # the spec of the trial started last
 
+    def running(self) -> bool:
+        """Whether a trial runs now."""
+        return self.session.state == "running"
+
     def _who(self) -> dict:
         return {"participant": self.session.code}
 
