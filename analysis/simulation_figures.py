@@ -15,7 +15,7 @@ from analysis.cost import cumulative_cost
 from analysis.figures import plt
 from hardware.arm import PlanarArm
 from study.scenarios.common import Q_ARM, R_ARM
-from study.scenarios.kitchen import PICK, PLACE, USER
+from study.scenarios.kitchen import PICK, PLACE, STOVE_RADIUS, USER
 
 
 def _error_panels(runs, error_ax, other_ax, other):
@@ -97,8 +97,12 @@ def figure_learning(runs):
 def figure_observation_model(runs, summary: pd.DataFrame, stove=None):
     """Fig. 4 (Section 6.2): the kitchen task from above with each condition's hand path, the
     cost so far (Eq. 2 up to each time) and the total cost per condition (``summary``, from
-    ``simulations.summarise_observation_model``) as a percentage of Share's."""
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+    ``simulations.summarise_observation_model``) as a percentage of Share's; with the person
+    sensitivity table in ``summary.attrs``, a fourth panel: each person's costs as a
+    percentage of Share's."""
+    sensitivity = summary.attrs.get("sensitivity")
+    panels = 3 if sensitivity is None else 4
+    fig, axes = plt.subplots(1, panels, figsize=(11 + 4 * (panels - 3), 3.4))
     r0 = next(iter(runs.values()))
     arm = _arm()
     ax = axes[0]
@@ -110,7 +114,7 @@ def figure_observation_model(runs, summary: pd.DataFrame, stove=None):
         ax.plot(*arm.fk(r.samples["q"]).T, color=labels.CONDITION_COLORS[c], lw=1.2,
                 label=labels.CONDITION[c])
     if stove is not None:
-        ax.add_patch(plt.Circle(stove, 0.06, color="#d62728", alpha=0.3))
+        ax.add_patch(plt.Circle(stove, STOVE_RADIUS, color="#d62728", alpha=0.3))
         ax.text(*stove, "stove", ha="center", va="center", fontsize=7)
     ax.plot(*PICK, "ks", ms=4)
     ax.plot(*PLACE, "k^", ms=4)
@@ -133,8 +137,29 @@ def figure_observation_model(runs, summary: pd.DataFrame, stove=None):
         axes[2].text(i, v, f"{100 * v / costs[0]:.0f} %", ha="center", va="bottom", fontsize=7)
     axes[2].set(ylabel="total cost", title="Total cost (Eq. 2)")
     axes[2].tick_params(axis="x", labelsize=7)
-    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.15, top=0.88, wspace=0.35)
+    if sensitivity is not None:
+        _sensitivity_panel(axes[3], sensitivity)
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.22 if sensitivity is not None else 0.15,
+                        top=0.88, wspace=0.35)
     return fig
+
+
+def _sensitivity_panel(ax, sensitivity: pd.DataFrame):
+    """LQR+L's total cost as a percentage of Share's, per simulated person (grouped bars)."""
+    person = ["kp", "kv", "engage", "release"]
+    groups = list(sensitivity.groupby(person, sort=False))
+    for j, c in enumerate(("lqrl_ideal", "lqrl_actual")):
+        pct = [100 * float(g.loc[g["condition"] == c, "total_cost"].iloc[0])
+               / float(g.loc[g["condition"] == "share", "total_cost"].iloc[0]) for _, g in groups]
+        ax.bar(np.arange(len(groups)) + 0.4 * (j - 0.5), pct, width=0.4,
+               color=labels.CONDITION_COLORS[c], label=labels.CONDITION[c])
+    ax.axhline(100, color=labels.CONDITION_COLORS["share"], lw=1, ls="--", label="Share")
+    ax.set_xticks(np.arange(len(groups)),
+                  [f"k_p {kp:g}\nk_v {kv:g}\n{engage:g}/{release:g}"
+                   for (kp, kv, engage, release), _ in groups], fontsize=6)
+    ax.set_yscale("log")
+    ax.set(ylabel="% of Share's total cost", title="Sensitivity to the person")
+    ax.legend(fontsize=7, frameon=False)
 
 
 def figure_hypothesis_space(summary: pd.DataFrame):

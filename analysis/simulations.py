@@ -7,7 +7,8 @@ sweep), made from the runs' samples by ``analysis.cost`` and ``analysis.metrics`
   ξ(θ_final) from ξ(θ*) in joint space), ‖θ_final − θ*‖, the person's effort ∫‖u_h‖ dt and
   the median time of one trajectory update;
 - wrong observation model (Section 6.2, Fig. 4), per condition: the total cost J(θ*) (Eq. 2)
-  and the number of corrections;
+  and the number of corrections; and, as the paper fixes no person's gains, the same for each
+  simulated person of ``kitchen.PEOPLE`` (``summarise_sensitivity``);
 - wrong hypothesis space (Section 6.3, Fig. 5), the same per hidden weight and condition.
 
 ``as_json`` gives the nested form that ``lqrl-study simulate --json`` prints and the .json file
@@ -44,10 +45,22 @@ def _cost_and_corrections(r) -> dict:
             "corrections": metrics.corrections(r.samples, THRESHOLD)}
 
 
-def summarise_observation_model(runs) -> pd.DataFrame:
-    """Section 6.2 per condition (index ``condition``): total_cost, corrections."""
+def summarise_observation_model(runs, sensitivity: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Section 6.2 per condition (index ``condition``): total_cost, corrections; the person
+    sensitivity table (``summarise_sensitivity``), if given, rides along in ``attrs``."""
     rows = {c: _cost_and_corrections(r) for c, r in runs.items()}
-    return pd.DataFrame.from_dict(rows, orient="index").rename_axis("condition")
+    summary = pd.DataFrame.from_dict(rows, orient="index").rename_axis("condition")
+    if sensitivity is not None:
+        summary.attrs["sensitivity"] = sensitivity
+    return summary
+
+
+def summarise_sensitivity(rows) -> pd.DataFrame:
+    """Section 6.2 per simulated person × condition, from ``observation_model.sensitivity``'s
+    (person, runs) pairs: the person's settings (kp, kv, engage, release), condition,
+    total_cost, corrections; one row per run, people in the given order."""
+    return pd.DataFrame([{**person.as_dict(), "condition": c, **_cost_and_corrections(r)}
+                         for person, runs in rows for c, r in runs.items()])
 
 
 def summarise_hypothesis_space(rows) -> pd.DataFrame:
@@ -58,10 +71,15 @@ def summarise_hypothesis_space(rows) -> pd.DataFrame:
 
 
 def as_json(scenario: str, summary: pd.DataFrame) -> dict:
-    """The summary as `simulate --json` prints it: {"strategies": {name: {...}}}, or for the
-    sweep {"sweep": [{"hidden_weight": w, condition: {...}, ...}, ...]}."""
+    """The summary as `simulate --json` prints it: {"strategies": {name: {...}}}, for the
+    observation model also {"sensitivity": [{"person": {kp, kv, engage, release}, condition:
+    total cost, ...}, ...]} when the summary carries it, or for the sweep
+    {"sweep": [{"hidden_weight": w, condition: {...}, ...}, ...]}."""
     if scenario != "hypothesis-space":
-        return {"strategies": summary.to_dict(orient="index")}
+        out = {"strategies": summary.to_dict(orient="index")}
+        if "sensitivity" in summary.attrs:
+            out["sensitivity"] = _sensitivity_json(summary.attrs["sensitivity"])
+        return out
     sweep = []
     for w, runs in summary.groupby("hidden_weight", sort=False):
         entry = {"hidden_weight": float(w)}
@@ -69,6 +87,13 @@ def as_json(scenario: str, summary: pd.DataFrame) -> dict:
                      .to_dict(orient="index"))
         sweep.append(entry)
     return {"sweep": sweep}
+
+
+def _sensitivity_json(sens: pd.DataFrame) -> list[dict]:
+    person = ["kp", "kv", "engage", "release"]
+    return [{"person": {k: float(v) for k, v in zip(person, key, strict=True)},
+             **{c: float(v) for c, v in zip(runs["condition"], runs["total_cost"], strict=True)}}
+            for key, runs in sens.groupby(person, sort=False)]
 
 
 def table(scenario: str, summary: pd.DataFrame) -> pd.DataFrame:
@@ -93,7 +118,8 @@ def table(scenario: str, summary: pd.DataFrame) -> pd.DataFrame:
 
 def simulate(scenario: str, seed: int = 0, **small) -> tuple[pd.DataFrame, dict]:
     """Run ``scenario``; returns (its summary, its figures by file stem). ``small`` shortens
-    runs (tests): best-case ``duration``; hypothesis-space ``weights``."""
+    runs (tests): best-case ``duration``; observation-model ``people``; hypothesis-space
+    ``weights``."""
     from analysis import simulation_figures as figures  # matplotlib: only when drawing
 
     if scenario == "best-case":
@@ -101,11 +127,12 @@ def simulate(scenario: str, seed: int = 0, **small) -> tuple[pd.DataFrame, dict]
         return summarise_best_case(runs), {"best_case": figures.figure_best_case(runs),
                                            "best_case_learning": figures.figure_learning(runs)}
     if scenario == "observation-model":
-        from study.scenarios.kitchen import Kitchen
+        from study.scenarios.kitchen import DEFAULT_PERSON, Kitchen
 
         kitchen = Kitchen()
-        runs = observation_model.run(seed=seed, kitchen=kitchen, **small)
-        summary = summarise_observation_model(runs)
+        by_person = dict(observation_model.sensitivity(seed=seed, kitchen=kitchen, **small))
+        runs = by_person.get(DEFAULT_PERSON) or observation_model.run(seed=seed, kitchen=kitchen)
+        summary = summarise_observation_model(runs, summarise_sensitivity(by_person.items()))
         return summary, {"observation_model": figures.figure_observation_model(
             runs, summary, kitchen.stove)}
     if scenario == "hypothesis-space":

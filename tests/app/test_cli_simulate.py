@@ -12,6 +12,7 @@ from analysis import simulations
 from app import cli
 from lqrl.errors import InputError
 from study.scenarios import best_case, hypothesis_space
+from study.scenarios.kitchen import CONDITIONS, DEFAULT_PERSON, PEOPLE, Person
 
 #: the shape (keys in order, value types) of each scenario's --json and its CSV header, as the
 #: code printed them before the Section 6 summaries moved to analysis/ (commit a6241a4)
@@ -28,8 +29,10 @@ def shape(obj):
     return type(obj).__name__
 
 
-def assert_as_before(scenario, printed, out):
-    assert json.dumps(shape(printed)) == json.dumps(BEFORE["simulate_json_shape"][scenario])
+def assert_as_before(scenario, printed, out, added=()):
+    """The keys that existed before keep their shape; ``added`` keys are new (issue 13)."""
+    kept = {k: v for k, v in printed.items() if k not in added}
+    assert json.dumps(shape(kept)) == json.dumps(BEFORE["simulate_json_shape"][scenario])
     stem = scenario.replace("-", "_")
     assert json.loads((out / f"{stem}.json").read_text()) == printed
     csv = (out / f"{stem}.csv").read_bytes().decode()
@@ -44,12 +47,22 @@ def run_cli(*argv):
 def test_observation_model_writes_figure_table_and_prints_exact_json(tmp_path, capsys):
     assert cli.main(["simulate", "observation-model", "--out", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert_as_before("observation-model", out, tmp_path)
-    assert set(out) == {"strategies"}
+    assert_as_before("observation-model", out, tmp_path, added=("sensitivity",))
+    assert list(out) == ["strategies", "sensitivity"]
     assert set(out["strategies"]) == {"share", "lqrl_ideal", "lqrl_actual"}
     for v in out["strategies"].values():
         assert set(v) == {"total_cost", "corrections"}
         assert v["total_cost"] > 0 and isinstance(v["corrections"], int)
+    # every simulated person of the kitchen, in order, with each condition's total cost; the
+    # default person's row is the headline's
+    sens = out["sensitivity"]
+    assert [Person(**e["person"]) for e in sens] == list(PEOPLE) and len(sens) >= 3
+    for e in sens:
+        assert list(e) == ["person", "share", "lqrl_ideal", "lqrl_actual"]
+        assert all(e[c] > 0 for c in CONDITIONS)
+    default = sens[PEOPLE.index(DEFAULT_PERSON)]
+    assert {c: default[c] for c in CONDITIONS} == {
+        c: v["total_cost"] for c, v in out["strategies"].items()}
     assert (tmp_path / "observation_model.png").read_bytes()[:4] == b"\x89PNG"
     table = (tmp_path / "observation_model.csv").read_text().splitlines()
     assert table[0].startswith("condition,total_cost") and len(table) == 4
