@@ -190,7 +190,8 @@ class LslOutlets:
             elif kind == TRIAL_END and trial_id is not None:
                 self._work.put(("end", text, self._trials.pop(int(trial_id), None)))
             else:
-                self._work.put(("marker", text, None))
+                tr = self._trials.get(int(trial_id)) if trial_id is not None else None
+                self._work.put(("marker", text, tr))
 
     def close(self) -> None:
         """Push what is queued, then close both outlets (recorders see the streams end)."""
@@ -222,22 +223,24 @@ class LslOutlets:
             self._samples = self._open_samples(job[1])
         elif what == "samples":
             _, data, stamps, tr = job
-            if tr.start_marker is not None:
-                self._markers.push_sample([tr.start_marker], float(stamps[0]))
-                tr.start_marker = None
+            self._start_marker(tr, float(stamps[0]))
             if self._samples is None:  # samples before any session start: open for them
                 self._samples = self._open_samples(tr.info.get("participant"))
             self._samples.push_chunk(data, stamps)
             tr.last = float(stamps[-1])
             self.pushed += len(data)
-        elif what == "end":
+        else:  # a marker; a trial's end on its last tick
             _, text, tr = job
-            if tr is not None and tr.start_marker is not None:  # a trial with no samples
-                self._markers.push_sample([tr.start_marker], pylsl.local_clock())
-            at = tr.last if tr is not None and tr.last is not None else pylsl.local_clock()
+            now = pylsl.local_clock()
+            self._start_marker(tr, now)
+            at = tr.last if what == "end" and tr is not None and tr.last is not None else now
             self._markers.push_sample([text], at)
-        else:
-            self._markers.push_sample([job[1]], pylsl.local_clock())
+
+    def _start_marker(self, tr: _Trial | None, at: float) -> None:
+        """The trial's start marker, still waiting for its first sample, goes first (``at``)."""
+        if tr is not None and tr.start_marker is not None:
+            self._markers.push_sample([tr.start_marker], at)
+            tr.start_marker = None
 
     def _open_samples(self, participant: str | None) -> pylsl.StreamOutlet:
         info = pylsl.StreamInfo(SAMPLES_STREAM, "Robot", len(self.channels), RATE_HZ,

@@ -118,3 +118,20 @@ def test_samples_and_markers_reach_an_inlet():
         assert outlets.pushed == 100
     finally:
         outlets.close()
+
+
+@pytest.mark.timeout(60)
+def test_a_trial_aborted_before_its_first_sample_still_starts_first():
+    outlets = LslOutlets("paper", lambda: None, source="test-early-abort")
+    try:
+        markers = inlet(MARKERS_STREAM)
+        trial = {**TRIAL, "trial_id": 12}
+        outlets.event("trial_start", "", trial)
+        outlets.event("abort", "the controller did not start", trial)
+        outlets.event("trial_end", "aborted", trial)
+        got = pull_markers(markers, 3)
+        assert [m["event"] for m, _ in got] == ["trial_start", "abort", "trial_end"]
+        assert got[1][0]["detail"] == "the controller did not start"
+        assert got[0][1] <= got[1][1] <= got[2][1]
+    finally:
+        outlets.close()
