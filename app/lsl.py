@@ -5,7 +5,8 @@ XDF file).
 Two outlets:
 
 - ``lqrl-study samples``: one float64 sample per 1 kHz tick of a trial (nominal rate 1000 Hz),
-  ``CHANNELS``: t, q, q̇, u_h, u_r, ξ(θ), ξ(θ*), θ (the paper's Eq. 1 family parameters) and
+  ``channels()``: t, the state x = [q; q̇] and the torques u_h, u_r of Eq. 1, ξ(θ) and ξ(θ*)
+  (the trajectory and the correct one, Eq. 4), θ (the wrist family's parameters, §4.3) and
   the flags — named as ``lqrl-study export`` names its samples CSV columns, with their units,
   and the participant code and protocol in the stream's XML description. It is opened when a
   participant's session starts (the description is fixed for an outlet's life) and keeps one
