@@ -5,8 +5,8 @@ the counter; it carries a pot from P = (0.55, −0.30) m to G = (0.45, 0.40) m i
 unforced movement is a joint-space DMP (``lqrl.dmp``, 20 basis functions per joint, α_z = 12 so
 that it takes the whole 4 s) from P to G. Half way (at t_half, half the joint-space distance
 covered) it passes over the stove: a burner of radius 0.10 m (a large domestic burner) centred
-S, 0.05 m from the path on the side of the base. The person stands at U = (0.85, 0.55) m,
-beyond the place position.
+S, 0.05 m from the path on the side of the base (both assumed). The person stands at
+U = (0.85, 0.55) m, beyond the place position.
 
 Hypothesis (Section 6.2: "a DMP"; Section 6.3: "the distance-to-stove feature (which is weighted
 by θ)"). θ weighs features of the hand's position (``features``): the distance to the stove,
@@ -31,7 +31,8 @@ matters: they take hold once ‖e_p‖ exceeds ``engage`` rad and let go once it
 robot's plan (*ideal*, the observation model itself), or e = ξ(θ*) − x, where the robot is
 (*actual*; Share's person too: Share never changes ξ(θ), so a person pushing by the plan's error
 would push forever). The default, k_p = 10 N·m/rad, is half the robot's own stiffness
-(K_p ≈ 20); ``PEOPLE`` are the settings of the sensitivity table.
+(K_p ≈ 20); engage 0.05 rad (≈ 4 cm at the hand) and release 0.01 rad are chosen, not measured.
+``PEOPLE`` are the settings of the sensitivity table.
 """
 
 from __future__ import annotations
