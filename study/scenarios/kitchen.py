@@ -2,8 +2,9 @@
 
 Geometry (chosen for this project; the paper gives none). The arm's base is at the origin of
 the counter; it carries a pot from P = (0.55, −0.30) m to G = (0.45, 0.40) m in T = 4 s. The
-unforced movement is a joint-space DMP (``lqrl.dmp``, 20 basis functions per joint, α_z = 12 so
-that it takes the whole 4 s) from P to G. Half way (at t_half, half the joint-space distance
+unforced movement is a joint-space DMP (``lqrl.dmp``, 30 basis functions per joint: enough to
+render the stove feature's narrow bend to ~2 %; α_z = 12 so that it takes the whole 4 s) from P
+to G. Half way (at t_half, half the joint-space distance
 covered) it passes over the stove: a burner of radius 0.10 m (a large domestic burner) centred
 S, 0.05 m from the path on the side of the base (both assumed). The person stands at
 U = (0.85, 0.55) m, beyond the place position.
@@ -54,7 +55,7 @@ PLACE = np.array([0.45, 0.40])
 USER = np.array([0.85, 0.55])
 MOVE = 4.0  # s
 TRIAL = 5.0  # s
-N_BASIS = 20
+N_BASIS = 30
 ALPHA_Z = 12.0
 STOVE_RADIUS = 0.10  # m, the burner
 STOVE_OFFSET = 0.05  # m, from the path to the burner's centre

@@ -7,11 +7,16 @@ from analysis import metrics
 from analysis.cost import total_cost
 from study.scenarios import best_case, hypothesis_space, observation_model
 from study.scenarios.common import Q_ARM, R_ARM, THRESHOLD, rms_error
+from study.scenarios.features import feature_shape, ranged_distance
 from study.scenarios.kitchen import (
     CONDITIONS,
     DEFAULT_PERSON,
+    MOVE,
     RULE_LAMBDA1,
+    STOVE_REACH,
+    TRIAL,
     USER,
+    USER_REACH,
     W_STOVE,
     Kitchen,
     Person,
@@ -109,6 +114,13 @@ def test_the_hypothesis_is_one_feature_weight_with_an_exact_jacobian(kitchen):
                                                                    kitchen.stove) + 0.03
     user = hand(correct, [0.0, 0.5], kitchen.t_late)
     assert dist(user, USER) > dist(hand(correct, [0.0, 0.0], kitchen.t_late), USER) + 0.05
+    # the DMP renders each feature's gradient shape (unit peak) to within 5 % of its peak
+    times = np.arange(0.0, TRIAL, 0.01)
+    nominal = correct.sample([0.0, 0.0], times)[:, :2]
+    for k, (centre, reach) in enumerate(((kitchen.stove, STOVE_REACH), (USER, USER_REACH))):
+        want = feature_shape(kitchen.arm, ranged_distance(centre, reach), nominal, times, MOVE)
+        got = correct.sample(np.eye(2)[k], times)[:, :2] - nominal
+        assert np.linalg.norm(got - want, axis=1).max() < 0.05
     # the pick and place stay where they are
     for at in (0.0, 5.0):
         np.testing.assert_allclose(hand(correct, [W_STOVE, 1.0], at), hand(correct, [0, 0], at),
