@@ -32,6 +32,7 @@ class _LslFed:
         self.inlet = pylsl.StreamInlet(found[0], max_buflen=60)
         self.inlet.open_stream(10.0)
         self.received, self.worst = 0, 0.0
+        self.feed_cpu = 0.0  # CPU seconds of the recorder's side (samples: status, rows, queue)
         self._origins: set[float] = set()  # every trial origin the outlets were given
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, daemon=True)
@@ -43,7 +44,9 @@ class _LslFed:
         return origin
 
     def samples(self, batch, trial) -> None:
+        began = time.thread_time()
         self.outlets.samples(batch, trial)
+        self.feed_cpu += time.thread_time() - began
 
     def _read(self) -> None:
         while not self._stop.is_set():
@@ -67,8 +70,10 @@ class _LslFed:
         self.outlets.close()
 
     def stats(self) -> dict:
+        pushed = max(self.outlets.pushed, 1)
         return {"lsl_pushed": self.outlets.pushed, "lsl_received": self.received,
-                "lsl_stamp_error_max_us": 1e6 * self.worst}
+                "lsl_stamp_error_max_us": 1e6 * self.worst,
+                "lsl_cpu_us_per_sample": 1e6 * (self.outlets.cpu + self.feed_cpu) / pushed}
 
 
 def run(args) -> int:
@@ -95,7 +100,9 @@ def run(args) -> int:
     lsl = loop["with_listener"]
     console.print(f"LSL: {lsl['lsl_pushed']} samples pushed, {lsl['lsl_received']} received by "
                   f"an inlet, time stamps at most {lsl['lsl_stamp_error_max_us']:.1f} µs from "
-                  f"their ticks; p99 with LSL / bare: {loop['p99_ratio_listener_over_bare']:.2f}")
+                  f"their ticks, {lsl['lsl_cpu_us_per_sample']:.1f} µs of this process's CPU "
+                  f"per sample; p99 with LSL / bare: "
+                  f"{loop['p99_ratio_listener_over_bare']:.2f} (target ≤ 2)")
     console.print(f"p99 with UI / bare: {loop['p99_ratio_ui_over_bare']:.2f} (target ≤ 2); "
                   f"twin unpaced: {results['twin_realtime_factor']:.0f}× real time "
                   f"({results['twin_realtime_factor_cpu']:.0f}× per CPU second; target ≥ 50), "

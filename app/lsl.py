@@ -22,9 +22,10 @@ monotonic time of trial time 0, which the controller reports, ``origin``) plus i
 it is put on the LSL clock (``pylsl.local_clock()``) with an offset measured at start (both are
 CLOCK_MONOTONIC on Linux: the offset is then ~0). On the twin a loop stall over 10 ms pauses
 simulated time, so the origin moves on at the STALLED tick: samples before it keep the old
-origin, from it on the new one (two stalls within one batch of ≤ 50 ms give the samples between
-them the later origin). A trial-start marker carries its trial's first tick's time, a
-trial-end marker its last tick's; other markers the moment they are reported.
+origin, from it on the new one (the origin is read again only then; two stalls within one
+batch of ≤ 50 ms, or one just after the drain, give the samples after the first the later
+origin). A trial-start marker carries its trial's first tick's time, a trial-end marker its
+last tick's; other markers the moment they are reported.
 
 The recorder hands over every batch it stores (``samples``) and every event (``event``): both
 only queue, and one thread of this module does all LSL work (outlets, pushes in chunks), so
@@ -149,6 +150,7 @@ class LslOutlets:
         self._work: queue.SimpleQueue = queue.SimpleQueue()
         self._samples: pylsl.StreamOutlet | None = None
         self.pushed = 0  # samples pushed (read by tests and the benchmark)
+        self.cpu = 0.0  # CPU seconds the LSL thread spent on its work (the benchmark's)
         try:
             info = pylsl.StreamInfo(MARKERS_STREAM, "Markers", 1, pylsl.IRREGULAR_RATE,
                                     pylsl.cf_string, f"{self.source}:markers")
@@ -165,15 +167,17 @@ class LslOutlets:
         """A batch of a trial's samples as stored: queued with each tick's LSL time."""
         if batch is None or len(batch) == 0:
             return
-        now = self.origin()
         with self._lock:
             tr = self._trial(trial)
-            before = tr.origin
+            before = now = tr.origin
+            # the origin is set at the trial's start and moves only at a STALLED tick
+            if before is None or np.any(batch["flags"] & STALLED):
+                now = self.origin()
             if now is None:  # the controller cannot say: keep what it said, else the newest
                 now = before if before is not None else time.monotonic() - float(batch["t"][-1])
             tr.origin = now
             stamps = tick_times(batch["t"], batch["flags"], now, before) + self.offset
-            self._work.put(("samples", rows(batch), stamps, tr))
+            self._work.put(("samples", rows(batch), stamps.tolist(), tr))
 
     def event(self, kind: str, detail: str = "", info: dict | None = None) -> None:
         """One marker (see the module docstring); a session start opens the samples outlet."""
@@ -210,12 +214,14 @@ class LslOutlets:
     def _run(self) -> None:
         while True:
             job = self._work.get()
+            if job[0] == "close":
+                break
+            began = time.thread_time()
             try:
-                if job[0] == "close":
-                    break
                 self._do(job)
             except Exception:  # one bad push must not end the streams
                 traceback.print_exc()
+            self.cpu += time.thread_time() - began
         self._samples = self._markers = None
 
     def _do(self, job) -> None:
@@ -224,11 +230,11 @@ class LslOutlets:
             self._samples = self._open_samples(job[1])
         elif what == "samples":
             _, data, stamps, tr = job
-            self._start_marker(tr, float(stamps[0]))
+            self._start_marker(tr, stamps[0])
             if self._samples is None:  # samples before any session start: open for them
                 self._samples = self._open_samples(tr.info.get("participant"))
             self._samples.push_chunk(data, stamps)
-            tr.last = float(stamps[-1])
+            tr.last = stamps[-1]
             self.pushed += len(data)
         else:  # a marker; a trial's end on its last tick
             _, text, tr = job

@@ -198,7 +198,9 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
         with_ui["frames_per_s"] = streamer.frames / (seconds + 0.5)
         streamer.running.clear()
         streamer.join()
-        if listener is not None:
+        if listener is not None:  # a fresh trial: the same part of it as the bare phase
+            proc.abort_trial()
+            time.sleep(0.1)
             sink = listener(proc)
             try:
                 feeder = _Streamer(proc, stream_hz, listener=sink)

@@ -135,3 +135,24 @@ def test_a_trial_aborted_before_its_first_sample_still_starts_first():
         assert got[0][1] <= got[1][1] <= got[2][1]
     finally:
         outlets.close()
+
+
+@pytest.mark.timeout(60)
+def test_the_origin_is_read_again_at_a_stall_and_moves_there():
+    origins = [100.0]
+    outlets = LslOutlets("paper", lambda: origins[0], source="test-stall")
+    try:
+        outlets.event("session_start", "", {"participant": "P07"})
+        samples = inlet(SAMPLES_STREAM)
+        outlets.samples(_batch(0, 10), TRIAL)
+        origins[0] = 100.025  # the twin's time paused 25 ms at the tick of t = 15 ms
+        outlets.samples(_batch(10, 10), TRIAL)  # no stall in it: its origin is the trial's
+        stalled = _batch(20, 10)
+        stalled["flags"][5] |= STALLED
+        outlets.samples(stalled, TRIAL)
+        _, stamps = pull_all(samples, 30)
+        t = np.arange(30) * 1e-3
+        expected = np.where(np.arange(30) < 25, 100.0, 100.025) + t + outlets.offset
+        assert np.allclose(stamps, expected, atol=1e-9, rtol=0)
+    finally:
+        outlets.close()
