@@ -239,7 +239,7 @@ class Console:
             self._last_plan = view["plan"]
         if self.review is not None:
             self.review.set_busy(view["running"])
-            self.review.set_participants(view["participants"])
+            self.review.set_participants(view["participants"], view["participant"])
 
     def update(self, frame: Frame | None, status: dict, display_stats: dict) -> None:
         """Live status (from the publisher, a few times a second, with its own numbers)."""

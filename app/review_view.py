@@ -62,7 +62,7 @@ class ReviewView:
         h["note"] = gui.add_markdown("Pick a participant and one of their stored trials.")
         h["who"] = gui.add_dropdown("Review participant", [NONE], initial_value=NONE)
         h["trial"] = gui.add_dropdown("Stored trial", [NONE], initial_value=NONE)
-        h["load"] = gui.add_button("Review this trial", color="blue")
+        h["load"] = gui.add_button("Review this trial")
         h["time"] = gui.add_slider("Trial time (s)", min=0.0, max=1.0, step=0.01,
                                    initial_value=0.0, disabled=True)
         h["play"] = gui.add_button("Play", disabled=True)
@@ -88,20 +88,25 @@ class ReviewView:
         with self._lock:
             self.h = {}
 
-    def set_participants(self, codes: list[str]) -> None:
+    def set_participants(self, codes: list[str], current: str | None = None) -> None:
+        """The registered participants (and their trials, which may have changed); ``current``
+        (the console's) is picked when the list had no valid choice yet."""
         with self._lock:
             h = self.h
         if not h:
             return
         options = list(codes) or [NONE]
         if list(h["who"].options) != options:
-            current = h["who"].value
+            chosen = h["who"].value
             h["who"].options = options
-            if current in options:
-                h["who"].value = current
-            self._list_trials()
+            if chosen not in options:
+                chosen = current if current in options else options[-1]
+            h["who"].value = chosen
+        self._list_trials()
 
     def _list_trials(self) -> None:
+        """The chosen participant's stored trials; when new ones came, the newest is picked
+        (what the experimenter just saw run)."""
         with self._lock:
             h = self.h
         if not h or self.busy():
@@ -109,9 +114,9 @@ class ReviewView:
         code = h["who"].value
         labels = list(trial_choices(self.store, code)) if code != NONE else []
         options = labels or [NONE]
-        current = h["trial"].value
-        h["trial"].options = options
-        h["trial"].value = current if current in options else options[-1]
+        if list(h["trial"].options) != options:
+            h["trial"].options = options
+            h["trial"].value = options[-1]
 
     def _act(self, fn) -> None:
         try:
@@ -251,4 +256,3 @@ class ReviewView:
                                  "touches the recording).")
         elif changed:
             h["note"].content = "Pick a participant and one of their stored trials."
-            self._list_trials()

@@ -114,6 +114,7 @@ def test_review_is_off_while_a_trial_runs(server, study):
     view = ReviewView(server, study.store, live=live, busy=study.desk.running)
     view.build(server.gui)
     view.set_participants(["P01"])
+    view.h["trial"].value = next(iter(trial_choices(study.store, "P01")))  # an older one
     view.load(1)
     study.desk.start_next()
     assert study.desk.running()
@@ -127,5 +128,7 @@ def test_review_is_off_while_a_trial_runs(server, study):
     assert view.scene.robot.position == pytest.approx(before)
     assert wait_for(lambda: not study.desk.running(), 5)
     view.set_busy(False)
+    view.set_participants(["P01"])  # the console's refresh after the trial
     assert not view.h["load"].disabled
-    assert len(view.h["trial"].options) == 3  # the trial that just ended is listed
+    assert len(view.h["trial"].options) == 3  # the trial that just ended is listed, and picked
+    assert view.h["trial"].value.endswith("(#3)")

@@ -1,0 +1,55 @@
+"""In a real browser: after a trial the experimenter opens its review in the console — the scene
+shows the trial (the correct trajectory appears), the θ and u_h plots appear, and the time
+scrubber moves the robot marker."""
+
+import time
+
+from br_helpers import (
+    blue_centroid,
+    green_pixels,
+    open_page,
+    press,
+    register,
+    run_trial,
+    scene_point,
+    wait_until,
+)
+
+
+def _plane_shot(page) -> bytes:
+    """The FE-RU plane around the neutral posture (not the panel, not the PS gauge)."""
+    x, y = scene_point(page, 0.0, 0.0)
+    return page.screenshot(clip={"x": x - 180, "y": y - 180, "width": 360, "height": 360})
+
+
+def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, served):
+    console = open_page(browser, served.console)
+    register(console, "P01")
+    trial_id = int(run_trial(console, served, "Start familiarisation trial")["trial_id"])
+    console.get_by_role("tab", name="Review").click()
+    assert green_pixels(_plane_shot(console)) < 30, "the idle live view draws no trajectory"
+    trial = console.get_by_role("combobox", name="Stored trial")  # the newest is picked
+    assert wait_until(lambda: trial.input_value().endswith(f"complete (#{trial_id})"), 60), \
+        trial.input_value()
+    press(console.get_by_role("button", name="Review this trial"))
+    console.get_by_text("Reviewing").first.wait_for(timeout=60000)
+    # the plots: uPlot's charts, one for θ against θ*, one for u_h
+    assert wait_until(lambda: console.locator(".uplot").count() >= 2, 60), "no plots"
+    console.get_by_text("θ(t) against θ* (dashed)").first.wait_for(timeout=30000)
+    console.get_by_text("smoothness (SPARC)").first.wait_for(timeout=30000)
+    # the scene: the trial's correct trajectory is drawn
+    assert wait_until(lambda: green_pixels(_plane_shot(console)) > 200, 60), \
+        "the review's scene does not show the trial"
+    start = blue_centroid(_plane_shot(console))
+    assert start is not None, "no robot marker in the review's scene"
+    slider = console.get_by_role("slider")
+    slider.first.focus()
+    slider.first.press("End")  # scrub to the trial's end
+
+    def moved():
+        now = blue_centroid(_plane_shot(console))
+        return now is not None and abs(now[0] - start[0]) + abs(now[1] - start[1]) > 10
+
+    assert wait_until(moved, 60, 0.5), "the scrubber did not move the robot marker"
+    time.sleep(0.2)
+    console.close()
