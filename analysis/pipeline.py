@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from analysis import metrics, stats
+from analysis import metrics, paper_findings, stats
 from analysis.load import MIN_PARTICIPANTS, StudyData
 
 #: the measures analysed with the two-way RM-ANOVA (Fig. 8), in the paper's order
@@ -111,11 +111,14 @@ class StudyResults:
     #: ``stats.item_table`` (None when the questionnaire is not analysed)
     items: pd.DataFrame | None
     notes: list[str]
+    #: ``paper_findings.compare`` (``analyze(..., paper=True)``), else None
+    paper: paper_findings.PaperComparison | None = None
 
 
-def analyze(study: StudyData) -> StudyResults:
+def analyze(study: StudyData, paper: bool = False) -> StudyResults:
     """The study's statistics (Section 7.5): descriptives, each measure's RM-ANOVA and its
-    follow-ups, and the questionnaire's (Table 1) when enough participants answered it."""
+    follow-ups, and the questionnaire's (Table 1) when enough participants answered it;
+    ``paper``: also the study next to the paper's findings (``paper_findings``)."""
     trials = study.trials
     measures = {m: stats.analyze_measure(trials, m, "strategy", "task", "participant",
                                          factor_levels=study.strategies,
@@ -133,6 +136,13 @@ def analyze(study: StudyData) -> StudyResults:
     elif scales:
         notes.append(f"questionnaire not analysed: {n_q} participant(s) answered every item "
                      f"(at least {MIN_PARTICIPANTS} needed)")
+    comparison = None
+    if paper:
+        why_not = paper_findings.applies(study.strategies, study.tasks)
+        if why_not:
+            notes.append(why_not)
+        else:
+            comparison = paper_findings.compare(measures)
     return StudyResults(
         n_participants=int(trials["participant"].nunique()),
         participants=study.participants,
@@ -146,4 +156,5 @@ def analyze(study: StudyData) -> StudyResults:
         questionnaire=questionnaire,
         items=items,
         notes=notes,
+        paper=comparison,
     )

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pingouin as pg
 
-from analysis import figures, labels, metrics, pipeline, stats
+from analysis import figures, labels, metrics, paper_findings, pipeline, stats
 from analysis.load import StudyData
 from lqrl.errors import InputError
 
@@ -50,13 +50,18 @@ def questionnaire_json(q: stats.QuestionnaireAnalysis) -> dict:
 
 
 def results_json(res: pipeline.StudyResults) -> dict:
-    """results.json: exactly the keys the issue specifies (anova rows: ANOVA_KEYS)."""
-    return {
+    """results.json: exactly the keys the issue specifies (anova rows: ANOVA_KEYS), and
+    "paper" (``paper_findings.PaperComparison.to_json``) when the analysis made the paper
+    comparison."""
+    out = {
         "n_participants": res.n_participants,
         "excluded": res.excluded,
         "measures": {m: measure_json(r) for m, r in res.measures.items()},
         "questionnaire": {} if res.questionnaire is None else questionnaire_json(res.questionnaire),
     }
+    if res.paper is not None:
+        out["paper"] = res.paper.to_json()
+    return out
 
 
 def methods_text(study: StudyData) -> str:
@@ -214,6 +219,33 @@ def _svg(data: bytes) -> str:
     return text[start:] if start >= 0 else text
 
 
+def _paper_html(cmp: paper_findings.PaperComparison, tasks: list[str]) -> str:
+    """The study next to the paper (Section 7.5): the 18 findings, the 3 interaction F."""
+    rows = [[labels.MEASURE[f.measure], labels.task(f.task, tasks),
+             f"LQR+L vs {labels.strategy(f.other)}", f"{f.paper} (p {f.paper_p})", f.observed,
+             _f(f.mean_lqrl, 3), _f(f.mean_other, 3), _p(f.p_holm),
+             "yes" if f.reproduced else ("REVERSED" if f.reversed else "no")]
+            for f in cmp.findings]
+    head = ["Measure", "Task", "Comparison", "Paper", "This study", "mean LQR+L", "mean other",
+            "p (Holm)", "Reproduced"]
+    f_rows = [[labels.MEASURE[i.measure], _f(i.paper_F), _f(i.F), _p(i.p_gg),
+               "yes" if i.reproduced else "no"] for i in cmp.interactions]
+    return "\n".join([
+        "<h2>Next to the paper (Section 7.5)</h2>",
+        f"<p>{cmp.reproduced} of {len(cmp.findings)} pairwise findings reproduced, "
+        f"{cmp.reversed} reversed with significance; "
+        f"{sum(i.reproduced for i in cmp.interactions)} of {len(cmp.interactions)} interaction "
+        f"effects significant with F within a factor of {paper_findings.F_FACTOR:g} of the "
+        "paper's.</p>",
+        "<p class='note'>A finding is reproduced when the Holm-corrected paired t-test within "
+        "the task has the paper's outcome: LQR+L significantly better, or no significant "
+        "difference where the paper found none.</p>",
+        _table(head, rows, left=3),
+        "<p class='note'>Strategy × task interaction, F(4, 44) in the paper, p &lt; .001</p>",
+        _table(["Measure", "paper F", "F", "p (GG)", "Reproduced"], f_rows),
+    ])
+
+
 def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dict[str, bytes]],
                table1_rows: list[dict]) -> str:
     p = study.protocol
@@ -272,6 +304,8 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
     parts.append(_table(["Task", *[labels.strategy(s) for s in strategies]],
                         _mean_sem_rows(res.descriptives, "final_parameter_error", tasks,
                                        strategies)))
+    if res.paper is not None:
+        parts.append(_paper_html(res.paper, tasks))
     parts.append("<h2>Learned trajectories (Fig. 7)</h2>")
     parts.append(f"<figure>{_svg(figs['fig7']['svg'])}<figcaption>Fig. 7: the correct "
                  "trajectory and, per strategy, the trajectory the robot ends the trial with, "

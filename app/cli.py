@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--json", action="store_true", help="print results.json on stdout")
     a.add_argument("--skip-damaged", action="store_true",
                    help="analyse the other study files when one is damaged (named in the notes)")
+    a.add_argument("--paper", action="store_true",
+                   help="put the study next to the paper: Section 7.5's 18 pairwise findings "
+                        "and 3 interaction F values, each marked reproduced or not")
 
     w = sub.add_parser("power", help="how many participants: the power of every test analyze "
                                      "reports, for each N")

@@ -1,5 +1,5 @@
-"""`lqrl-study analyze DATA_DIR [--out DIR] [--json] [--skip-damaged]`: the paper's statistics,
-figures, tables.
+"""`lqrl-study analyze DATA_DIR [--out DIR] [--json] [--skip-damaged] [--paper]`: the paper's
+statistics, figures, tables (--paper: and the study next to the paper's findings).
 
 Reads every study file in DATA_DIR (read-only: no -wal or -shm files appear there), writes the
 report folder (default DATA_DIR/report/) and prints a compact summary of every test (or, with
@@ -88,6 +88,27 @@ def _questionnaire_table(q) -> Table:
     return t
 
 
+def _paper_table(cmp) -> Table:
+    """The study next to the paper (``analysis.paper_findings.PaperComparison``)."""
+    t = Table(title=f"Next to the paper (Section 7.5): {cmp.reproduced} of {len(cmp.findings)} "
+              f"findings reproduced, {cmp.reversed} reversed with significance",
+              title_justify="left", show_edge=False, pad_edge=False)
+    for col in ("measure", "task", "comparison", "paper", "here", "LQR+L", "other", "p Holm",
+                "reproduced"):
+        t.add_column(col, justify="right" if col in ("LQR+L", "other", "p Holm") else "left")
+    for f in cmp.findings:
+        mark = "yes" if f.reproduced else ("[bold red]REVERSED[/bold red]" if f.reversed
+                                           else "[yellow]no[/yellow]")
+        t.add_row(labels.MEASURE_SHORT[f.measure], f.task, f"vs {labels.strategy(f.other)}",
+                  f.paper, f.observed, _f(f.mean_lqrl, 3), _f(f.mean_other, 3),
+                  _sig(f.p_holm), mark)
+    for i in cmp.interactions:
+        t.add_row(labels.MEASURE_SHORT[i.measure], "all", "strategy × task F",
+                  _f(i.paper_F), _f(i.F), "", "", _sig(i.p_gg),
+                  "yes" if i.reproduced else "[yellow]no[/yellow]")
+    return t
+
+
 def summary(console: Console, study, res, written: dict[str, Path],
             brief: bool = False) -> None:
     """The terminal summary of ``pipeline.analyze``'s results; ``brief``: only the warnings
@@ -106,6 +127,12 @@ def summary(console: Console, study, res, written: dict[str, Path],
     for n in res.notes:
         console.print(f"[dim]note: {n}[/dim]")
     if brief:
+        if res.paper is not None:
+            console.print(f"next to the paper: {res.paper.reproduced} of "
+                          f"{len(res.paper.findings)} findings reproduced, "
+                          f"{res.paper.reversed} reversed; interaction F "
+                          + ", ".join(f"{i.F:.1f} (paper {i.paper_F:g})"
+                                      for i in res.paper.interactions))
         console.print(f"report: {written['report.html']}")
         return
     console.print(f"[dim]simple effects: {stats.SIMPLE_EFFECTS_METHOD}; * = p < .05[/dim]")
@@ -122,6 +149,9 @@ def summary(console: Console, study, res, written: dict[str, Path],
             title = (f"{name}: no significant interaction — paired t-tests of the strategies "
                      "over all tasks, Holm-corrected")
         console.print(_posthoc_table(title, r.posthoc, "task"))
+    if res.paper is not None:
+        console.print()
+        console.print(_paper_table(res.paper))
     if res.questionnaire is not None:
         console.print()
         console.print(_questionnaire_table(res.questionnaire))
@@ -157,7 +187,7 @@ def run(args) -> int:
                            skip_damaged=args.skip_damaged)
     from analysis import pipeline, report
 
-    res = pipeline.analyze(study)
+    res = pipeline.analyze(study, paper=bool(getattr(args, "paper", False)))
     written = report.write_report(study, res, out)
     if args.json:
         sys.stdout.write(report.dumps(report.results_json(res)) + "\n")

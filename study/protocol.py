@@ -28,12 +28,19 @@ PAPER = Path(__file__).with_name("protocols") / "paper.toml"
 GAIN_KEYS = {"kp", "kd"}  # [strategies.<name>] kp, kd: a PD gain instead of the LQR gain
 
 
+#: what LQR+L learns in a task (``[tasks.<name>] learn``): every parameter of θ in one tick;
+#: only the path's shape (all but the family's rate g); only the timing g. The authors' study
+#: program learned shape and timing in separate, key-toggled modes (DESIGN.md §4).
+LEARN_MODES = ("both", "shape", "timing")
+
+
 @dataclass(frozen=True)
 class Task:
     name: str
     theta0: tuple[float, ...]
     theta_star: tuple[float, ...]
     recorded: bool = True
+    learn: str = "both"  # LEARN_MODES: which parameters LQR+L learns in this task
 
 
 @dataclass(frozen=True)
@@ -115,6 +122,8 @@ class Protocol:
             raise InputError(f"task {task!r} is not in protocol {self.name!r}: {list(self.tasks)}")
         t = self.tasks[task]
         options = json.loads(json.dumps(self.strategy_options.get(strategy, {})))
+        if strategy == "lqrl" and t.learn != "both":
+            options["alpha"] = self.learning_rates(options.get("alpha", 1.0), t.learn)
         if "kp" in options:  # this strategy's own PD gain: u_r = Kp (q_d − q) + Kd (q̇_d − q̇)
             gain = np.hstack([np.diag(options.pop("kp")), np.diag(options.pop("kd"))])
         else:
@@ -132,6 +141,17 @@ class Protocol:
             dt=self.dt,
             label=f"{strategy}/{task}",
         )
+
+    def learning_rates(self, alpha, learn: str) -> list[float]:
+        """Eq. 9's α per parameter in learning mode ``learn`` (``LEARN_MODES``): the protocol's
+        α with the parameters the mode does not learn set to 0 (frozen)."""
+        family = FAMILIES[self.family]()
+        rates = np.broadcast_to(np.asarray(alpha, dtype=float), (family.n_params,)).copy()
+        timed = np.zeros(family.n_params, dtype=bool)
+        if family.rate_index is not None:
+            timed[family.rate_index] = True
+        rates[timed if learn == "shape" else ~timed] = 0.0
+        return rates.tolist()
 
     # --- storage -------------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -151,7 +171,7 @@ class Protocol:
             "plant": {"inertia": list(self.inertia), "damping": list(self.damping)},
             "tasks": {
                 n: {"theta0": list(t.theta0), "theta_star": list(t.theta_star),
-                    "recorded": t.recorded}
+                    "recorded": t.recorded, "learn": t.learn}
                 for n, t in self.tasks.items()
             },
             "strategies": json.loads(json.dumps(self.strategy_options)),
@@ -375,12 +395,19 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
     tasks = {}
     for tname in tasks_raw:
         key = f"tasks.{tname}"
-        t = r.table(tasks_raw, key, allowed={"theta0", "theta_star", "recorded"})
+        t = r.table(tasks_raw, key, allowed={"theta0", "theta_star", "recorded", "learn"})
+        learn = r.string(t, f"{key}.learn", "both")
+        if learn not in LEARN_MODES:
+            r.fail(f"{key}.learn", f"expected one of {', '.join(LEARN_MODES)}, got {learn!r}")
+        if learn != "both" and family.rate_index is None:
+            r.fail(f"{key}.learn", f"family {family_name!r} has no timing parameter; "
+                   "use learn = \"both\"")
         tasks[tname] = Task(
             name=tname,
             theta0=r.vector(t, f"{key}.theta0", m),
             theta_star=r.vector(t, f"{key}.theta_star", m),
             recorded=r.boolean(t, f"{key}.recorded", True),
+            learn=learn,
         )
     if not any(t.recorded for t in tasks.values()):
         r.fail("tasks", "no task is recorded; set recorded = true on at least one")

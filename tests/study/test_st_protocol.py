@@ -48,7 +48,7 @@ def test_trial_spec_builds_each_strategy_with_the_papers_settings():
     spec = p.trial_spec("lqrl", "timing")
     assert spec.theta0 == p.tasks["timing"].theta0 and spec.duration == 35.0
     s = build_strategy(spec)
-    np.testing.assert_array_equal(s.rule.rates(7), np.ones(7))
+    np.testing.assert_array_equal(s.rule.rates(7), [0, 0, 0, 0, 0, 0, 1])  # learn = "timing"
     assert s.rule.lambda2 == 0.0 and s.rule.timing.step == 0.002
     assert build_strategy(p.trial_spec("share", "local")).quiet == 1.0
     d = build_strategy(p.trial_spec("deform", "global"))
