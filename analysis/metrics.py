@@ -13,6 +13,7 @@ import numpy as np
 
 from analysis.cost import require_samples, total_cost
 from analysis.smoothness import sparc
+from hardware.samples import CEDED
 from lqrl.trajectories import Trajectory
 
 #: the per-trial measures, in the order of trials.csv
@@ -32,9 +33,11 @@ def _durations(t: np.ndarray) -> np.ndarray:
 
 
 def interaction_time(samples: np.ndarray, threshold: float) -> float:
-    """Time (s) during which the participant's torque ‖u_h‖ exceeded ``threshold`` (N·m)."""
+    """Time (s) during which the participant's torque ‖u_h‖ exceeded ``threshold`` (N·m), or
+    the strategy had ceded the robot to them (``CEDED``: Share with its gains off after a
+    push, when the motors are idle and the current sense measures no torque of theirs)."""
     require_samples(samples)
-    above = _norm(samples["u_h"]) > threshold
+    above = (_norm(samples["u_h"]) > threshold) | ((samples["flags"] & CEDED) != 0)
     return float(_durations(samples["t"])[above].sum())
 
 

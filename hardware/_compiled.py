@@ -295,17 +295,20 @@ def clamp(tau, tau_max, out):
 # --- the realistic participant -----------------------------------------------------------
 
 # ``realistic_torque``'s packed arguments, each named where it is built: the scalar traits
-# (``PERSON``), the per-joint rows of the gains and of the lag, the columns of a seen row (ξ*
-# from ``xi`` on), the ring and holding counters (int64)
-PERSON = np.dtype([("delay", "f8"), ("release", "f8"), ("engage", "f8"), ("lag", "f8"),
-                   ("gain", "f8"), ("noise", "f8"), ("noise_rel", "f8")])
+# (``PERSON``), the per-joint rows of the gains and of the lag, the columns of a seen row, the
+# ring and holding counters (int64) and the clock of the last decision (float64)
+PERSON = np.dtype([("delay", "f8"), ("release", "f8"), ("engage", "f8"), ("hold", "f8"),
+                   ("pause", "f8"), ("lag", "f8"), ("gain", "f8"), ("noise", "f8"),
+                   ("noise_rel", "f8")])
 GAIN_ROWS = ("kp", "kv", "strength")
 LAG_ROWS = ("u", "noise")
-SEEN_COLUMNS = ("t", "dist", "xi")
+SEEN_COLUMNS = ("t", "dist")
 COUNTERS = ("head", "count", "holding", "draw")
+CLOCKS = ("since",)
 #: the same, as the indices (offsets) the kernel and ``participants.realistic_push`` use
 TRAIT, GAIN, LAG = flat_layout(PERSON), indices("GainRows", GAIN_ROWS), indices("LagRows", LAG_ROWS)
 SEEN, COUNTER = indices("SeenColumns", SEEN_COLUMNS), indices("Counters", COUNTERS)
+CLOCK = indices("Clocks", CLOCKS)
 
 
 class Need(enum.IntEnum):
@@ -320,17 +323,17 @@ _V, _M2 = types.float64[:], types.float64[:, ::1]
 
 
 @_of("hardware.participants:realistic_push")
-@njit(types.int64(types.float64, _V, _V, _M2, types.int64[::1], _V, _M2, _M2, _M2,
-                  types.float64[::1]), cache=True, boundscheck=True)
-def realistic_torque(t, x, xi_star, seen, state, p, gains, lag, draws, out):
+@njit(types.int64(types.float64, _V, _V, _M2, types.int64[::1], types.float64[::1], _V, _M2,
+                  _M2, _M2, types.float64[::1]), cache=True, boundscheck=True)
+def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out):
     """One tick of ``RealisticParticipant`` into ``out`` (``participants.realistic_push``).
 
-    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, ‖ξ*_p − q‖,
-    ξ*(t)), its head and count in ``state`` (``COUNTERS``). p: the traits (``PERSON``). gains:
-    rows ``GAIN_ROWS``. lag: rows ``LAG_ROWS`` (the lagged push and noise). draws: standard
-    normals, one row per holding tick (``state[draw]`` is the next). Returns ``Need.DONE``; or,
-    having changed nothing, ``Need.ROOM`` or ``Need.DRAWS`` (the caller grows or refills and
-    calls again).
+    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, ‖ξ*_p − q‖),
+    its head and count in ``state`` (``COUNTERS``); clock: when they last took hold or let go
+    (``CLOCKS``). p: the traits (``PERSON``). gains: rows ``GAIN_ROWS``. lag: rows ``LAG_ROWS``
+    (the lagged push and noise). draws: standard normals, one row per holding tick
+    (``state[draw]`` is the next). Returns ``Need.DONE``; or, having changed nothing,
+    ``Need.ROOM`` or ``Need.DRAWS`` (the caller grows or refills and calls again).
     """
     n = gains.shape[1]
     cap = seen.shape[0]
@@ -346,8 +349,6 @@ def realistic_torque(t, x, xi_star, seen, state, p, gains, lag, draws, out):
         dist_now += d * d
     seen[k, SEEN.t] = t
     seen[k, SEEN.dist] = math.sqrt(dist_now)
-    for j in range(2 * n):
-        seen[k, SEEN.xi + j] = xi_star[j]
     count += 1
     # what they saw ``delay`` ago: the newest observation at least that old
     then = t - p[TRAIT.delay] + 1e-9
@@ -355,29 +356,31 @@ def realistic_torque(t, x, xi_star, seen, state, p, gains, lag, draws, out):
         head, count = (head + 1) % cap, count - 1
     state[COUNTER.head], state[COUNTER.count] = head, count
     if seen[head, SEEN.t] <= then:
-        if state[COUNTER.holding] and seen[head, SEEN.dist] < p[TRAIT.release]:
-            state[COUNTER.holding] = 0
-        elif not state[COUNTER.holding] and seen[head, SEEN.dist] > p[TRAIT.engage]:
+        held = t - clock[CLOCK.since]
+        if state[COUNTER.holding]:
+            if seen[head, SEEN.dist] < p[TRAIT.release] or held >= p[TRAIT.hold]:
+                state[COUNTER.holding] = 0
+                clock[CLOCK.since] = t
+        elif seen[head, SEEN.dist] > p[TRAIT.engage] and held >= p[TRAIT.pause]:
             state[COUNTER.holding] = 1
-    a = p[TRAIT.lag]
+            clock[CLOCK.since] = t
     u, noise = lag[LAG.u], lag[LAG.noise]
-    if state[COUNTER.holding]:
-        w = draws[state[COUNTER.draw]]
-        state[COUNTER.draw] += 1
-        gain, noise0, noise_rel = p[TRAIT.gain], p[TRAIT.noise], p[TRAIT.noise_rel]
+    if state[COUNTER.holding] == 0:  # the hand is off the handle: no torque at all
         for j in range(n):
-            kv, strength = gains[GAIN.kv, j], gains[GAIN.strength, j]
-            f = (gains[GAIN.kp, j] * (seen[head, SEEN.xi + j] - x[j])
-                 + kv * seen[head, SEEN.xi + n + j])
-            f = strength if f > strength else (-strength if f < -strength else f)
-            u[j] = u[j] + a * (f - u[j])
-            sigma = noise0 + noise_rel * abs(u[j])
-            noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
-            out[j] = u[j] + -kv * x[n + j] + noise[j]  # push, the arm's viscosity, noise
+            u[j] = 0.0
+            noise[j] = 0.0
+            out[j] = 0.0
         return Need.DONE
-    # letting go: the push fades with the muscle's lag
+    a = p[TRAIT.lag]
+    w = draws[state[COUNTER.draw]]
+    state[COUNTER.draw] += 1
+    gain, noise0, noise_rel = p[TRAIT.gain], p[TRAIT.noise], p[TRAIT.noise_rel]
     for j in range(n):
-        u[j] -= a * u[j]
-        noise[j] -= a * noise[j]
-        out[j] = u[j] + noise[j]
+        kv, strength = gains[GAIN.kv, j], gains[GAIN.strength, j]
+        f = gains[GAIN.kp, j] * (xi_star[j] - x[j]) + kv * xi_star[n + j]
+        f = strength if f > strength else (-strength if f < -strength else f)
+        u[j] = u[j] + a * (f - u[j])
+        sigma = noise0 + noise_rel * abs(u[j])
+        noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
+        out[j] = u[j] - kv * x[n + j] + noise[j]  # push, the hand's viscosity, noise
     return Need.DONE

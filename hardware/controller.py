@@ -20,6 +20,7 @@ from hardware.participants import Participant
 from hardware.robot import Robot, RobotState
 from hardware.safety import Supervisor
 from hardware.samples import (
+    CEDED,
     RAMP,
     SAFE,
     SATURATED,
@@ -101,6 +102,8 @@ class Controller:
         self.supervisor = supervisor
         self.ramp = float(ramp)
         self._push = float(interaction_threshold) ** 2  # ‖u_h‖² that counts as interaction
+        # a strategy that cedes the robot to the person says so (Share): the tick is CEDED
+        self._cedes = hasattr(type(strategy), "interacting")
         self.dt = float(dt)
         self.n = n
         self.m = strategy.family.n_params
@@ -174,6 +177,8 @@ class Controller:
             else:
                 u_r, xi = self.strategy.step(t, x, u_h, dt)
                 push = self._push
+                if self._cedes and self.strategy.interacting:
+                    flags |= CEDED
             self.xi = xi
             tau = u_r + gravity
             if sup is not None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hardware._compiled import (
+    CLOCK,
     COUNTER,
     GAIN,
     GAIN_ROWS,
@@ -92,12 +93,17 @@ class Intermittent(Participant):
 class Traits:
     """One simulated person's individual characteristics (SI units, per joint where arrays).
 
-    delay: reaction delay (s): the person acts on what they saw ``delay`` s ago.
-    kp, kv: how hard they push per rad of position error, and per rad/s: towards the correct
-        velocity (voluntary) and against the handle's velocity (the arm's viscosity).
-    strength: the most torque they apply at each joint (N·m).
-    engage, release: they take hold once the position error ‖e_p‖ exceeds ``engage`` (rad) and
-        let go once it falls below ``release`` (hysteresis, release < engage).
+    delay: reaction delay (s) of the decisions to take hold and to let go: they decide on the
+        error they saw ``delay`` s ago. The push itself aims at the displayed target now (a
+        slow, predictable, displayed target is tracked without lag).
+    kp, kv: how hard they push per rad of position error towards the displayed correct
+        point, and per rad/s: towards its velocity (voluntary) and against the handle's (the
+        hand's viscosity).
+    strength: the most torque they apply at each joint in a correction (N·m).
+    engage, release: they take hold once the error ‖ξ*_p − q‖ exceeds ``engage`` (rad) and let
+        go once it falls below ``release`` (hysteresis, release < engage).
+    hold: the longest one correction lasts (s) before they let go and look again.
+    pause: the shortest time (s) between letting go and taking hold again.
     muscle: time constant (s) of the first-order lag between intent and torque.
     noise, noise_rel: motor noise, σ = noise + noise_rel·|u| (N·m), low-passed with ``muscle``.
     """
@@ -108,45 +114,88 @@ class Traits:
     strength: np.ndarray
     engage: float
     release: float
+    hold: float
+    pause: float
     muscle: float
     noise: float
     noise_rel: float
 
     @classmethod
     def sample(cls, seed: int) -> Traits:
-        """A person from the population: log-normal spreads around typical values."""
+        """A person from the population (``POPULATION`` gives each median, spread and source):
+        log-normal spreads around the median, the delay normal."""
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7EA175]))
+        pop = POPULATION
 
-        def spread(value, sigma, size=None):
-            return np.asarray(value) * rng.lognormal(0.0, sigma, size)
+        def draw(name, size=None):
+            median, sigma, _ = pop[name]
+            return np.asarray(median, dtype=float) * rng.lognormal(0.0, sigma, size)
 
-        kp = spread(4.0, 0.3) * spread(1.0, 0.1, 3)  # an overall vigour, then per joint
-        release = float(spread(0.06, 0.25))
+        vigour = draw("kp")  # an overall vigour, then per joint
+        kp = vigour * rng.lognormal(0.0, 0.15, 3)
+        release = float(draw("release"))
+        delay_mean, delay_sd, _ = pop["delay"]
         return cls(
-            delay=float(np.clip(rng.normal(0.2, 0.03), 0.12, 0.35)),
+            delay=float(np.clip(rng.normal(delay_mean, delay_sd), 0.15, 0.30)),
             kp=kp,
-            kv=kp * float(spread(0.1, 0.3)),
-            strength=spread(1.0, 0.25) * np.array([2.0, 2.0, 1.5]),
-            engage=release * float(spread(2.5, 0.2)),
+            kv=kp * float(draw("kv_over_kp")),
+            strength=draw("strength") * rng.lognormal(0.0, 0.1, 3),
+            engage=release * float(draw("engage_over_release")),
             release=release,
-            muscle=float(spread(0.04, 0.25)),
-            noise=float(spread(0.02, 0.3)),
-            noise_rel=float(spread(0.08, 0.3)),
+            hold=float(draw("hold")),
+            pause=float(draw("pause")),
+            muscle=float(draw("muscle")),
+            noise=float(draw("noise")),
+            noise_rel=float(draw("noise_rel")),
         )
 
 
-def realistic_push(t, x, xi_star, seen, state, p, gains, lag, draws, out) -> Need:
+#: The population of simulated people: trait → (median, log-normal σ between people, source).
+#: ``delay`` is normal: (mean, standard deviation, source), clipped to [0.15, 0.30] s. The
+#: between-person σ of 0.2-0.3 (a coefficient of variation of ~20-30 %) is an assumption of the
+#: usual size of individual differences in these quantities, not a measured value.
+#: Calibrated to the paper's study (Section 7.5) are ``kp`` and ``engage_over_release``, and
+#: only those: the rest are set from the literature or the task, independently of the results.
+POPULATION: dict[str, tuple[float | tuple, float, str]] = {
+    "delay": (0.20, 0.025, "simple visual reaction time ~0.2 s (Luce 1986, Response Times; "
+              "Welford 1980): the decision to take hold or let go"),
+    "kp": (15.0, 0.3, "CALIBRATED: 15 N·m/rad; the same order as the wrist's active stiffness "
+           "(passive FE ~1-2 N·m/rad, several times that with co-contraction: Formica et al. "
+           "2012, J Neurophysiol; Milner & Cloutier 1998) and as the robot's own Kp (5-6.25)"),
+    "kv_over_kp": (0.1, 0.2, "damping/stiffness of the limb ~0.05-0.15 s (Perreault et al. "
+                   "2004, J Neurophysiol; Milner & Cloutier 1998)"),
+    "strength": (2.0, 0.25, "~15-25 % of maximum voluntary wrist torques (flexion 12, "
+                 "extension 7, radial 11, ulnar 9 N·m: Delp, Grierson & Buchanan 1996, "
+                 "J Biomech): a correction, not a maximal effort"),
+    "release": (0.025, 0.25, "they let go at ~1.5°, about the precision of reading a "
+                "displayed point at arm's length (an assumption)"),
+    "engage_over_release": (2.0, 0.2, "CALIBRATED: they take hold at ~3° (2 × release)"),
+    "hold": (1.0, 0.3, "one correction lasts ≲ 1 s: intermittent control's open-loop intervals "
+             "and sub-movements of 0.2-1 s (Gawthrop, Loram, Lakie & Gollee 2011, Biol Cybern; "
+             "Loram et al. 2011)"),
+    "pause": (0.3, 0.25, "psychological refractory period ~0.3 s between corrections (Welford "
+              "1952; Pashler 1994)"),
+    "muscle": (0.04, 0.25, "muscle activation/deactivation ~10-50 ms (Zajac 1989, Crit Rev "
+               "Biomed Eng)"),
+    "noise": (0.01, 0.3, "a floor of force noise ~0.01 N·m (an assumption, below the deadband)"),
+    "noise_rel": (0.05, 0.3, "signal-dependent motor noise, σ ∝ force, ~5 % (Harris & Wolpert "
+                  "1998, Nature; Jones, Hamilton & Wolpert 2002, J Neurophysiol)"),
+}
+
+
+def realistic_push(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out) -> Need:
     """One tick of the realistic person (``RealisticParticipant``'s model), in place on its
     packed state (named by ``hardware._compiled``'s ``TRAIT``, ``GAIN``, ``LAG``, ``SEEN``,
-    ``COUNTER``): remember what they see now, look at what they saw ``delay`` ago, take hold or
-    let go by the error then (hysteresis), and push
+    ``COUNTER``, ``CLOCK``): remember the error they see now, look at the one they saw ``delay``
+    ago, take hold or let go by it (hysteresis; a correction lasts at most ``hold``, the next
+    starts ``pause`` after letting go), and while holding push towards the displayed point
 
-        u ← u + a (clip(kp (ξ*_p,then − q) + kv ξ*_v,then, ±strength) − u)
+        u ← u + a (clip(kp (ξ*_p − q) + kv ξ*_v, ±strength) − u)
         ν ← ν + a (w σ g − ν),  σ = noise + noise_rel |u|,   u_h = u − kv q̇ + ν
 
-    while holding (a the muscle's lag per tick, w a standard normal, g the gain that keeps the
-    lagged noise's σ); once let go, u and ν fade with the lag and u_h = u + ν. Returns
-    ``Need.DONE``, or, having changed nothing, what it needs first (room, draws)."""
+    (a the muscle's lag per tick, w a standard normal, g the gain that keeps the lagged noise's
+    σ); off the handle u_h = 0 exactly and u, ν restart from 0. Returns ``Need.DONE``, or,
+    having changed nothing, what it needs first (room, draws)."""
     n, cap = gains.shape[1], seen.shape[0]
     person = named(p, PERSON)
     head, count = state[COUNTER.head], state[COUNTER.count]
@@ -154,10 +203,8 @@ def realistic_push(t, x, xi_star, seen, state, p, gains, lag, draws, out) -> Nee
         return Need.ROOM
     if state[COUNTER.draw] >= len(draws):
         return Need.DRAWS
-    xi = slice(SEEN.xi, SEEN.xi + 2 * n)
     row = seen[(head + count) % cap]
     row[SEEN.t], row[SEEN.dist] = t, np.sqrt(np.sum((xi_star[:n] - x[:n]) ** 2))
-    row[xi] = xi_star[:2 * n]
     count += 1
     then = t - person["delay"] + 1e-9  # the newest observation at least ``delay`` old
     while count > 1 and seen[(head + 1) % cap, SEEN.t] <= then:
@@ -165,46 +212,43 @@ def realistic_push(t, x, xi_star, seen, state, p, gains, lag, draws, out) -> Nee
     state[COUNTER.head], state[COUNTER.count] = head, count
     view = seen[head]
     if view[SEEN.t] <= then:
-        if state[COUNTER.holding] and view[SEEN.dist] < person["release"]:
-            state[COUNTER.holding] = 0
-        elif not state[COUNTER.holding] and view[SEEN.dist] > person["engage"]:
-            state[COUNTER.holding] = 1
-    kp, kv, strength = gains[GAIN.kp], gains[GAIN.kv], gains[GAIN.strength]
+        held = t - clock[CLOCK.since]
+        if state[COUNTER.holding]:
+            if view[SEEN.dist] < person["release"] or held >= person["hold"]:
+                state[COUNTER.holding], clock[CLOCK.since] = 0, t
+        elif view[SEEN.dist] > person["engage"] and held >= person["pause"]:
+            state[COUNTER.holding], clock[CLOCK.since] = 1, t
     u, noise, a = lag[LAG.u], lag[LAG.noise], person["lag"]
-    if state[COUNTER.holding]:
-        w = draws[state[COUNTER.draw]]
-        state[COUNTER.draw] += 1
-        seen_xi = view[xi]
-        push = np.clip(kp * (seen_xi[:n] - x[:n]) + kv * seen_xi[n:], -strength, strength)
-        u += a * (push - u)
-        noise += a * (w * (person["noise"] + person["noise_rel"] * np.abs(u)) * person["gain"]
-                      - noise)
-        out[:] = u - kv * x[n:2 * n] + noise
-    else:
-        u -= a * u
-        noise -= a * noise
-        out[:] = u + noise
+    if not state[COUNTER.holding]:
+        u[:] = noise[:] = out[:] = 0.0
+        return Need.DONE
+    w = draws[state[COUNTER.draw]]
+    state[COUNTER.draw] += 1
+    kp, kv, strength = gains[GAIN.kp], gains[GAIN.kv], gains[GAIN.strength]
+    push = np.clip(kp * (xi_star[:n] - x[:n]) + kv * xi_star[n:2 * n], -strength, strength)
+    u += a * (push - u)
+    noise += a * (w * (person["noise"] + person["noise_rel"] * np.abs(u)) * person["gain"] - noise)
+    out[:] = u - kv * x[n:2 * n] + noise
     return Need.DONE
 
 
 class RealisticParticipant(Participant):
-    """A person who pushes the robot towards where it should be, the way people do.
+    """A person who corrects the robot towards where it should be, the way people do.
 
-    The person sees the correct trajectory and the robot, with a reaction delay d. Their hand
-    on the handle acts as a spring-damper pulling towards the correct point they saw d ago
-    (Section 6.2: people correct where the robot *is*): a voluntary push, limited by their
-    strength and smoothed by the muscles, plus the arm's own viscosity, which is immediate:
+    They see the displayed correct trajectory and the robot. A slow, predictable, displayed
+    target is tracked without lag (McRuer's precognitive tracking; Pew 1974; Poulton 1974), so
+    the push aims at the correct point now; the reaction delay d belongs to the decisions. The
+    hand on the handle is a spring-damper to that point (Section 6.2: people correct where the
+    robot *is*): a voluntary push, limited by their strength and smoothed by the muscles, plus
+    the hand's own viscosity, which is immediate:
 
-        push = clip(kp·(ξ*_p(t − d) − q) + kv·ξ*_v(t − d), ±strength)
-        u_h  = lag_muscle(push) − kv·q̇ + noise,  noise = lag_muscle(N(0, noise + noise_rel·|u|))
+        u_h = lag_muscle(clip(kp·(ξ*_p − q) + kv·ξ*_v, ±strength)) − kv·q̇ + noise
 
-    while holding; once they let go the push fades with the muscle lag and the viscosity is
-    gone (the hand is off the handle).
-
-    Holding is decided on the delayed view too: they take hold when the error they saw,
-    ‖ξ*_p(t − d) − q(t − d)‖, exceeds ``engage`` and let go once it is below ``release``.
-    Traits come from ``seed`` (``Traits.sample``) unless given; the noise stream continues from
-    trial to trial, ``reset(seed)`` restarts it from a trial seed.
+    Corrections are intermittent: they take hold when the error they saw d ago, ‖ξ*_p − q‖,
+    exceeds ``engage``, and let go once it is below ``release`` or the correction has lasted
+    ``hold``; the next one waits at least ``pause``. Off the handle the torque is exactly 0.
+    Traits (``Traits``, ``POPULATION``) come from ``seed`` unless given; the noise stream
+    continues from trial to trial, ``reset(seed)`` restarts it from a trial seed.
     """
 
     def __init__(self, seed: int = 0, traits: Traits | None = None, dt: float = 1e-3):
@@ -212,8 +256,8 @@ class RealisticParticipant(Participant):
         self.traits = tr = traits if traits is not None else Traits.sample(seed)
         if tr.release >= tr.engage:
             raise InputError("participant: release must be below engage (they let go when close)")
-        if tr.delay < 0 or tr.muscle <= 0:
-            raise InputError("participant: delay must be >= 0 s and muscle > 0 s")
+        if tr.delay < 0 or tr.muscle <= 0 or tr.hold <= 0 or tr.pause < 0:
+            raise InputError("participant: delay and pause must be >= 0 s, muscle and hold > 0 s")
         self.dt = float(dt)
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
         self._gains = np.array([np.array(getattr(tr, row), dtype=float).reshape(-1)
@@ -224,17 +268,18 @@ class RealisticParticipant(Participant):
         a = min(1.0, self.dt / tr.muscle)
         self._p = np.zeros(TRAIT.size)
         person = named(self._p, PERSON)
-        person["delay"], person["release"], person["engage"] = tr.delay, tr.release, tr.engage
+        for name in ("delay", "release", "engage", "hold", "pause", "noise", "noise_rel"):
+            person[name] = getattr(tr, name)
         person["lag"], person["gain"] = a, math.sqrt((2.0 - a) / a)
-        person["noise"], person["noise_rel"] = tr.noise, tr.noise_rel
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, seed]))
         cap = 2 * int(math.ceil(self.traits.delay / self.dt)) + 16  # grown if ticks come faster
-        self._seen = np.zeros((cap, SEEN.xi + 2 * self.n))  # one row per tick: SEEN
+        self._seen = np.zeros((cap, len(SEEN)))  # one row per tick: SEEN
         self._state = np.zeros(len(COUNTER), dtype=np.int64)
+        self._clock = np.full(len(CLOCK), -np.inf)  # no decision yet: free to take hold
         self._lag = np.zeros((len(LAG), self.n))
         self._draws = np.zeros((0, self.n))
 
@@ -245,8 +290,9 @@ class RealisticParticipant(Participant):
 
     def torque(self, t, x, xi, xi_star):
         out = np.empty(self.n)
-        while need := realistic_torque(float(t), x, xi_star, self._seen, self._state, self._p,
-                                        self._gains, self._lag, self._draws, out):
+        while need := realistic_torque(float(t), x, xi_star, self._seen, self._state,
+                                        self._clock, self._p, self._gains, self._lag,
+                                        self._draws, out):
             if need == Need.DRAWS:  # standard normals, 1000 ticks at a time
                 self._draws = self._rng.normal(0.0, 1.0, (1000, self.n))
                 self._state[COUNTER.draw] = 0

@@ -14,6 +14,9 @@ SAFE = 1 << 2  # the supervisor holds the robot in its safe state
 SATURATED = 1 << 3  # a torque was clamped by the supervisor
 LATE = 1 << 4  # this tick started later than the period allows (a missed deadline)
 STALLED = 1 << 5  # the loop stalled before this tick (> 10 ms); a simulated robot's time paused
+#: the strategy has ceded the robot to the person (Share's gains are off after a measured push):
+#: the person moves it, and the current sense cannot see their torque while the motors are idle
+CEDED = 1 << 6
 
 
 def sample_dtype(n_joints: int, n_params: int) -> np.dtype:

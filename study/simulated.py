@@ -1,8 +1,10 @@
 """Simulated user studies: the whole protocol, headless, for N simulated participants.
 
-Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin; every trial of
-their plan (familiarisation and recorded, at the protocol's 1 kHz) runs through the one
-controller tick (``hardware.controller.run_trial``, via ``study.session.InProcessRunner``);
+Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin, measured as in a
+real session: u_h from the twin's current sense through the Butterworth filter and deadband of
+``hardware.estimator`` (``make_robot``); every trial of their plan (familiarisation and
+recorded, at the protocol's 1 kHz) runs through the one controller tick
+(``hardware.controller.run_trial``, via ``study.session.InProcessRunner``);
 each participant is one Dask task (``run_pool_participant``, on ``study.engine.Engine``), seeded
 from a ``SeedSequence``; the parent alone writes the study file, through the same
 ``SessionManager`` as a real session, so the file is a study like any other — with every
@@ -129,11 +131,14 @@ def make_participant(p_seed: int, dt: float):
 
 
 def make_robot(robot: str, plant: tuple, seed: int):
-    """The simulated robot of one trial: the OpenWrist twin (default, with its own seeded
-    sensor noise), or the protocol's linearised plant ("linear", ~3x faster)."""
+    """The simulated robot of one trial: the OpenWrist twin (default), measuring u_h as a real
+    session does — the motors' current sense with its seeded noise, then the protocol's
+    estimator (Butterworth filter and deadband, ``hardware.estimator``, made by the twin's
+    ``make_estimator`` inside the controller) — or the protocol's linearised plant ("linear",
+    ~3x faster, a perfect torque sensor)."""
     inertia, damping, dt = plant
     if robot == "twin":
-        return OpenWristTwin(seed=seed, dt=dt)
+        return OpenWristTwin(seed=seed, dt=dt, sensor="current")
     return LinearJoints(inertia, damping, dt=dt)
 
 

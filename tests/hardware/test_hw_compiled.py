@@ -131,7 +131,8 @@ def test_realistic_torque_is_the_persons_push():
         n = int(RNG.integers(2, 4))
         base = Traits.sample(k)
         traits = Traits(base.delay, base.kp[:n], base.kv[:n], base.strength[:n], base.engage,
-                        base.release, base.muscle, base.noise, base.noise_rel)
+                        base.release, base.hold, base.pause, base.muscle, base.noise,
+                        base.noise_rel)
         person = RealisticParticipant(seed=k, traits=traits)
         t = 0.0
         for _ in range(int(RNG.integers(0, 400))):  # a history: ring, holding, lag, draws
@@ -139,9 +140,10 @@ def test_realistic_torque_is_the_persons_push():
             xs = RNG.normal(0, 0.3, 2 * n)
             person.torque(t, RNG.normal(0, 0.3, 2 * n), xs, xs)
         args = [t + 1e-3, RNG.normal(0, 0.3, 2 * n), RNG.normal(0, 0.3, 2 * n), person._seen,
-                person._state, person._p, person._gains, person._lag, person._draws]
+                person._state, person._clock, person._p, person._gains, person._lag,
+                person._draws]
         if RNG.random() < 0.1:  # the draws used up
-            args[8] = np.zeros((0, n))
+            args[9] = np.zeros((0, n))
         elif RNG.random() < 0.1:  # the ring full
             args[4] = args[4].copy()
             args[4][kernels.COUNTER.count] = len(args[3])

@@ -1,27 +1,35 @@
-"""Simulated people: the realistic participant's delay, strength, letting go, individuality;
-the virtual spring of the browser drag."""
+"""Simulated people: the realistic participant's delayed decisions, lag-free aim, strength,
+intermittent corrections, zero torque off the handle, individuality; the virtual spring of the
+browser drag."""
 
 import numpy as np
 import pytest
 
-from hardware.participants import RealisticParticipant, Traits, VirtualSpringParticipant
+from hardware.participants import (
+    POPULATION,
+    RealisticParticipant,
+    Traits,
+    VirtualSpringParticipant,
+)
 from lqrl.errors import InputError
 
 
 def _traits(**kw):
     base = dict(delay=0.2, kp=np.full(3, 4.0), kv=np.full(3, 0.0), strength=np.full(3, 1.0),
-                engage=0.1, release=0.04, muscle=0.04, noise=0.0, noise_rel=0.0)
+                engage=0.1, release=0.04, hold=100.0, pause=0.0, muscle=0.04, noise=0.0,
+                noise_rel=0.0)
     base.update(kw)
     return Traits(**base)
 
 
-def _drive(p, error_at, seconds=1.0, dt=1e-3, t0=0.0):
+def _drive(p, error_at, seconds=1.0, dt=1e-3, t0=0.0, velocity_at=None):
     """Feed the participant a robot at rest and a correct point error_at(t) away; torques."""
     out = []
-    for k in range(int(seconds / dt)):
+    for k in range(int(round(seconds / dt))):
         t = t0 + k * dt
         x = np.zeros(6)
-        xi_star = np.concatenate([error_at(t), np.zeros(3)])
+        v = np.zeros(3) if velocity_at is None else velocity_at(t)
+        xi_star = np.concatenate([error_at(t), v])
         out.append(p.torque(t, x, x, xi_star))
     return np.array(out)
 
@@ -29,8 +37,18 @@ def _drive(p, error_at, seconds=1.0, dt=1e-3, t0=0.0):
 def test_reaction_delay_then_a_push_towards_the_correct_point():
     p = RealisticParticipant(traits=_traits())
     u = _drive(p, lambda t: np.array([0.0, 0.2, -0.2]) if t >= 0.1 else np.zeros(3))
-    assert np.all(u[:299] == 0.0)  # the step appears at 0.1 s, they react 0.2 s later
+    assert np.all(u[:299] == 0.0)  # the step appears at 0.1 s, they decide 0.2 s later
     assert u[400, 1] > 0.3 and u[400, 2] < -0.3 and u[400, 0] == 0.0
+
+
+def test_the_push_aims_at_the_target_now_not_where_it_was_a_delay_ago():
+    # a target moving at 0.5 rad/s: once holding, the push follows the point shown now (the
+    # old model pushed towards ξ*(t − delay), a self-made lag of 0.1 rad here)
+    tr = _traits(kp=np.full(3, 10.0), strength=np.full(3, 50.0), muscle=0.001)
+    p = RealisticParticipant(traits=tr)
+    u = _drive(p, lambda t: np.array([0.0, 0.5 * t, 0.0]), seconds=1.5)
+    t = 1.499
+    assert u[-1, 1] == pytest.approx(10.0 * 0.5 * t, rel=1e-3)
 
 
 def test_the_delay_holds_when_ticks_come_faster_than_the_nominal_period():
@@ -51,19 +69,35 @@ def test_strength_is_limited():
     np.testing.assert_allclose(u[-1], [0.5, -0.5, 0.2], rtol=1e-6)
 
 
-def test_they_let_go_once_close_enough_and_take_hold_again_when_far():
-    p = RealisticParticipant(traits=_traits())
+def test_a_hand_off_the_handle_applies_exactly_zero_torque():
+    # noisy, strong, slow muscles: the old model's push faded exponentially after letting go
+    # (1e-7 ... 1e-18 N·m for seconds), which moved the timing rule's g every tick
+    p = RealisticParticipant(traits=_traits(noise=0.05, noise_rel=0.1, muscle=0.2))
     far, near = np.array([0.0, 0.3, 0.0]), np.array([0.0, 0.02, 0.0])
-    u = _drive(p, lambda t: far if t < 1.0 else near, seconds=2.5)
-    assert p.holding is False
-    assert abs(u[-1, 1]) < 1e-3  # the torque has faded
+    u = _drive(p, lambda t: far if t < 1.0 else near, seconds=3.0)
     assert u[1150, 1] > 0.5  # still holding during the reaction delay after the change
-    u2 = _drive(p, lambda t: far, seconds=1.0, t0=2.5)
+    released = np.flatnonzero(np.any(u != 0.0, axis=1))[-1] + 1
+    assert 1.2 <= released * 1e-3 <= 1.21  # they let go one delay after the error fell
+    assert p.holding is False and np.all(u[released:] == 0.0)
+    u2 = _drive(p, lambda t: far, seconds=1.0, t0=3.0)
     assert p.holding and u2[-1, 1] > 0.5
-    # inside the hysteresis band nothing changes
-    q = RealisticParticipant(traits=_traits())
-    _drive(q, lambda t: np.array([0.0, 0.07, 0.0]))
+    # inside the hysteresis band nothing changes: never taken hold of, never any torque
+    q = RealisticParticipant(traits=_traits(noise=0.05))
+    assert np.all(_drive(q, lambda t: np.array([0.0, 0.07, 0.0])) == 0.0)
     assert q.holding is False
+
+
+def test_corrections_are_intermittent_bouts_with_pauses():
+    # an error that never goes away: they push for at most ``hold``, let go, wait ``pause``
+    p = RealisticParticipant(traits=_traits(hold=0.5, pause=0.3))
+    u = _drive(p, lambda t: np.array([0.0, 0.3, 0.0]), seconds=4.0)
+    on = np.any(u != 0.0, axis=1)
+    starts = np.flatnonzero(np.diff(on.astype(int)) == 1) + 1
+    stops = np.flatnonzero(np.diff(on.astype(int)) == -1) + 1
+    assert len(starts) >= 4 and len(stops) >= 4
+    bouts = (stops[: len(starts)] - starts[: len(stops)]) * 1e-3
+    gaps = (starts[1:] - stops[: len(starts) - 1]) * 1e-3
+    assert np.all(np.abs(bouts - 0.5) < 0.01) and np.all(gaps >= 0.3 - 1e-3)
 
 
 def test_individual_differences_come_from_the_seed():
@@ -73,8 +107,17 @@ def test_individual_differences_come_from_the_seed():
     assert again.delay == a.delay and np.array_equal(again.kp, a.kp)
     for seed in range(20):
         tr = Traits.sample(seed)
-        assert 0.12 <= tr.delay <= 0.35 and tr.release < tr.engage
-        assert np.all(tr.strength > 0) and np.all(tr.kp > 0)
+        assert 0.15 <= tr.delay <= 0.30 and tr.release < tr.engage
+        assert np.all(tr.strength > 0) and np.all(tr.kp > 0) and tr.hold > 0 and tr.pause > 0
+
+
+def test_every_population_parameter_states_its_source_or_that_it_was_calibrated():
+    traits = set(Traits.__dataclass_fields__) - {"kv", "engage"}  # given as ratios below
+    assert traits | {"kv_over_kp", "engage_over_release"} == set(POPULATION)
+    calibrated = {k for k, (_, _, why) in POPULATION.items() if why.startswith("CALIBRATED")}
+    assert calibrated == {"kp", "engage_over_release"}
+    for name, (_, _, why) in POPULATION.items():
+        assert len(why) > 20, name
 
 
 def test_noise_is_seeded_and_present_while_holding():
@@ -86,7 +129,8 @@ def test_noise_is_seeded_and_present_while_holding():
     a, b, c = run(5, 0), run(5, 0), run(5, 1)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
-    assert np.std(np.diff(a[600:, 0])) > 0  # PS has no error: what moves it is noise
+    held = np.any(a != 0.0, axis=1)
+    assert np.std(np.diff(a[held, 0])) > 0  # PS has no error: what moves it is noise
 
 
 def test_release_must_be_below_engage():

@@ -121,3 +121,56 @@ def test_the_answer_model_follows_what_the_participant_experienced():
     assert mean(good, "not_learned") < mean(bad, "not_learned") - 3
     assert all(1 <= v <= 7 for a in good + bad for v in a.values())
     assert isinstance(learned, Experience)
+
+
+def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_deadband():
+    # the study's robot reports current sense, and the controller estimates u_h from it as on
+    # the OpenWrist (Butterworth + deadband); a push inside the deadband is never seen. On the
+    # old code (sensor="ideal") the person's torque went to the learning rule as it was.
+    import dataclasses
+
+    from hardware.controller import run_trial
+    from hardware.estimator import DEADBAND, HumanTorqueEstimator
+    from hardware.participants import RealisticParticipant, Traits
+    from study.simulated import make_robot
+
+    protocol = load_protocol()
+    plant = (protocol.inertia, protocol.damping, protocol.dt)
+    robot = make_robot("twin", plant, 1)
+    assert robot.sensor == "current"
+    estimator = robot.make_estimator()
+    assert isinstance(estimator, HumanTorqueEstimator)
+    np.testing.assert_array_equal(estimator.deadband, DEADBAND)
+    weak = dataclasses.replace(Traits.sample(4), strength=np.full(3, 0.1), noise=0.0,
+                               noise_rel=0.0)
+    spec = dataclasses.replace(protocol.trial_spec("lqrl", "global"), duration=3.0, ramp=0.5)
+    s = run_trial(robot, spec, RealisticParticipant(traits=weak))
+    nobody = run_trial(make_robot("twin", plant, 1), spec, None)
+    # a 0.1 N·m push is inside the deadband: measured exactly as no one, nothing learned
+    np.testing.assert_array_equal(s["u_h"], nobody["u_h"])
+    assert np.all(s["theta"] == s["theta"][0])
+    strong = run_trial(make_robot("twin", plant, 1), spec, RealisticParticipant(seed=4))
+    assert np.any(strong["theta"][-1] != strong["theta"][0])
+
+
+def test_share_counts_the_time_it_has_ceded_the_robot_as_interaction():
+    # with Share's gains off the motors idle: the current sense sees none of the person's
+    # torque, yet they are moving the robot. The tick is flagged CEDED and counted.
+    import dataclasses
+
+    from analysis.metrics import interaction_time
+    from hardware.controller import run_trial
+    from hardware.participants import RealisticParticipant
+    from hardware.samples import CEDED
+    from study.simulated import make_robot
+
+    protocol = load_protocol()
+    spec = dataclasses.replace(protocol.trial_spec("share", "global"), duration=6.0, ramp=0.5)
+    s = run_trial(make_robot("twin", (protocol.inertia, protocol.damping, protocol.dt), 2),
+                  spec, RealisticParticipant(seed=5))
+    ceded = (s["flags"] & CEDED) != 0
+    measured = np.linalg.norm(s["u_h"], axis=1) > protocol.interaction_threshold
+    assert ceded.sum() > 10 * measured.sum() > 0
+    assert np.all(s["u_r"][ceded] == 0.0)
+    assert interaction_time(s, protocol.interaction_threshold) == pytest.approx(
+        np.sum(ceded | measured) * protocol.dt)
