@@ -19,7 +19,8 @@ participant experienced in the block's recorded trials:
 - speed     z_S = 1 − t½ / T, t½ the time after the ramp until the ratio of the two distances
   (0.5 s moving means) first halves, T the trial after the ramp (z_S = 0 if it never does);
 - predictability  z_P = ½ z_L + ½ (1 − f), f the fraction of post-ramp time spent interacting
-  (a robot that keeps what it was shown needs fewer corrections);
+  (measured, or with the robot ceded to them: ``CEDED``; a robot that keeps what it was shown
+  needs fewer corrections);
 - effort    z_E = 1 − clip(½ f + ½ ū_h / u_ref, 0, 1), ū_h the mean ‖u_h‖ after the ramp and
   u_ref = 1 N·m (low z_E = much effort).
 
@@ -40,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from hardware.participants import RealisticParticipant
-from hardware.samples import INTERACTING, RAMP
+from hardware.samples import CEDED, INTERACTING, RAMP
 from hardware.sim import LinearJoints
 from hardware.trial import FAMILIES, TrialSpec
 from hardware.twin import OpenWristTwin
@@ -196,7 +197,7 @@ def experience(samples: np.ndarray, family) -> Experience:
                                                             1e-9)
     below = np.flatnonzero(ratio <= 0.5)
     speed = 0.0 if below.size == 0 else float(1 - t[below[0]] / T)
-    f = float(np.mean((s["flags"] & INTERACTING) != 0))
+    f = float(np.mean((s["flags"] & (INTERACTING | CEDED)) != 0))
     push = float(np.linalg.norm(s["u_h"], axis=1).mean())
     return Experience(learned, speed, f, push)
 

@@ -123,6 +123,15 @@ def test_the_answer_model_follows_what_the_participant_experienced():
     assert isinstance(learned, Experience)
 
 
+def test_the_answer_model_counts_the_time_share_had_ceded_the_robot_as_interacting():
+    from hardware.samples import CEDED
+
+    family = WristFamily()
+    s = _samples(0.0, interacting=0.0)
+    s["flags"][1000:5500] |= CEDED  # the person moved the robot, unmeasured, half the trial
+    assert experience(s, family).interacting == pytest.approx(0.5, abs=0.01)
+
+
 def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_deadband():
     # the study's robot reports current sense, and the controller estimates u_h from it as on
     # the OpenWrist (Butterworth + deadband); a push inside the deadband is never seen. On the
