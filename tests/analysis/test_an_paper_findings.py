@@ -90,3 +90,21 @@ def test_an_interaction_f_is_reproduced_within_a_factor_of_two(F, ok):
 def test_the_comparison_needs_the_papers_strategies_and_tasks():
     assert paper_findings.applies(STRATEGIES, TASKS) is None
     assert "timing" in paper_findings.applies(STRATEGIES, ["global", "local"])
+
+
+def test_analyze_paper_puts_the_comparison_in_results_json_the_report_and_the_terminal(
+        study_dir, tmp_path, capsys):
+    import json
+
+    from app.cli import main
+
+    out = tmp_path / "report"
+    assert main(["analyze", str(study_dir), "--out", str(out), "--json", "--paper"]) == 0
+    captured = capsys.readouterr()
+    paper = json.loads(captured.out)["paper"]
+    assert paper["of"] == 18 and len(paper["findings"]) == 18 and len(paper["interactions"]) == 3
+    assert "next to the paper:" in captured.err
+    assert json.loads((out / "results.json").read_text())["paper"] == paper
+    assert "Next to the paper (Section 7.5)" in (out / "report.html").read_text()
+    assert main(["analyze", str(study_dir), "--out", str(tmp_path / "plain"), "--json"]) == 0
+    assert "paper" not in json.loads(capsys.readouterr().out)  # only when asked
