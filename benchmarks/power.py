@@ -32,17 +32,8 @@ SUPERPOWER_S = 0.024  # issue 14: Superpower's ANOVA_power per simulated 3 x 3 d
 TARGET_RATIO = 20.0
 NS = (6, 9, 12, 18, 24)
 SIMS = 1000
-DESIGN = """\
-measure = "cost"
-strategies = ["lqrl", "share", "deform"]
-tasks = ["global", "local", "timing"]
-sd = 30.0
-r = 0.5
-[means]
-global = [52.0, 55.0, 77.0]
-local  = [17.0, 15.0, 13.0]
-timing = [48.0, 53.0, 73.0]
-"""
+DESIGN = (Path(__file__).resolve().parents[1] / "analysis" / "designs"
+          / "example-cost.toml").read_text()
 
 
 def _children_cpu() -> float:

@@ -2,23 +2,15 @@
 nothing written), and --simulate on the Dask engine."""
 
 import json
+from pathlib import Path
 
 import pytest
 from app_helpers import short_protocol
 
 from app.cli import main
 
-DESIGN = """\
-measure = "cost"
-strategies = ["lqrl", "share", "deform"]
-tasks = ["global", "local", "timing"]
-sd = 30.0
-r = 0.5
-[means]
-global = [52.0, 55.0, 77.0]
-local  = [17.0, 15.0, 13.0]
-timing = [48.0, 53.0, 73.0]
-"""
+DESIGN = (Path(__file__).resolve().parents[2] / "analysis" / "designs"
+          / "example-cost.toml").read_text()
 
 
 def _design(tmp_path, text=DESIGN):
