@@ -1,6 +1,7 @@
 """The controller tick computes what it computed before: short trials of every study strategy
 (twin with either sensor, and the linearised joints, the realistic participant pushing) against
-samples recorded with the code before the hot-path work (commit f1d3cad).
+samples recorded with the code before the hot-path work (commit f1d3cad; re-recorded when the
+simulated person's model changed on purpose, issue 13).
 
 What is guaranteed, and so what is asserted. On one machine a seeded trial is the same bit for
 bit, run after run. Across x86-64 machines (and against the interpreted kernels,
