@@ -58,6 +58,15 @@ def _participants(text: str) -> int:
     return n
 
 
+def _engine_flags(parser: argparse.ArgumentParser, scope: str, more: str) -> None:
+    """--workers and --scheduler: where simulations run (study.engine, Dask)."""
+    parser.add_argument("--workers", type=_positive_int, default=None,
+                        help=f"{scope}local Dask worker processes (default: the core count)")
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                        help=f"an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, "
+                             f"else a local cluster{more})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="lqrl-study", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -86,11 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--participants", type=_participants, default=12,
                    help=f"(study) how many, 1 to {MAX_SIMULATED_PARTICIPANTS}")
     m.add_argument("--data", default="data", help="(study) data folder")
-    m.add_argument("--workers", type=_positive_int, default=None,
-                   help="(study) local Dask worker processes (default: the core count)")
-    m.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="(study) an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, "
-                        "else a local cluster)")
+    _engine_flags(m, "(study) ", "")
     m.add_argument("--protocol", default=None, help="(study) protocol TOML file")
     m.add_argument("--recorded-only", action="store_true",
                    help="(study) skip the familiarisation trials (simulated people do not learn)")
@@ -141,11 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", default=None,
                    help="output folder (default: DIR/power/ with --from, else data/power/)")
     w.add_argument("--json", action="store_true", help="print power.json on stdout")
-    w.add_argument("--workers", type=_positive_int, default=None,
-                   help="local Dask worker processes (--simulate; default: the core count)")
-    w.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, else a "
-                        "local cluster; with --design/--from: run the tests there)")
+    _engine_flags(w, "(--simulate) ", "; with --design/--from: run the tests there")
     return p
 
 
