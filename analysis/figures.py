@@ -25,6 +25,7 @@ from analysis import labels, stats  # noqa: E402
 from analysis.load import fork_workers  # noqa: E402
 from analysis.pipeline import ANOVA_MEASURES, StudyResults, scales_of  # noqa: E402
 from analysis.stats import MeasureAnalysis  # noqa: E402
+from lqrl.errors import InputError  # noqa: E402
 
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
                      "axes.spines.right": False, "svg.hashsalt": "lqrl-study"})
@@ -265,3 +266,27 @@ def write_atomic(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_folder(out: Path, files: dict[str, bytes], what: str) -> dict[str, Path]:
+    """Write ``files`` (name -> bytes) into the folder ``out``, each whole (``write_atomic``).
+
+    InputError, before anything is written, when ``out`` is a file or cannot be made or
+    written (``what`` names the output in the message). Returns the paths by name.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".lqrl-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"{out}: cannot write {what} here ({exc.strerror or exc}); "
+                         "choose another --out") from None
+    written = {}
+    for name, data in files.items():
+        write_atomic(out / name, data)
+        written[name] = out / name
+    return written

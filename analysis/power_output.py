@@ -9,9 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from analysis import figures, labels
-from analysis.report import _svg as inline_svg  # the report's own SVG inliner
-from analysis.report import dumps
-from lqrl.errors import InputError
+from analysis.report import dumps, inline_svg
 
 OUTPUTS = ("power.json", "power.csv", "power.png", "power.svg", "power.html")
 
@@ -149,20 +147,4 @@ def build(res: dict) -> dict[str, bytes]:
 
 def write(res: dict, out_dir: str | Path) -> dict[str, Path]:
     """Write the outputs into ``out_dir`` (each whole); InputError when it cannot be written."""
-    files = build(res)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; choose another --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".lqrl-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"{out}: cannot write the power analysis here "
-                         f"({exc.strerror or exc}); choose another --out") from None
-    written = {}
-    for name, data in files.items():
-        figures.write_atomic(out / name, data)
-        written[name] = out / name
-    return written
+    return figures.write_folder(Path(out_dir), build(res), "the power analysis")

@@ -213,7 +213,7 @@ def _mean_sem_rows(desc: pd.DataFrame, measure: str, tasks, strategies) -> list[
                                        for s in strategies] for t in tasks]
 
 
-def _svg(data: bytes) -> str:
+def inline_svg(data: bytes) -> str:
     text = data.decode("utf-8")
     start = text.find("<svg")
     return text[start:] if start >= 0 else text
@@ -275,7 +275,7 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
         parts.append(f"<p class='note'>{_e(n)}</p>")
 
     parts.append("<h2>Objective measures (Fig. 8)</h2>")
-    parts.append(f"<figure>{_svg(figs['fig8']['svg'])}<figcaption>Fig. 8: mean ± SEM over "
+    parts.append(f"<figure>{inline_svg(figs['fig8']['svg'])}<figcaption>Fig. 8: mean ± SEM over "
                  "participants; * marks pairs whose Holm-corrected paired t-test has p &lt; .05 "
                  "(within the task).</figcaption></figure>")
     strategies, tasks = study.strategies, study.tasks
@@ -307,7 +307,7 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
     if res.paper is not None:
         parts.append(_paper_html(res.paper, tasks))
     parts.append("<h2>Learned trajectories (Fig. 7)</h2>")
-    parts.append(f"<figure>{_svg(figs['fig7']['svg'])}<figcaption>Fig. 7: the correct "
+    parts.append(f"<figure>{inline_svg(figs['fig7']['svg'])}<figcaption>Fig. 7: the correct "
                  "trajectory and, per strategy, the trajectory the robot ends the trial with, "
                  "ξ(θ_final, t), averaged over participants. Strategies that do not learn θ "
                  "(Share, Deform) keep the initial trajectory.</figcaption></figure>")
@@ -338,7 +338,7 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
         parts.append("<p class='note'>Mean ± SD of the raw answers (1–7, higher = agreement); "
                      "reliability: Cronbach's α of the (reverse-coded) pair; post hoc: "
                      "Holm-corrected paired t-tests of the scale score.</p>")
-        parts.append(f"<figure>{_svg(figs['table1']['svg'])}</figure>")
+        parts.append(f"<figure>{inline_svg(figs['table1']['svg'])}</figure>")
     else:
         parts.append("<p>Not analysed (see the notes above).</p>")
     parts.append("</body></html>")
@@ -371,18 +371,7 @@ def write_report(study: StudyData, res: pipeline.StudyResults,
     files["answers.csv"] = _tidy_answers(study).to_csv(index=False).encode()
     files["results.json"] = (dumps(results_json(res)) + "\n").encode()
     files["report.html"] = build_html(study, res, built, t1_rows).encode()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".lqrl-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"{out}: cannot write the report here ({exc.strerror or exc}); "
-                         "choose another --out") from None
-    written = {}
-    for name, data in files.items():
-        figures.write_atomic(out / name, data)
-        written[name] = out / name
+    written = figures.write_folder(out, files, "the report")
     for name in OUTPUTS - set(files):  # a previous run's file this run does not make
         (out / name).unlink(missing_ok=True)
     return written
