@@ -150,7 +150,8 @@ class Protocol:
         timed = np.zeros(family.n_params, dtype=bool)
         if family.rate_index is not None:
             timed[family.rate_index] = True
-        rates[timed if learn == "shape" else ~timed] = 0.0
+        if learn != "both":
+            rates[timed if learn == "shape" else ~timed] = 0.0
         return rates.tolist()
 
     # --- storage -------------------------------------------------------------------------
