@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hardware.samples import INTERACTING, RAMP, SAFE, SATURATED
+from hardware.samples import CEDED, INTERACTING, RAMP, SAFE, SATURATED
 from lqrl.errors import InputError
 from study.store import Store, find_studies
 
@@ -45,6 +45,7 @@ def samples_frame(samples: np.ndarray, joints=None, params=None) -> pd.DataFrame
         cols[f"theta_{name}"] = samples["theta"][:, i]
     flags = samples["flags"]
     cols["interacting"] = (flags & INTERACTING) != 0
+    cols["ceded"] = (flags & CEDED) != 0  # Share had the robot in the person's hands
     cols["ramp"] = (flags & RAMP) != 0
     cols["safe"] = (flags & SAFE) != 0
     cols["saturated"] = (flags & SATURATED) != 0

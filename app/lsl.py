@@ -46,7 +46,7 @@ import numpy as np
 import pylsl
 
 from app.cmd_export import WRIST_JOINTS, WRIST_PARAMS
-from hardware.samples import INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
+from hardware.samples import CEDED, INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
 from lqrl.errors import InputError
 
 SAMPLES_STREAM = "lqrl-study samples"
@@ -55,7 +55,7 @@ RATE_HZ = 1000.0
 #: the sample fields on the stream, in order (the stored record's, without its lateness)
 FIELDS = ("t", "q", "qd", "u_h", "u_r", "xi", "xi_star", "theta", "flags")
 FLAG_BITS = {"interacting": INTERACTING, "ramp": RAMP, "safe": SAFE, "saturated": SATURATED,
-             "late": LATE, "stalled": STALLED}
+             "late": LATE, "stalled": STALLED, "ceded": CEDED}
 TRIAL_START, TRIAL_END = "trial_start", "trial_end"
 #: units of the wrist family's θ = (a, b, c, d, e, f, g): angles, and the frequency g of cos(g t)
 THETA_UNITS = ("rad",) * 6 + ("rad/s",)

@@ -82,6 +82,7 @@ def test_export_writes_tidy_csv(simulated, tmp_path):
         reader = csv.DictReader(f)
         ticks = list(reader)
     assert len(ticks) == 300 and "theta_g" in reader.fieldnames and "u_h_RU" in reader.fieldnames
+    assert "ceded" in reader.fieldnames  # Share's ticks with the robot in the person's hands
 
 
 def test_bad_folders_are_one_line_errors_and_nothing_is_written(tmp_path, capsys):
