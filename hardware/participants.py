@@ -131,8 +131,8 @@ class Traits:
             median, sigma, _ = pop[name]
             return np.asarray(median, dtype=float) * rng.lognormal(0.0, sigma, size)
 
-        vigour = draw("kp")  # an overall vigour, then per joint
-        kp = vigour * rng.lognormal(0.0, 0.15, 3)
+        vigour = draw("kp")  # an overall vigour, then per joint (σ 0.15 across joints and
+        kp = vigour * rng.lognormal(0.0, 0.15, 3)  # 0.1 for strength: assumptions)
         release = float(draw("release"))
         delay_mean, delay_sd, _ = pop["delay"]
         return cls(
@@ -159,9 +159,11 @@ class Traits:
 POPULATION: dict[str, tuple[float | tuple, float, str]] = {
     "delay": (0.20, 0.025, "simple visual reaction time ~0.2 s (Luce 1986, Response Times; "
               "Welford 1980): the decision to take hold or let go"),
-    "kp": (15.0, 0.3, "CALIBRATED: 15 N·m/rad; the same order as the wrist's active stiffness "
-           "(passive FE ~1-2 N·m/rad, several times that with co-contraction: Formica et al. "
-           "2012, J Neurophysiol; Milner & Cloutier 1998) and as the robot's own Kp (5-6.25)"),
+    "kp": (15.0, 0.3, "CALIBRATED (pilots of 4-6 people on seeds 0-1; 6, 10, 15, 25 tried): "
+           "15 N·m/rad, above the wrist's measured stiffness (passive FE ~1-2 N·m/rad, several "
+           "times that with co-contraction: Formica et al. 2012, J Neurophysiol; Milner & "
+           "Cloutier 1998): a correction is a voluntary push, not only the limb's impedance; "
+           "2-3 times the robot's own Kp (5-6.25)"),
     "kv_over_kp": (0.1, 0.2, "damping/stiffness of the limb ~0.05-0.15 s (Perreault et al. "
                    "2004, J Neurophysiol; Milner & Cloutier 1998)"),
     "strength": (2.0, 0.25, "~15-25 % of maximum voluntary wrist torques (flexion 12, "
@@ -169,7 +171,8 @@ POPULATION: dict[str, tuple[float | tuple, float, str]] = {
                  "J Biomech): a correction, not a maximal effort"),
     "release": (0.025, 0.25, "they let go at ~1.5°, about the precision of reading a "
                 "displayed point at arm's length (an assumption)"),
-    "engage_over_release": (2.0, 0.2, "CALIBRATED: they take hold at ~3° (2 × release)"),
+    "engage_over_release": (2.0, 0.2, "CALIBRATED (2 and 3 tried on seed 1): they take hold "
+                            "at ~3° (2 × release)"),
     "hold": (1.0, 0.3, "one correction lasts ≲ 1 s: intermittent control's open-loop intervals "
              "and sub-movements of 0.2-1 s (Gawthrop, Loram, Lakie & Gollee 2011, Biol Cybern; "
              "Loram et al. 2011)"),
