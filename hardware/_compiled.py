@@ -384,3 +384,24 @@ def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, ou
         noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
         out[j] = u[j] - kv * x[n + j] + noise[j]  # push, the hand's viscosity, noise
     return Need.DONE
+
+
+# --- the human-torque estimator -------------------------------------------------------------
+
+@_of("hardware.estimator:estimate")
+@njit(types.void(types.float64[::1], types.float64[::1], types.float64[:, ::1], _A,
+                 types.float64[::1], types.float64[::1], types.float64[::1]), cache=True,
+      boundscheck=True)
+def estimate(b, a, z, tau_motor, width, filtered, u_h):
+    order = z.shape[1]
+    for j in range(z.shape[0]):
+        x = -tau_motor[j]
+        y = b[0] * x + z[j, 0]
+        for k in range(order - 1):
+            z[j, k] = b[k + 1] * x - a[k + 1] * y + z[j, k + 1]
+        z[j, order - 1] = b[order] * x - a[order] * y
+        filtered[j] = y
+        m = abs(y) - width[j]
+        m = m if m > 0.0 else 0.0
+        sign = 1.0 if y > 0.0 else (-1.0 if y < 0.0 else (0.0 if y == 0.0 else y))
+        u_h[j] = sign * m

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from hardware import _compiled
 from lqrl.errors import InputError
 
 CUTOFF_HZ = 25.0
@@ -24,12 +25,30 @@ def soft_deadband(x: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.sign(x) * np.maximum(np.abs(x) - width, 0.0)
 
 
+def estimate(b, a, z, tau_motor, width, filtered, u_h) -> None:
+    """One sample of the estimate, every joint: ``filtered`` ← butter(−τ_m) and
+    ``u_h`` ← soft_deadband(filtered, width), the filter's state ``z`` (joints × order) moved
+    on. The filter in transposed direct form II, as ``scipy.signal.lfilter`` runs it:
+    y = b₀x + z₀; z_k ← b_{k+1}x − a_{k+1}y + z_{k+1}; z_last ← b_n x − a_n y.
+    """
+    order = z.shape[1]
+    for j in range(z.shape[0]):
+        x = -tau_motor[j]
+        y = b[0] * x + z[j, 0]
+        for k in range(order - 1):
+            z[j, k] = b[k + 1] * x - a[k + 1] * y + z[j, k + 1]
+        z[j, order - 1] = b[order] * x - a[order] * y
+        filtered[j] = y
+    u_h[:] = soft_deadband(filtered, width)
+
+
 class HumanTorqueEstimator:
     """Streaming estimate of u_h from the measured motor torque (see the module docstring).
 
     ``update(tau_motor)`` takes one sample (N·m per joint) and returns u_h; ``reset()`` clears
     the filter (a new trial). ``filtered`` holds the last filtered, negated torque before the
-    deadband.
+    deadband. Each sample is one compiled call (``hardware._compiled.estimate``, the kernel of
+    ``estimate``).
     """
 
     def __init__(self, dt: float = 1e-3, cutoff: float = CUTOFF_HZ, deadband=DEADBAND,
@@ -44,27 +63,16 @@ class HumanTorqueEstimator:
             )
         self.deadband = np.asarray(deadband, dtype=float)
         self.n = self.deadband.shape[0]
-        b, a = signal.butter(order, cutoff / nyquist)  # normalised: 25/500 = 0.05 at 1 kHz
-        self.b = b.tolist()
-        self.a = a.tolist()
+        self.b, self.a = signal.butter(order, cutoff / nyquist)  # 25/500 = 0.05 at 1 kHz
         self.order = order
         self.reset()
 
     def reset(self) -> None:
-        # transposed direct form II state, per joint, in Python floats (cheap per sample)
-        self._z = [[0.0] * self.order for _ in range(self.n)]
+        self._z = np.zeros((self.n, self.order))
         self.filtered = np.zeros(self.n)
 
     def update(self, tau_motor) -> np.ndarray:
-        b, a, order = self.b, self.a, self.order
-        out = [0.0] * self.n
-        for j, x in enumerate(np.asarray(tau_motor, dtype=float).tolist()):
-            x = -x
-            z = self._z[j]
-            y = b[0] * x + z[0]
-            for k in range(order - 1):
-                z[k] = b[k + 1] * x - a[k + 1] * y + z[k + 1]
-            z[order - 1] = b[order] * x - a[order] * y
-            out[j] = y
-        self.filtered = np.array(out)
-        return soft_deadband(self.filtered, self.deadband)
+        u_h = np.empty(self.n)
+        _compiled.estimate(self.b, self.a, self._z, np.asarray(tau_motor, dtype=float),
+                           self.deadband, self.filtered, u_h)
+        return u_h

@@ -157,7 +157,30 @@ def test_realistic_torque_is_the_persons_push():
     assert {o for o, _ in outcomes} == set(Need) and {h for _, h in outcomes} == {0, 1}
 
 
-COVERED = {"dynamics": test_dynamics_is_the_mass_matrix_and_bias_of_the_model,
+def test_estimate_is_the_filter_and_deadband_of_record():
+    from hardware.estimator import HumanTorqueEstimator, estimate
+
+    for _ in range(50):
+        est = HumanTorqueEstimator(dt=1e-3, cutoff=float(RNG.uniform(5, 200)),
+                                   deadband=RNG.uniform(0, 0.5, 3), order=int(RNG.integers(1, 5)))
+        z_ref = RNG.normal(size=est._z.shape)
+        est._z[:] = z_ref
+        for _ in range(40):
+            tau = RNG.normal(0, 2, 3)
+            tau[RNG.random(3) < 0.05] = RNG.choice([np.nan, np.inf, -np.inf, 0.0])
+            f_ref, u_ref = np.empty(3), np.empty(3)
+            with np.errstate(invalid="ignore"):  # inf - inf: NaN, as in the kernel
+                estimate(est.b, est.a, z_ref, tau, est.deadband, f_ref, u_ref)
+            u_h = est.update(tau)
+            np.testing.assert_array_equal(est.filtered, f_ref)
+            np.testing.assert_array_equal(u_h, u_ref)
+            np.testing.assert_array_equal(est._z, z_ref)
+            if not np.all(np.isfinite(z_ref)):
+                break
+
+
+COVERED = {"estimate": test_estimate_is_the_filter_and_deadband_of_record,
+           "dynamics": test_dynamics_is_the_mass_matrix_and_bias_of_the_model,
            "gravity_torque": test_gravity_torque_is_the_models,
            "advance": test_advance_is_one_control_period,
            "read": test_read_is_the_encoder_reading,
