@@ -10,6 +10,7 @@ import pkgutil
 
 import numpy as np
 import pytest
+from numba import config as numba_config
 from numba.core.registry import CPUDispatcher
 
 PACKAGES = ("lqrl", "hardware", "study", "analysis", "app")
@@ -27,6 +28,8 @@ def _kernels():
     return found
 
 
+@pytest.mark.skipif(numba_config.DISABLE_JIT, reason="NUMBA_DISABLE_JIT=1: the kernels run as "
+                    "plain Python, nothing is compiled")
 def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
     kernels = _kernels()
     assert {"hardware._compiled.advance", "lqrl._compiled.eq9", "lqrl._compiled.eq12",
