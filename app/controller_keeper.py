@@ -127,10 +127,7 @@ class ControllerKeeper:
         if self.stopping.is_set():
             raise InputError("serve is stopping: no new controller is started")
         self.tee.stop_recording()
-        try:
-            self.tee.process.stop()
-        except Exception:
-            pass
+        self.tee.process.stop()  # safe on a dead process, and more than once
         process = self.make_process()
         process.start()
         self.tee.swap(process)
@@ -147,10 +144,7 @@ class ControllerKeeper:
 
     # -- commands the desk and the views send -------------------------------------------------
     def heartbeat(self) -> None:
-        try:
-            self.tee.process.heartbeat()
-        except Exception:
-            pass
+        self.tee.process.heartbeat()  # a no-op once the process's memory is released
 
     def estop(self) -> None:
         self.tee.process.estop()

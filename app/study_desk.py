@@ -142,8 +142,8 @@ class StudyDesk:
             self.abort_running("the experimenter console was closed")
             try:
                 self.keeper.estop()
-            except Exception:
-                pass
+            except InputError as exc:  # no process to tell: its exit already disabled the robot
+                self.log(f"lqrl-study: console closed; e-stop not sent ({exc})")
             self.notices.post("The console was closed: the robot was put in its safe state"
                               " (any running trial is kept, marked aborted).")
         self.log("lqrl-study: console closed: robot in its safe state")

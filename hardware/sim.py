@@ -76,7 +76,9 @@ class SimulatedRobot(Robot):
         self.qd[:] = 0.0 if qd is None else qd
 
     def _integrate(self, dt: float, tau: np.ndarray) -> None:
-        raise NotImplementedError
+        """Move the state on by dt under the total joint torque tau (what ``advance`` calls)."""
+        raise NotImplementedError(f"{type(self).__name__} implements neither _integrate nor "
+                                  "its own advance")
 
 
 class LinearJoints(SimulatedRobot):

@@ -172,9 +172,10 @@ def test_estimate_is_the_filter_and_deadband_of_record():
             with np.errstate(invalid="ignore"):  # inf - inf: NaN, as in the kernel
                 estimate(est.b, est.a, z_ref, tau, est.deadband, f_ref, u_ref)
             u_h = est.update(tau)
-            np.testing.assert_array_equal(est.filtered, f_ref)
-            np.testing.assert_array_equal(u_h, u_ref)
-            np.testing.assert_array_equal(est._z, z_ref)
+            # the same scalar operations in the same order: equal here; a compiler that fused a
+            # multiply-add elsewhere could round the last bit differently, so within 1e-13
+            for got, ref in ((est.filtered, f_ref), (u_h, u_ref), (est._z, z_ref)):
+                np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-15)
             if not np.all(np.isfinite(z_ref)):
                 break
 
