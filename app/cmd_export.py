@@ -26,6 +26,20 @@ WRIST_JOINTS = ("PS", "FE", "RU")
 WRIST_PARAMS = ("a", "b", "c", "d", "e", "f", "g")
 
 
+def sample_columns(joints=WRIST_JOINTS, params=WRIST_PARAMS) -> list[tuple[str, str, int]]:
+    """(label, field, index) of each vector entry of a sample, in the order of export's
+    columns and of the LSL samples stream: q, q̇, u_h, u_r per joint; ξ(θ) and ξ(θ*) as q then
+    q̇ per joint; θ per parameter."""
+    n = len(joints)
+    out = []
+    for field in ("q", "qd", "u_h", "u_r"):
+        out += [(f"{field}_{j}", field, k) for k, j in enumerate(joints)]
+    for field in ("xi", "xi_star"):
+        out += [(f"{field}_q_{j}", field, k) for k, j in enumerate(joints)]
+        out += [(f"{field}_qd_{j}", field, n + k) for k, j in enumerate(joints)]
+    return out + [(f"theta_{p}", "theta", i) for i, p in enumerate(params)]
+
+
 def samples_frame(samples: np.ndarray, joints=None, params=None) -> pd.DataFrame:
     """One row per tick; vector fields split into one column per joint (or parameter)."""
     n = samples["q"].shape[1]
@@ -33,16 +47,8 @@ def samples_frame(samples: np.ndarray, joints=None, params=None) -> pd.DataFrame
     joints = joints or (WRIST_JOINTS if n == 3 else tuple(str(i) for i in range(n)))
     params = params or (WRIST_PARAMS if m == 7 else tuple(str(i) for i in range(m)))
     cols: dict[str, np.ndarray] = {"t": samples["t"]}
-    for field in ("q", "qd", "u_h", "u_r"):
-        for j, name in enumerate(joints):
-            cols[f"{field}_{name}"] = samples[field][:, j]
-    for field in ("xi", "xi_star"):
-        for j, name in enumerate(joints):
-            cols[f"{field}_q_{name}"] = samples[field][:, j]
-        for j, name in enumerate(joints):
-            cols[f"{field}_qd_{name}"] = samples[field][:, n + j]
-    for i, name in enumerate(params):
-        cols[f"theta_{name}"] = samples["theta"][:, i]
+    for label, field, k in sample_columns(joints, params):
+        cols[label] = samples[field][:, k]
     flags = samples["flags"]
     cols["interacting"] = (flags & INTERACTING) != 0
     cols["ceded"] = (flags & CEDED) != 0  # Share had the robot in the person's hands

@@ -45,7 +45,7 @@ from collections.abc import Callable
 import numpy as np
 import pylsl
 
-from app.cmd_export import WRIST_JOINTS, WRIST_PARAMS
+from app.cmd_export import WRIST_JOINTS, WRIST_PARAMS, sample_columns
 from hardware.samples import CEDED, INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
 from lqrl.errors import InputError
 
@@ -73,15 +73,20 @@ def use_loopback_only(session: str) -> None:
 
 def channels(joints=WRIST_JOINTS, params=WRIST_PARAMS,
              theta_units=THETA_UNITS) -> list[tuple[str, str, str]]:
-    """(label, unit, type) of every channel of the samples stream, in ``FIELDS`` order."""
+    """(label, unit, type) of every channel of the samples stream, in ``FIELDS`` order (the
+    columns of ``export``'s samples, ``sample_columns``)."""
+    kinds = {"q": ("rad", "position"), "qd": ("rad/s", "velocity"), "u_h": ("N·m", "torque"),
+             "u_r": ("N·m", "torque")}
+    n = len(joints)
     out = [("t", "s", "time")]
-    for field, unit, kind in (("q", "rad", "position"), ("qd", "rad/s", "velocity"),
-                              ("u_h", "N·m", "torque"), ("u_r", "N·m", "torque")):
-        out += [(f"{field}_{j}", unit, kind) for j in joints]
-    for field in ("xi", "xi_star"):
-        out += [(f"{field}_q_{j}", "rad", "position") for j in joints]
-        out += [(f"{field}_qd_{j}", "rad/s", "velocity") for j in joints]
-    out += [(f"theta_{p}", u, "parameter") for p, u in zip(params, theta_units, strict=True)]
+    for label, field, k in sample_columns(joints, params):
+        if field == "theta":
+            unit, kind = theta_units[k], "parameter"
+        elif field in ("xi", "xi_star"):
+            unit, kind = kinds["q" if k < n else "qd"]
+        else:
+            unit, kind = kinds[field]
+        out.append((label, unit, kind))
     out.append(("flags", "bitmask", "flags"))
     return out
 
