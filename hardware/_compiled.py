@@ -299,7 +299,7 @@ def clamp(tau, tau_max, out):
 # ring and holding counters (int64) and the clock of the last decision (float64)
 PERSON = np.dtype([("delay", "f8"), ("release", "f8"), ("engage", "f8"), ("hold", "f8"),
                    ("pause", "f8"), ("lag", "f8"), ("gain", "f8"), ("noise", "f8"),
-                   ("noise_rel", "f8")])
+                   ("noise_rel", "f8"), ("predict", "f8")])
 GAIN_ROWS = ("kp", "kv", "strength")
 LAG_ROWS = ("u", "noise")
 SEEN_COLUMNS = ("t", "dist")
@@ -328,7 +328,8 @@ _V, _M2 = types.float64[:], types.float64[:, ::1]
 def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out):
     """One tick of ``RealisticParticipant`` into ``out`` (``participants.realistic_push``).
 
-    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, ‖ξ*_p − q‖),
+    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, the error
+    they expect, ‖e_p + predict·e_v‖ with e = ξ* − x),
     its head and count in ``state`` (``COUNTERS``); clock: when they last took hold or let go
     (``CLOCKS``). p: the traits (``PERSON``). gains: rows ``GAIN_ROWS``. lag: rows ``LAG_ROWS``
     (the lagged push and noise). draws: standard normals, one row per holding tick
@@ -343,9 +344,10 @@ def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, ou
     if state[COUNTER.draw] >= draws.shape[0]:
         return Need.DRAWS
     k = (head + count) % cap
+    ahead = p[TRAIT.predict]
     dist_now = 0.0
-    for j in range(n):
-        d = xi_star[j] - x[j]
+    for j in range(n):  # the error they expect ``predict`` s ahead: e_p + predict·e_v
+        d = xi_star[j] - x[j] + ahead * (xi_star[n + j] - x[n + j])
         dist_now += d * d
     seen[k, SEEN.t] = t
     seen[k, SEEN.dist] = math.sqrt(dist_now)
@@ -377,7 +379,8 @@ def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, ou
     gain, noise0, noise_rel = p[TRAIT.gain], p[TRAIT.noise], p[TRAIT.noise_rel]
     for j in range(n):
         kv, strength = gains[GAIN.kv, j], gains[GAIN.strength, j]
-        f = gains[GAIN.kp, j] * (xi_star[j] - x[j]) + kv * xi_star[n + j]
+        e = xi_star[j] - x[j] + ahead * (xi_star[n + j] - x[n + j])
+        f = gains[GAIN.kp, j] * e + kv * xi_star[n + j]
         f = strength if f > strength else (-strength if f < -strength else f)
         u[j] = u[j] + a * (f - u[j])
         sigma = noise0 + noise_rel * abs(u[j])

@@ -96,12 +96,16 @@ class Traits:
     delay: reaction delay (s) of the decisions to take hold and to let go: they decide on the
         error they saw ``delay`` s ago. The push itself aims at the displayed target now (a
         slow, predictable, displayed target is tracked without lag).
+    predict: how far ahead (s) they extrapolate the error they see, from the target's and the
+        robot's motion: they judge and push on e_p + predict·e_v (e = ξ* − x), the error they
+        expect by the time they act. 0 judges position alone.
     kp, kv: how hard they push per rad of position error towards the displayed correct
         point, and per rad/s: towards its velocity (voluntary) and against the handle's (the
         hand's viscosity).
     strength: the most torque they apply at each joint in a correction (N·m).
-    engage, release: they take hold once the error ‖ξ*_p − q‖ exceeds ``engage`` (rad) and let
-        go once it falls below ``release`` (hysteresis, release < engage).
+    engage, release: they take hold once the error they expect (``predict``) exceeds
+        ``engage`` (rad) and let go once it falls below ``release`` (hysteresis, release <
+        engage).
     hold: the longest one correction lasts (s) before they let go and look again.
     pause: the shortest time (s) between letting go and taking hold again.
     muscle: time constant (s) of the first-order lag between intent and torque.
@@ -119,6 +123,7 @@ class Traits:
     muscle: float
     noise: float
     noise_rel: float
+    predict: float = 0.0
 
     @classmethod
     def sample(cls, seed: int) -> Traits:
@@ -135,8 +140,9 @@ class Traits:
         kp = vigour * rng.lognormal(0.0, 0.15, 3)  # 0.1 for strength: assumptions)
         release = float(draw("release"))
         delay_mean, delay_sd, _ = pop["delay"]
+        delay = float(np.clip(rng.normal(delay_mean, delay_sd), 0.15, 0.30))
         return cls(
-            delay=float(np.clip(rng.normal(delay_mean, delay_sd), 0.15, 0.30)),
+            delay=delay,
             kp=kp,
             kv=kp * float(draw("kv_over_kp")),
             strength=draw("strength") * rng.lognormal(0.0, 0.1, 3),
@@ -147,6 +153,7 @@ class Traits:
             muscle=float(draw("muscle")),
             noise=float(draw("noise")),
             noise_rel=float(draw("noise_rel")),
+            predict=delay * float(draw("predict_over_delay")),
         )
 
 
@@ -169,6 +176,13 @@ POPULATION: dict[str, tuple[float | tuple, float, str]] = {
     "strength": (2.0, 0.25, "~15-25 % of maximum voluntary wrist torques (flexion 12, "
                  "extension 7, radial 11, ulnar 9 N·m: Delp, Grierson & Buchanan 1996, "
                  "J Biomech): a correction, not a maximal effort"),
+    "predict_over_delay": (1.0, 0.0, "they extrapolate the error over their own reaction "
+                           "delay, the time until they can act on it: the human operator's "
+                           "predictor that compensates their delay (Kleinman, Baron & Levison "
+                           "1970, IEEE Trans Man-Mach Syst; the cerebellar Smith predictor, "
+                           "Miall, Weir, Wolpert & Stein 1993, J Motor Behav) and the lead "
+                           "operators generate in tracking (McRuer & Jex 1967); one horizon "
+                           "per person, no spread of its own"),
     "release": (0.025, 0.25, "they let go at ~1.5°, about the precision of reading a "
                 "displayed point at arm's length (an assumption)"),
     "engage_over_release": (2.0, 0.2, "CALIBRATED (2 and 3 tried on seed 1): they take hold "
@@ -189,11 +203,12 @@ POPULATION: dict[str, tuple[float | tuple, float, str]] = {
 def realistic_push(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out) -> Need:
     """One tick of the realistic person (``RealisticParticipant``'s model), in place on its
     packed state (named by ``hardware._compiled``'s ``TRAIT``, ``GAIN``, ``LAG``, ``SEEN``,
-    ``COUNTER``, ``CLOCK``): remember the error they see now, look at the one they saw ``delay``
-    ago, take hold or let go by it (hysteresis; a correction lasts at most ``hold``, the next
-    starts ``pause`` after letting go), and while holding push towards the displayed point
+    ``COUNTER``, ``CLOCK``): remember the error they expect from what they see now,
+    ê = e_p + predict·e_v (e = ξ* − x), look at the one they saw ``delay`` ago, take hold or let
+    go by it (hysteresis; a correction lasts at most ``hold``, the next starts ``pause`` after
+    letting go), and while holding push towards where the displayed point will be
 
-        u ← u + a (clip(kp (ξ*_p − q) + kv ξ*_v, ±strength) − u)
+        u ← u + a (clip(kp ê + kv ξ*_v, ±strength) − u)
         ν ← ν + a (w σ g − ν),  σ = noise + noise_rel |u|,   u_h = u − kv q̇ + ν
 
     (a the muscle's lag per tick, w a standard normal, g the gain that keeps the lagged noise's
@@ -207,7 +222,8 @@ def realistic_push(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out)
     if state[COUNTER.draw] >= len(draws):
         return Need.DRAWS
     row = seen[(head + count) % cap]
-    row[SEEN.t], row[SEEN.dist] = t, np.sqrt(np.sum((xi_star[:n] - x[:n]) ** 2))
+    expected = xi_star[:n] - x[:n] + person["predict"] * (xi_star[n:2 * n] - x[n:2 * n])
+    row[SEEN.t], row[SEEN.dist] = t, np.sqrt(np.sum(expected ** 2))
     count += 1
     then = t - person["delay"] + 1e-9  # the newest observation at least ``delay`` old
     while count > 1 and seen[(head + 1) % cap, SEEN.t] <= then:
@@ -228,7 +244,7 @@ def realistic_push(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out)
     w = draws[state[COUNTER.draw]]
     state[COUNTER.draw] += 1
     kp, kv, strength = gains[GAIN.kp], gains[GAIN.kv], gains[GAIN.strength]
-    push = np.clip(kp * (xi_star[:n] - x[:n]) + kv * xi_star[n:2 * n], -strength, strength)
+    push = np.clip(kp * expected + kv * xi_star[n:2 * n], -strength, strength)
     u += a * (push - u)
     noise += a * (w * (person["noise"] + person["noise_rel"] * np.abs(u)) * person["gain"] - noise)
     out[:] = u - kv * x[n:2 * n] + noise
@@ -240,14 +256,17 @@ class RealisticParticipant(Participant):
 
     They see the displayed correct trajectory and the robot. A slow, predictable, displayed
     target is tracked without lag (McRuer's precognitive tracking; Pew 1974; Poulton 1974), so
-    the push aims at the correct point now; the reaction delay d belongs to the decisions. The
-    hand on the handle is a spring-damper to that point (Section 6.2: people correct where the
-    robot *is*): a voluntary push, limited by their strength and smoothed by the muscles, plus
-    the hand's own viscosity, which is immediate:
+    the push aims at the correct point now; the reaction delay d belongs to the decisions. They
+    judge the error they expect by the time they act, extrapolated from the target's and the
+    robot's motion over their own delay, ê = (ξ*_p − q) + d·(ξ*_v − q̇) (the operator's
+    predictor, ``POPULATION["predict_over_delay"]``). The hand on the handle is a spring-damper
+    to that point (Section 6.2: people correct where the robot *is*): a voluntary push,
+    limited by their strength and smoothed by the muscles, plus the hand's own viscosity,
+    which is immediate:
 
-        u_h = lag_muscle(clip(kp·(ξ*_p − q) + kv·ξ*_v, ±strength)) − kv·q̇ + noise
+        u_h = lag_muscle(clip(kp·ê + kv·ξ*_v, ±strength)) − kv·q̇ + noise
 
-    Corrections are intermittent: they take hold when the error they saw d ago, ‖ξ*_p − q‖,
+    Corrections are intermittent: they take hold when the error they saw d ago, ‖ê‖,
     exceeds ``engage``, and let go once it is below ``release`` or the correction has lasted
     ``hold``; the next one waits at least ``pause``. Off the handle the torque is exactly 0.
     Traits (``Traits``, ``POPULATION``) come from ``seed`` unless given; the noise stream
@@ -271,7 +290,8 @@ class RealisticParticipant(Participant):
         a = min(1.0, self.dt / tr.muscle)
         self._p = np.zeros(TRAIT.size)
         person = named(self._p, PERSON)
-        for name in ("delay", "release", "engage", "hold", "pause", "noise", "noise_rel"):
+        for name in ("delay", "release", "engage", "hold", "pause", "noise", "noise_rel",
+                     "predict"):
             person[name] = getattr(tr, name)
         person["lag"], person["gain"] = a, math.sqrt((2.0 - a) / a)
         self.reset()

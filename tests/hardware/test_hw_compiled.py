@@ -132,7 +132,7 @@ def test_realistic_torque_is_the_persons_push():
         base = Traits.sample(k)
         traits = Traits(base.delay, base.kp[:n], base.kv[:n], base.strength[:n], base.engage,
                         base.release, base.hold, base.pause, base.muscle, base.noise,
-                        base.noise_rel)
+                        base.noise_rel, base.predict)
         person = RealisticParticipant(seed=k, traits=traits)
         t = 0.0
         for _ in range(int(RNG.integers(0, 400))):  # a history: ring, holding, lag, draws

@@ -51,6 +51,19 @@ def test_the_push_aims_at_the_target_now_not_where_it_was_a_delay_ago():
     assert u[-1, 1] == pytest.approx(10.0 * 0.5 * t, rel=1e-3)
 
 
+def test_they_judge_and_push_on_the_error_they_expect_over_their_prediction_horizon():
+    # the robot is on the target but the target moves at 1 rad/s: judged by position alone
+    # nothing is wrong; predicting 0.2 s ahead they expect 0.2 rad and push kp·0.2
+    moving = dict(error_at=lambda t: np.zeros(3), velocity_at=lambda t: np.array([1.0, 0, 0]))
+    blind = _drive(RealisticParticipant(traits=_traits(muscle=0.001)), **moving)
+    assert np.all(blind == 0.0)
+    ahead = RealisticParticipant(traits=_traits(muscle=0.001, predict=0.2))
+    u = _drive(ahead, **moving)
+    assert np.all(u[:199] == 0.0)  # the decision still waits the delay
+    assert u[-1, 0] == pytest.approx(4.0 * 0.2, rel=1e-6) and np.all(u[-1, 1:] == 0.0)
+    assert Traits.sample(5).predict == Traits.sample(5).delay  # their horizon is their delay
+
+
 def test_the_delay_holds_when_ticks_come_faster_than_the_nominal_period():
     # the delay line starts with room for two delays at the nominal period and grows: at a
     # tenth of the period the person still reacts exactly one delay after the step
@@ -112,8 +125,8 @@ def test_individual_differences_come_from_the_seed():
 
 
 def test_every_population_parameter_states_its_source_or_that_it_was_calibrated():
-    traits = set(Traits.__dataclass_fields__) - {"kv", "engage"}  # given as ratios below
-    assert traits | {"kv_over_kp", "engage_over_release"} == set(POPULATION)
+    traits = set(Traits.__dataclass_fields__) - {"kv", "engage", "predict"}  # given as ratios
+    assert traits | {"kv_over_kp", "engage_over_release", "predict_over_delay"} == set(POPULATION)
     calibrated = {k for k, (_, _, why) in POPULATION.items() if why.startswith("CALIBRATED")}
     assert calibrated == {"kp", "engage_over_release"}
     for name, (_, _, why) in POPULATION.items():
