@@ -305,11 +305,18 @@ class RealisticParticipant(Participant):
         self._clock = np.full(len(CLOCK), -np.inf)  # no decision yet: free to take hold
         self._lag = np.zeros((len(LAG), self.n))
         self._draws = np.zeros((0, self.n))
+        self._effort = 0.0
 
     @property
     def holding(self) -> bool:
         """Whether the person has hold of the handle (pushing)."""
         return bool(self._state[COUNTER.holding])
+
+    @property
+    def effort(self) -> float:
+        """∫‖u_h‖ dt since the trial began (N·m·s, one nominal ``dt`` per tick): the torque they
+        applied, as they feel it, whatever the robot's sensors make of it."""
+        return self._effort
 
     def torque(self, t, x, xi, xi_star):
         out = np.empty(self.n)
@@ -321,6 +328,7 @@ class RealisticParticipant(Participant):
                 self._state[COUNTER.draw] = 0
             else:
                 self._grow_delay_line()
+        self._effort += math.sqrt(float(out @ out)) * self.dt
         return out
 
     def _grow_delay_line(self) -> None:

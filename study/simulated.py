@@ -16,15 +16,22 @@ participant experienced in the block's recorded trials:
 
 - learning  z_L = clip(1 − ē / ē0, 0, 1) over the last 5 s: ē the mean distance ‖ξ(θ*) − ξ(θ)‖
   of the desired positions, ē0 the same for the initial trajectory ξ(θ0) (had nothing changed);
-- speed     z_S = 1 − t½ / T, t½ the time after the ramp until the ratio of the two distances
-  (0.5 s moving means) first halves, T the trial after the ramp (z_S = 0 if it never does);
+- speed     z_S = 1 − clip(r / (½ s), 0, 1): how readily the robot gave way to their
+  corrections, r the mean ‖u_r‖ the robot exerted while they interacted (measured, or with
+  the robot ceded to them: ``CEDED``), s the person's correction strength (mean of
+  ``Traits.strength``); a robot pushing back with half of what they put into a correction
+  responds slowly. (Table 1 rates Share's response quick, 5.4 of 7, though its trajectory never
+  changes: what a person feels is the robot yielding, or not.)
 - predictability  z_P = ½ z_L + ½ (1 − f), f the fraction of post-ramp time spent interacting
-  (measured, or with the robot ceded to them: ``CEDED``; a robot that keeps what it was shown
-  needs fewer corrections);
-- effort    z_E = 1 − clip(½ f + ½ ū_h / u_ref, 0, 1), ū_h the mean ‖u_h‖ after the ramp and
-  u_ref = 1 N·m (low z_E = much effort).
+  (measured, or ``CEDED``; a robot that keeps what it was shown needs fewer corrections);
+- effort    z_E = 1 − clip(ū / (0.3 s), 0, 1), ū the person's own mean ‖u_h‖ over the trial
+  (the torque they applied, ``RealisticParticipant.effort``: what they feel, whether or not the
+  robot's sensors see it); averaging 30 % of their correction strength over a trial is "a lot
+  of force" (low z_E = much effort).
 
-All at 20 Hz (every 50th sample), averaged over the block's recorded trials.
+The two reference fractions (½ and 0.3 of the person's strength) were set once from the meaning
+of the items, not fitted to Table 1. All at 20 Hz (every 50th sample), averaged over the
+block's recorded trials.
 A positive item is answered round(1 + 6 z + b + ε), a reverse-worded one round(7 − 6 z + b + ε),
 clipped to the scale; b ~ N(0, 0.4²) is the participant's acquiescence bias and ε ~ N(0, 0.6²)
 is per answer, both from the participant's seed. Items whose topic is not one of the four
@@ -52,7 +59,8 @@ from study.protocol import Protocol, load_protocol
 from study.session import InProcessRunner, SessionManager
 from study.store import Store
 
-U_REF = 1.0  # N·m, the push that counts as "a lot of force" in the answer model
+RESIST_REF = 0.5  # of their strength: the robot's push-back that makes its response slow
+EFFORT_REF = 0.3  # of their strength: the mean push over a trial that is "a lot of force"
 SAMPLE_BATCH = 1000  # samples per stored BLOB (1 s at 1 kHz)
 
 
@@ -147,21 +155,25 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
     """Task: the job's trials, in plan order, through the one controller tick.
 
     Returns ``(info, samples)`` per trial; ``info`` holds participant, step, strategy, task,
-    kind, family, theta0, theta_star, seed and ``cpu_s`` (the trial's CPU seconds in the
-    worker: what it costs, whatever else the machine runs).
+    kind, family, theta0, theta_star, seed, the person's ``strength`` (N·m, mean over joints)
+    and ``effort`` (their mean ‖u_h‖ over the trial, N·m), and ``cpu_s`` (the trial's CPU
+    seconds in the worker: what it costs, whatever else the machine runs).
     """
     out = []
     for trial in job.trials:
         start = time.process_time()
+        person = make_participant(job.seed, trial.spec.dt)
         runner = InProcessRunner(lambda t=trial: make_robot(job.robot, job.plant, t.seed),
-                                 make_participant(job.seed, trial.spec.dt),
-                                 seed_for=lambda _spec, t=trial: t.seed)
+                                 person, seed_for=lambda _spec, t=trial: t.seed)
         runner.start_trial(trial.spec)
         samples = runner.drain()
+        strength = float(np.mean(person.traits.strength))
         info = {"participant": job.number, "step": trial.step, "strategy": trial.strategy,
                 "task": trial.task, "kind": trial.kind, "family": trial.spec.family,
                 "theta0": trial.spec.theta0, "theta_star": trial.spec.theta_star,
-                "seed": trial.seed, "cpu_s": time.process_time() - start}
+                "seed": trial.seed, "strength": strength,
+                "effort": person.effort / max(trial.spec.duration, 1e-9),
+                "cpu_s": time.process_time() - start}
         out.append((info, samples))
     return out
 
@@ -173,17 +185,20 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
 class Experience:
     """What the model says a participant experienced in one trial (see the module docstring)."""
 
-    learned: float
-    speed: float
-    interacting: float
-    push: float
+    learned: float  # z_L
+    resisted: float  # r / s: the robot's push-back while they interacted, of their strength
+    interacting: float  # f
+    effort: float  # ū / s: their own mean push, of their strength
 
 
-def experience(samples: np.ndarray, family) -> Experience:
-    """The model's view of one trial, at 20 Hz after the ramp (see the module docstring)."""
+def experience(samples: np.ndarray, family, effort: float, strength: float) -> Experience:
+    """The model's view of one trial, at 20 Hz after the ramp (see the module docstring);
+    ``effort`` is the person's own mean ‖u_h‖ over the trial and ``strength`` their correction
+    strength (N·m, ``run_pool_participant``'s info)."""
     s = samples[(samples["flags"] & RAMP) == 0][::50]
+    scale = max(strength, 1e-9)
     if len(s) < 2:
-        return Experience(0.0, 0.0, 0.0, 0.0)
+        return Experience(0.0, 0.0, 0.0, effort / scale)
     n = s["q"].shape[1]
     t = s["t"] - s["t"][0]
     T = float(t[-1]) if t[-1] > 0 else 1.0
@@ -192,23 +207,19 @@ def experience(samples: np.ndarray, family) -> Experience:
     e0 = np.linalg.norm(s["xi_star"][:, :n] - initial, axis=1)
     last = t >= T - min(5.0, T / 4)
     learned = float(np.clip(1 - e[last].mean() / max(e0[last].mean(), 1e-9), 0, 1))
-    k = max(1, int(round(0.5 / float(np.median(np.diff(t))))))  # 0.5 s moving means
-    ratio = np.convolve(e, np.ones(k), "same") / np.maximum(np.convolve(e0, np.ones(k), "same"),
-                                                            1e-9)
-    below = np.flatnonzero(ratio <= 0.5)
-    speed = 0.0 if below.size == 0 else float(1 - t[below[0]] / T)
-    f = float(np.mean((s["flags"] & (INTERACTING | CEDED)) != 0))
-    push = float(np.linalg.norm(s["u_h"], axis=1).mean())
-    return Experience(learned, speed, f, push)
+    acting = (s["flags"] & (INTERACTING | CEDED)) != 0
+    resisted = float(np.linalg.norm(s["u_r"][acting], axis=1).mean()) if acting.any() else 0.0
+    return Experience(learned, resisted / scale, float(np.mean(acting)), effort / scale)
 
 
 def topic_scores(exps: list[Experience]) -> dict[str, float]:
     L = float(np.mean([x.learned for x in exps]))
-    S = float(np.mean([x.speed for x in exps]))
+    r = float(np.mean([x.resisted for x in exps]))
     f = float(np.mean([x.interacting for x in exps]))
-    u = float(np.mean([x.push for x in exps]))
-    return {"learning": L, "speed": S, "predictability": 0.5 * L + 0.5 * (1 - f),
-            "effort": 1 - float(np.clip(0.5 * f + 0.5 * u / U_REF, 0, 1))}
+    u = float(np.mean([x.effort for x in exps]))
+    return {"learning": L, "speed": 1 - float(np.clip(r / RESIST_REF, 0, 1)),
+            "predictability": 0.5 * L + 0.5 * (1 - f),
+            "effort": 1 - float(np.clip(u / EFFORT_REF, 0, 1))}
 
 
 def synthetic_answers(protocol: Protocol, exps: list[Experience],
@@ -322,7 +333,7 @@ def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: 
     """Walk one participant's session through their plan with the trials their task ran."""
     sm = SessionManager(store, synthetic=True)
     sm.register(f"S{job.number:02d}", number=job.number, seed=job.seed)
-    samples_at = {info["step"]: samples for info, samples in trials}
+    ran = {info["step"]: (info, samples) for info, samples in trials}
     rng = np.random.default_rng([job.seed, 1])
     bias = float(rng.normal(0, 0.4))
     family = FAMILIES[protocol.family]()
@@ -330,12 +341,12 @@ def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: 
     while sm.state != "done":
         step = sm.current_step
         if sm.state in ("familiarisation", "recorded"):
-            samples = samples_at.pop(step.index)
+            info, samples = ran.pop(step.index)
             sm.start_trial()
             sm.feed(samples, batch_size=SAMPLE_BATCH)
             sm.finish_trial({"paced": False})
             if step.trial_kind == "recorded":
-                block.append(experience(samples, family))
+                block.append(experience(samples, family, info["effort"], info["strength"]))
         elif sm.state == "questionnaire":
             sm.submit_answers(synthetic_answers(protocol, block, rng, bias))
             block = []

@@ -95,8 +95,9 @@ def test_bad_folders_are_one_line_errors_and_nothing_is_written(tmp_path, capsys
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
-def _samples(reached, interacting=0.5):
-    """Correct FE position 0.3 rad; the desired one moves from 0 to ``reached`` (θ stays 0)."""
+def _samples(reached, interacting=0.5, resisting=0.0):
+    """Correct FE position 0.3 rad; the desired one moves from 0 to ``reached`` (θ stays 0);
+    the robot pushes back with ``resisting`` N·m on FE while the person interacts."""
     n = 10_000
     s = np.zeros(n, sample_dtype(3, 7))
     s["t"] = np.arange(n) * 1e-3
@@ -104,22 +105,28 @@ def _samples(reached, interacting=0.5):
     s["xi_star"][:, 1] = 0.3
     s["xi"][:, 1] = np.linspace(0.0, reached, n)
     s["flags"][1000:1000 + int(interacting * 9000)] |= INTERACTING
+    s["u_r"][1000:1000 + int(interacting * 9000), 1] = resisting
     return s
 
 
 def test_the_answer_model_follows_what_the_participant_experienced():
     family = WristFamily()
-    learned = experience(_samples(0.3, interacting=0.2), family)
-    stuck = experience(_samples(0.0, interacting=0.9), family)
+    learned = experience(_samples(0.3, interacting=0.2), family, effort=0.1, strength=2.0)
+    stuck = experience(_samples(0.0, interacting=0.9, resisting=1.5), family, effort=1.2,
+                       strength=2.0)
     assert learned.learned > 0.8 and stuck.learned == 0.0
-    assert learned.speed > stuck.speed and learned.interacting < stuck.interacting
+    assert learned.interacting < stuck.interacting
+    assert learned.resisted == 0.0 and stuck.resisted == pytest.approx(0.75)
+    assert learned.effort == pytest.approx(0.05) and stuck.effort == pytest.approx(0.6)
     p = load_protocol()
     rng = np.random.default_rng(0)
     good = [synthetic_answers(p, [learned], rng, 0.0) for _ in range(20)]
     bad = [synthetic_answers(p, [stuck], rng, 0.0) for _ in range(20)]
     mean = lambda answers, item: np.mean([a[item] for a in answers])  # noqa: E731
-    assert mean(good, "learned") > mean(bad, "learned") + 3
-    assert mean(good, "not_learned") < mean(bad, "not_learned") - 3
+    for positive, negative in (("learned", "not_learned"), ("quick", "slow"),
+                               ("little_effort", "much_force")):
+        assert mean(good, positive) > mean(bad, positive) + 3
+        assert mean(good, negative) < mean(bad, negative) - 3
     assert all(1 <= v <= 7 for a in good + bad for v in a.values())
     assert isinstance(learned, Experience)
 
@@ -130,7 +137,23 @@ def test_the_answer_model_counts_the_time_share_had_ceded_the_robot_as_interacti
     family = WristFamily()
     s = _samples(0.0, interacting=0.0)
     s["flags"][1000:5500] |= CEDED  # the person moved the robot, unmeasured, half the trial
-    assert experience(s, family).interacting == pytest.approx(0.5, abs=0.01)
+    assert experience(s, family, 0.0, 2.0).interacting == pytest.approx(0.5, abs=0.01)
+
+
+def test_the_persons_effort_is_the_torque_they_applied_even_where_the_robot_cannot_see_it():
+    # a push inside the deadband is invisible to the robot's sensors, not to the person
+    from hardware.participants import RealisticParticipant, Traits
+
+    tr = Traits(delay=0.2, kp=np.full(3, 4.0), kv=np.zeros(3), strength=np.full(3, 0.1),
+                engage=0.01, release=0.005, hold=100.0, pause=0.0, muscle=0.001, noise=0.0,
+                noise_rel=0.0)
+    p = RealisticParticipant(traits=tr)
+    x, target = np.zeros(6), np.array([0.5, 0, 0, 0, 0, 0])
+    for k in range(1000):
+        p.torque(k * 1e-3, x, x, target)
+    assert p.effort == pytest.approx(0.1 * 0.8, rel=0.01)  # 0.1 N·m from 0.2 s to 1 s
+    p.reset(1)
+    assert p.effort == 0.0
 
 
 def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_deadband():
