@@ -16,11 +16,21 @@ within-task tests: every finding of that measure is then "no simple effects" (no
 The interaction effects are the paper's F(4, 44) = 21.6 (cost), 17.3 (interaction time) and
 8.33 (smoothness), all p < .001; one is reproduced when it is significant (GG-corrected
 p < .05) and its F is within a factor of ``F_FACTOR`` of the paper's.
+
+How surprising a miss is: F itself varies from sample to sample. ``InteractionF.chances``
+gives, for a study of this one's size whose population effect were exactly the one the paper
+observed, the probability that its F would be significant and that it would fall within the
+factor: F is then non-central F(df1, df2) with λ = df1·(F_paper − 1) (the moment estimate
+from the paper's 12 participants) scaled by N / 12, N = df2 / df1 + 1 participants. With 12,
+all three F values fall within a factor of 2 together in only ~85 % of such studies.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+from scipy import stats as distributions
 
 from analysis import stats
 
@@ -42,6 +52,7 @@ PAPER_FINDINGS: dict[tuple[str, str, str], tuple[str, str]] = {
 }
 #: the interaction effects strategy × task, F(4, 44), all p < .001
 PAPER_INTERACTION_F = {"cost": 21.6, "interaction_time": 17.3, "smoothness": 8.33}
+PAPER_DF = (4, 44)  # F(4, 44): 12 participants
 F_FACTOR = 2.0
 
 
@@ -72,6 +83,22 @@ class InteractionF:
     paper_F: float
     F: float
     p_gg: float
+    df1: float = PAPER_DF[0]
+    df2: float = PAPER_DF[1]
+
+    def chances(self) -> tuple[float, float]:
+        """(P(significant), P(within ``F_FACTOR`` of the paper's F)) for a study of this one's
+        size if its population effect were the paper's (see the module docstring); NaN when
+        this study's degrees of freedom are undefined."""
+        if not (self.df1 > 0 and self.df2 > 0):
+            return math.nan, math.nan
+        n = self.df2 / self.df1 + 1
+        paper_n = PAPER_DF[1] / PAPER_DF[0] + 1
+        lam = PAPER_DF[0] * (self.paper_F - 1) * n / paper_n
+        f = distributions.ncf(self.df1, self.df2, lam)
+        critical = distributions.f.ppf(1 - stats.ALPHA, self.df1, self.df2)
+        return (float(f.sf(critical)),
+                float(f.cdf(self.paper_F * F_FACTOR) - f.cdf(self.paper_F / F_FACTOR)))
 
     @property
     def significant(self) -> bool:
@@ -104,7 +131,10 @@ class PaperComparison:
                           "reversed": f.reversed} for f in self.findings],
             "interactions": [{"measure": i.measure, "paper_F": i.paper_F, "F": i.F,
                               "p_gg": i.p_gg, "significant": i.significant,
-                              "reproduced": i.reproduced} for i in self.interactions],
+                              "reproduced": i.reproduced,
+                              "chance_significant": i.chances()[0],
+                              "chance_within_factor": i.chances()[1]}
+                             for i in self.interactions],
             "reproduced": self.reproduced, "reversed": self.reversed,
             "of": len(self.findings),
             "interactions_reproduced": sum(i.reproduced for i in self.interactions),
@@ -138,7 +168,8 @@ def compare(measures: dict[str, stats.MeasureAnalysis]) -> PaperComparison:
     for measure, paper_F in PAPER_INTERACTION_F.items():
         anova = measures[measure].anova
         row = anova[anova["effect"] == "strategy:task"].iloc[0]
-        interactions.append(InteractionF(measure, paper_F, float(row["F"]), float(row["p_gg"])))
+        interactions.append(InteractionF(measure, paper_F, float(row["F"]), float(row["p_gg"]),
+                                         float(row["df1"]), float(row["df2"])))
     return PaperComparison(findings, interactions)
 
 

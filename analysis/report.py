@@ -229,7 +229,7 @@ def _paper_html(cmp: paper_findings.PaperComparison, tasks: list[str]) -> str:
     head = ["Measure", "Task", "Comparison", "Paper", "This study", "mean LQR+L", "mean other",
             "p (Holm)", "Reproduced"]
     f_rows = [[labels.MEASURE[i.measure], _f(i.paper_F), _f(i.F), _p(i.p_gg),
-               "yes" if i.reproduced else "no"] for i in cmp.interactions]
+               "yes" if i.reproduced else "no", _f(i.chances()[1], 2)] for i in cmp.interactions]
     return "\n".join([
         "<h2>Next to the paper (Section 7.5)</h2>",
         f"<p>{cmp.reproduced} of {len(cmp.findings)} pairwise findings reproduced, "
@@ -241,8 +241,11 @@ def _paper_html(cmp: paper_findings.PaperComparison, tasks: list[str]) -> str:
         "the task has the paper's outcome: LQR+L significantly better, or no significant "
         "difference where the paper found none.</p>",
         _table(head, rows, left=3),
-        "<p class='note'>Strategy × task interaction, F(4, 44) in the paper, p &lt; .001</p>",
-        _table(["Measure", "paper F", "F", "p (GG)", "Reproduced"], f_rows),
+        "<p class='note'>Strategy × task interaction, F(4, 44) in the paper, p &lt; .001. "
+        "Chance: how often a study of this size would have its F within the factor if its "
+        "population effect were exactly the paper's (non-central F): a miss is that "
+        "surprising.</p>",
+        _table(["Measure", "paper F", "F", "p (GG)", "Reproduced", "Chance"], f_rows),
     ])
 
 

@@ -1,5 +1,7 @@
 """The study next to the paper (analysis.paper_findings): 18 findings and 3 interaction F."""
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -108,3 +110,17 @@ def test_analyze_paper_puts_the_comparison_in_results_json_the_report_and_the_te
     assert "Next to the paper (Section 7.5)" in (out / "report.html").read_text()
     assert main(["analyze", str(study_dir), "--out", str(tmp_path / "plain"), "--json"]) == 0
     assert "paper" not in json.loads(capsys.readouterr().out)  # only when asked
+
+
+def test_the_chance_of_an_F_within_the_factor_is_that_of_a_study_with_the_papers_effect():
+    # 12 participants with the paper's effects: the non-central F of λ = 4 (F - 1)
+    cost = paper_findings.InteractionF("cost", 21.6, 30.0, 1e-6)
+    smooth = paper_findings.InteractionF("smoothness", 8.33, 30.0, 1e-6)
+    (sig_c, within_c), (sig_s, within_s) = cost.chances(), smooth.chances()
+    assert within_c == pytest.approx(0.975, abs=0.005) and sig_c > 0.999
+    assert within_s == pytest.approx(0.906, abs=0.005) and 0.98 < sig_s < 1.0
+    # more participants: a larger effect to detect, F further from the paper's 12-person F
+    big = paper_findings.InteractionF("smoothness", 8.33, 30.0, 1e-6, df1=4, df2=4 * 47)
+    assert big.chances()[0] > sig_s and big.chances()[1] < within_s
+    assert all(math.isnan(c) for c in
+               paper_findings.InteractionF("cost", 21.6, 1.0, 0.5, df1=0, df2=0).chances())
