@@ -10,6 +10,7 @@ look like a crashed process.
 from __future__ import annotations
 
 import re
+import socket
 import threading
 import time
 from pathlib import Path
@@ -201,3 +202,10 @@ def become_client(ws) -> bytes:
     first = ws.recv(timeout=10)
     send(ws, CAMERA)
     return first
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (bound to port 0, then released)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -10,7 +10,6 @@ import argparse
 import json
 import math
 import signal
-import socket
 import stat
 import subprocess
 import sys
@@ -23,7 +22,7 @@ from pathlib import Path
 import msgspec
 import msgspec.inspect
 import pytest
-from app_helpers import ThreadProcess, become_client, raw_page, send, short_protocol
+from app_helpers import ThreadProcess, become_client, free_port, raw_page, send, short_protocol
 from websockets.exceptions import InvalidStatus
 
 from app.access import CLIENT_MESSAGES, _fields, console_access, participant_access
@@ -35,17 +34,12 @@ ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "a-test-token"
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 class _Console:
     """A console-policy server with one button; ``pressed`` counts its clicks."""
 
     def __init__(self):
-        self.port = _port()
+        self.port = free_port()
         self.logs: list[str] = []
         self.server = bind("127.0.0.1", self.port, "--console-port", label="c",
                            access=console_access(self.port, TOKEN, self.logs.append))
@@ -172,7 +166,7 @@ class _Display:
     """A participant-policy server with a drag handle and a slider, recording what reaches them."""
 
     def __init__(self):
-        self.port = _port()
+        self.port = free_port()
         self.logs: list[str] = []
         self.server = bind("127.0.0.1", self.port, "--participant-port", label="p",
                            access=participant_access("127.0.0.1", self.port, self.logs.append))
@@ -255,7 +249,7 @@ def test_an_error_handling_a_well_formed_message_is_one_log_line(display):
 def test_a_foreign_page_cannot_register_a_participant_or_press_the_estop_of_serve(tmp_path):
     args = argparse.Namespace(
         robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path)),
-        console_port=_port(), participant_port=_port(), participant_host="127.0.0.1")
+        console_port=free_port(), participant_port=free_port(), participant_host="127.0.0.1")
     made: list[ThreadProcess] = []
 
     def make():
@@ -286,7 +280,7 @@ def test_a_foreign_page_cannot_register_a_participant_or_press_the_estop_of_serv
 
 
 def test_serve_prints_the_console_url_with_its_token_and_writes_the_token_file(tmp_path):
-    cport, pport = _port(), _port()
+    cport, pport = free_port(), free_port()
     token_file = tmp_path / "console.json"
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--data",
                              str(tmp_path / "d"), "--console-port", str(cport),
@@ -323,7 +317,7 @@ def test_serve_prints_the_console_url_with_its_token_and_writes_the_token_file(t
 
 def test_a_token_file_in_a_missing_folder_is_one_line_exit_2_and_nothing_started(tmp_path):
     r = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--data", str(tmp_path / "d"),
-                        "--console-port", str(_port()), "--participant-port", str(_port()),
+                        "--console-port", str(free_port()), "--participant-port", str(free_port()),
                         "--console-token-file", str(tmp_path / "nowhere" / "t.json")],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr

@@ -1,11 +1,11 @@
 """The participant display and its publisher, on a real viser server without a browser."""
 
 import math
-import socket
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from app_helpers import free_port
 
 from app.access import participant_access
 from app.display import PS_SCALE, RAD, ParticipantDisplay, plane, trajectory_curve
@@ -17,9 +17,7 @@ from lqrl.trajectories import WristFamily
 
 @pytest.fixture(scope="module")
 def server():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     srv = bind("127.0.0.1", port, "--participant-port", label="test",
                access=participant_access("127.0.0.1", port, print))
     yield srv

@@ -6,7 +6,6 @@ no LSL library is even loaded."""
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pylsl
 import pytest
-from app_helpers import short_protocol
+from app_helpers import free_port, short_protocol
 
 from app.cmd_serve import Served, _process_factory
 from app.lsl import MARKERS_STREAM, SAMPLES_STREAM, rows, use_loopback_only
@@ -25,11 +24,6 @@ from study.store import Store
 use_loopback_only(f"lqrl-test-{os.getpid()}")  # before this process's first LSL call
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def _port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _inlet(name: str) -> pylsl.StreamInlet:
@@ -68,7 +62,8 @@ def _watch(app, polls: list, until_not_running: float) -> None:
 def test_serve_lsl_streams_every_stored_sample_on_its_tick_and_the_trials_as_markers(tmp_path):
     args = argparse.Namespace(
         robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path, duration=1.0)),
-        console_port=_port(), participant_port=_port(), participant_host="127.0.0.1", lsl=True)
+        console_port=free_port(), participant_port=free_port(), participant_host="127.0.0.1",
+        lsl=True)
     served = Served(args, _process_factory("twin"))
     app = served.app
     polls: list[tuple[float, float]] = []

@@ -2,11 +2,10 @@
 trial is loaded, scrubbed and played in a scene of its own, with analysis's measures; never
 while a trial runs."""
 
-import socket
 
 import numpy as np
 import pytest
-from app_helpers import ThreadProcess
+from app_helpers import ThreadProcess, free_port
 
 from analysis import metrics
 from app.access import console_access
@@ -24,9 +23,7 @@ from study.store import Store
 
 @pytest.fixture(scope="module")
 def server():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     srv = bind("127.0.0.1", port, "--console-port", label="test",
                access=console_access(port, "t" * 32, print))
     yield srv

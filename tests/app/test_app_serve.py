@@ -9,18 +9,13 @@ import sys
 from pathlib import Path
 
 import pytest
-from app_helpers import short_protocol
+from app_helpers import free_port, short_protocol
 
 from app.cmd_serve import Served, _process_factory
 from app.runtime import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def _port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _serve(*args, timeout=60):
@@ -34,7 +29,7 @@ def test_a_port_in_use_is_one_line_exit_2_and_nothing_written(tmp_path):
         s.listen()
         taken = s.getsockname()[1]
         r = _serve("--data", str(tmp_path / "d"), "--console-port", str(taken),
-                   "--participant-port", str(_port()))
+                   "--participant-port", str(free_port()))
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert f"port {taken}" in r.stderr and "--console-port" in r.stderr
@@ -47,8 +42,8 @@ def test_openwrist_without_the_quanser_sdk_is_one_line_exit_2(tmp_path):
         pytest.skip("the Quanser SDK is installed here")
     except ImportError:
         pass
-    r = _serve("--robot", "openwrist", "--data", str(tmp_path), "--console-port", str(_port()),
-               "--participant-port", str(_port()))
+    r = _serve("--robot", "openwrist", "--data", str(tmp_path), "--console-port", str(free_port()),
+               "--participant-port", str(free_port()))
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("lqrl-study")]
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -59,7 +54,7 @@ def test_openwrist_without_the_quanser_sdk_is_one_line_exit_2(tmp_path):
 def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_safe(tmp_path):
     args = argparse.Namespace(
         robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path, duration=5.0)),
-        console_port=_port(), participant_port=_port(), participant_host="127.0.0.1")
+        console_port=free_port(), participant_port=free_port(), participant_host="127.0.0.1")
     served = Served(args, _process_factory("twin"))
     process = served.app.keeper.tee.process
     try:
@@ -81,7 +76,7 @@ def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_s
 def _served(tmp_path, duration=5.0):
     args = argparse.Namespace(
         robot="twin", data=str(tmp_path), protocol=str(short_protocol(tmp_path, duration=duration)),
-        console_port=_port(), participant_port=_port(), participant_host="127.0.0.1")
+        console_port=free_port(), participant_port=free_port(), participant_host="127.0.0.1")
     return Served(args, _process_factory("twin"))
 
 
@@ -111,7 +106,7 @@ def test_the_controller_process_dying_mid_trial_is_marked_and_the_study_resumes(
 def test_ctrl_c_stops_serve_cleanly(tmp_path):
     import signal
 
-    cport, pport = _port(), _port()
+    cport, pport = free_port(), free_port()
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--data", str(tmp_path),
                              "--console-port", str(cport), "--participant-port", str(pport)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -10,13 +10,12 @@ import os
 import pty
 import select
 import signal
-import socket
 import sys
 import time
 from pathlib import Path
 
 import pytest
-from app_helpers import short_protocol
+from app_helpers import free_port, short_protocol
 
 from study.store import Store
 
@@ -26,11 +25,6 @@ SERVE = ROOT / ".venv" / "bin" / "lqrl-study"
 
 pytestmark = pytest.mark.skipif(not SERVE.exists(), reason="needs the venv's lqrl-study")
 
-
-def _port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Terminal:
@@ -113,8 +107,8 @@ def _gone(pid: int) -> bool:
 
 
 def _args(data: Path, *extra):
-    return ["--data", str(data), "--console-port", str(_port()),
-            "--participant-port", str(_port()), *extra]
+    return ["--data", str(data), "--console-port", str(free_port()),
+            "--participant-port", str(free_port()), *extra]
 
 
 def _check_stopped(term: Terminal, took: float, controllers: list[int], code: int = 0):

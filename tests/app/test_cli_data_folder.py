@@ -2,22 +2,17 @@
 what a person running two commands, or mistyping a path or a number, sees."""
 
 import os
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from app_helpers import free_port
 
 from study.folder_lock import LOCK_NAME, FolderLock
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def _port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _cli(*args):
@@ -26,8 +21,8 @@ def _cli(*args):
 
 
 def _serve(data):
-    return _cli("serve", "--data", str(data), "--console-port", str(_port()),
-                "--participant-port", str(_port()))
+    return _cli("serve", "--data", str(data), "--console-port", str(free_port()),
+                "--participant-port", str(free_port()))
 
 
 def _one_line(r) -> str:
