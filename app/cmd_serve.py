@@ -227,7 +227,7 @@ def _serve(args) -> int:
             print("LSL outlets: 'lqrl-study markers' now, 'lqrl-study samples' from a "
                   "participant's session on", flush=True)
         while not stop.wait(0.5):
-            pass
+            pass  # the servers and the controller run on their own threads; this one waits
         print("stopping: robot to its safe state, storing data…", file=sys.stderr, flush=True)
     finally:
         stats = served.publisher.stats() if served.publisher is not None else {}

@@ -231,7 +231,7 @@ class Loop:
             if remaining > spin:
                 sleep(remaining - spin)
             while mono() < next_t:
-                pass
+                pass  # spin the last stretch: sleep() overshoots by more than a tick allows
             start = mono()
             late = start - next_t
             dt = start - prev
@@ -317,7 +317,7 @@ def realtime_priority() -> Priority:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
         return Priority.FIFO
     except (AttributeError, PermissionError, OSError):
-        pass
+        pass  # no real-time class here (not Linux, or not allowed): try a nice level
     for nice in (-20, -10, -5):
         try:
             os.setpriority(os.PRIO_PROCESS, 0, nice)

@@ -99,7 +99,7 @@ class _Shared:
         try:
             self.shm.unlink()
         except FileNotFoundError:
-            pass
+            pass  # already removed (the child's exit, or an earlier close)
 
 
 def _spawn(proc) -> None:
@@ -343,7 +343,7 @@ def _cleanup(proc, conn, send_lock, mem: _Shared) -> bool:
         try:
             conn.send(("stop",))
         except (BrokenPipeError, OSError):
-            pass
+            pass  # the pipe is closed: the child is gone or going; the join below settles it
     with mem as m:
         booting = m is not None and m.status.f.life[0] == Life.BOOTING  # it reads no command
     if proc.pid is not None:  # it was spawned

@@ -100,4 +100,4 @@ class Ring:
             try:
                 self.shm.unlink()
             except FileNotFoundError:
-                pass
+                pass  # already removed

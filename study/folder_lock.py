@@ -143,4 +143,4 @@ def _remove_if_empty(folder: Path) -> None:
     try:
         folder.rmdir()
     except OSError:
-        pass
+        pass  # not empty (it holds data) or already gone: either way it stays as it is
