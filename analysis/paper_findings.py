@@ -132,8 +132,8 @@ class PaperComparison:
             "interactions": [{"measure": i.measure, "paper_F": i.paper_F, "F": i.F,
                               "p_gg": i.p_gg, "significant": i.significant,
                               "reproduced": i.reproduced,
-                              "chance_significant": i.chances()[0],
-                              "chance_within_factor": i.chances()[1]}
+                              **dict(zip(("chance_significant", "chance_within_factor"),
+                                         i.chances(), strict=True))}
                              for i in self.interactions],
             "reproduced": self.reproduced, "reversed": self.reversed,
             "of": len(self.findings),

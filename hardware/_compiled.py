@@ -346,8 +346,9 @@ def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, ou
     k = (head + count) % cap
     ahead = p[TRAIT.predict]
     dist_now = 0.0
-    for j in range(n):  # the error they expect ``predict`` s ahead: e_p + predict·e_v
-        d = xi_star[j] - x[j] + ahead * (xi_star[n + j] - x[n + j])
+    for j in range(n):  # the error they expect ``predict`` s ahead, e_p + predict·e_v, kept in
+        d = xi_star[j] - x[j] + ahead * (xi_star[n + j] - x[n + j])  # ``out`` for the push
+        out[j] = d
         dist_now += d * d
     seen[k, SEEN.t] = t
     seen[k, SEEN.dist] = math.sqrt(dist_now)
@@ -379,8 +380,7 @@ def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, ou
     gain, noise0, noise_rel = p[TRAIT.gain], p[TRAIT.noise], p[TRAIT.noise_rel]
     for j in range(n):
         kv, strength = gains[GAIN.kv, j], gains[GAIN.strength, j]
-        e = xi_star[j] - x[j] + ahead * (xi_star[n + j] - x[n + j])
-        f = gains[GAIN.kp, j] * e + kv * xi_star[n + j]
+        f = gains[GAIN.kp, j] * out[j] + kv * xi_star[n + j]  # out[j]: the expected error
         f = strength if f > strength else (-strength if f < -strength else f)
         u[j] = u[j] + a * (f - u[j])
         sigma = noise0 + noise_rel * abs(u[j])
