@@ -232,13 +232,16 @@ def pool_measures(job, *, Q, R, threshold: float) -> dict[str, dict]:
 
 
 def simulated_source(protocol, pool: int, seed: int, engine,
-                     on_done: Callable[[int, int], None] | None = None) -> Bootstrap:
+                     on_done: Callable[[int, int], None] | None = None,
+                     person: dict | None = None) -> Bootstrap:
     """A pool of ``pool`` simulated participants (the protocol's recorded trials on the twin),
-    one engine task each; those with an undefined measure are excluded, as ``analyze`` does."""
+    one engine task each; those with an undefined measure are excluded, as ``analyze`` does.
+    ``person`` changes the population they come from ({trait: (median, σ)}, as
+    ``study.simulated.pool_jobs``)."""
     from study.simulated import pool_jobs
 
     strategies, tasks = list(protocol.strategies), list(protocol.recorded_tasks)
-    jobs = pool_jobs(protocol, pool, seed, robot="twin")
+    jobs = pool_jobs(protocol, pool, seed, robot="twin", person=person)
     fn = functools.partial(pool_measures, Q=np.asarray(protocol.Q), R=np.asarray(protocol.R),
                            threshold=float(protocol.interaction_threshold))
     rows = dict(engine.map(fn, jobs, on_done=on_done))
@@ -254,7 +257,8 @@ def simulated_source(protocol, pool: int, seed: int, engine,
                          f"measure defined; at least {MIN_N} are needed (raise --pool)")
     about = {"kind": "simulate", "protocol": protocol.name, "pool": pool, "seed": seed,
              "excluded": int((~keep).sum()), "robot": "twin",
-             "model": "bootstrap of whole simulated participants"}
+             "model": "bootstrap of whole simulated participants",
+             "person": {name: [m, sd] for name, (m, sd) in (person or {}).items()}}
     return Bootstrap(strategies, tasks,
                      {m: cube[keep, i] for i, m in enumerate(ANOVA_MEASURES)}, about)
 

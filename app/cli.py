@@ -39,6 +39,36 @@ _positive_int = _number(int, 1, "the value")
 _positive_float = _number(float, 0, "the value", strict=True)
 
 
+def _person_change(text: str) -> tuple[str, tuple[float, float]]:
+    """``--person TRAIT=MEDIAN,SIGMA``: one change of the simulated population, its trait and
+    range checked by ``hardware.participants.population`` (here: before any cluster starts)."""
+    from hardware.participants import population  # its kernels only load when asked for
+
+    name, sep, values = text.partition("=")
+    parts = values.split(",")
+    try:
+        if not sep or not name.strip() or len(parts) != 2:
+            raise ValueError
+        median, sigma = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--person takes TRAIT=MEDIAN,SIGMA (e.g. hold=1.0,0.6), got {text!r}") from None
+    try:
+        population({name.strip(): (median, sigma)})
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return name.strip(), (median, sigma)
+
+
+def _person_flag(parser: argparse.ArgumentParser, scope: str) -> None:
+    """--person: change the simulated population (a sensitivity analysis of the person model)."""
+    parser.add_argument("--person", type=_person_change, action="append", default=[],
+                        metavar="TRAIT=MEDIAN,SIGMA",
+                        help=f"{scope}draw the simulated people with this trait's median and "
+                             "log-normal spread changed (delay: mean,sd); repeatable; the "
+                             "traits and their sources: hardware/participants.py POPULATION")
+
+
 def _n_list(text: str) -> list[int]:
     """``power --participants``: comma-separated whole numbers, each >= 3."""
     parse = _number(int, 3, "each number of participants")
@@ -101,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="(study) skip the familiarisation trials (simulated people do not learn)")
     m.add_argument("--robot", dest="sim_robot", choices=("twin", "linear"), default="twin",
                    help="(study) the OpenWrist twin, or its linearised joints (faster)")
+    _person_flag(m, "(study) ")
 
     b = sub.add_parser("bench", help="measure strategy steps, or the 1 kHz loop with --loop")
     b.add_argument("--loop", action="store_true", help="the controller loop at 1 kHz")
@@ -143,6 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--correction", choices=("gg", "none"), default="gg",
                    help="sphericity correction of the ANOVAs (default gg, as analyze)")
     w.add_argument("--protocol", default=None, help="(--simulate) protocol TOML file")
+    _person_flag(w, "(--simulate) ")
     w.add_argument("--out", default=None,
                    help="output folder (default: DIR/power/ with --from, else data/power/)")
     w.add_argument("--json", action="store_true", help="print power.json on stdout")

@@ -115,7 +115,8 @@ def run(args) -> int:
 
             source = power.simulated_source(load_protocol(args.protocol), args.pool or 24,
                                             args.seed, engine,
-                                            on_done=follow("simulated participants"))
+                                            on_done=follow("simulated participants"),
+                                            person=dict(args.person))
         res = power.power_analysis(source, args.participants, sims=args.sims, seed=args.seed,
                                    alpha=args.alpha, target=args.target,
                                    correction=args.correction, engine=engine,

@@ -25,11 +25,15 @@ def run(args) -> int:
             info = engine.info
             print(f"lqrl-study: simulating on Dask, scheduler {info['scheduler']}, "
                   f"{info['workers']} workers", file=sys.stderr, flush=True)
+            if args.person:
+                changed = ", ".join(f"{k}={m:g},{sd:g}" for k, (m, sd) in args.person)
+                print(f"lqrl-study: the simulated people come from a changed population: "
+                      f"{changed} (kept in the study file)", file=sys.stderr, flush=True)
             summary = simulate_study(
                 args.data, participants=args.participants, seed=args.seed, engine=engine,
                 protocol=protocol, progress=not as_json and sys.stderr.isatty(),
                 practice=not getattr(args, "recorded_only", False),
-                robot=getattr(args, "sim_robot", "twin"),
+                robot=getattr(args, "sim_robot", "twin"), person=dict(args.person),
             )
     if as_json:
         print(json.dumps(summary))

@@ -126,11 +126,13 @@ class Traits:
     predict: float = 0.0
 
     @classmethod
-    def sample(cls, seed: int) -> Traits:
-        """A person from the population (``POPULATION`` gives each median, spread and source):
-        log-normal spreads around the median, the delay normal."""
+    def sample(cls, seed: int, pop: dict | None = None) -> Traits:
+        """A person from the population ``pop`` (default ``POPULATION``, which gives each
+        median, spread and source; ``population`` makes a changed one): log-normal spreads
+        around the median, the delay normal. The draws come in a fixed order, so a changed
+        population holds the same people with the changed traits moved."""
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7EA175]))
-        pop = POPULATION
+        pop = POPULATION if pop is None else pop
 
         def draw(name, size=None):
             median, sigma, _ = pop[name]
@@ -198,6 +200,33 @@ POPULATION: dict[str, tuple[float | tuple, float, str]] = {
     "noise_rel": (0.05, 0.3, "signal-dependent motor noise, σ ∝ force, ~5 % (Harris & Wolpert "
                   "1998, Nature; Jones, Hamilton & Wolpert 2002, J Neurophysiol)"),
 }
+
+#: where a changed median still makes a person: (low, high, low itself allowed); others > 0
+_MEDIAN_RANGE = {"delay": (0.15, 0.30, True), "predict_over_delay": (0.0, math.inf, True),
+                 "engage_over_release": (1.0, math.inf, False)}
+
+
+def population(changes: dict[str, tuple[float, float]] | None = None) -> dict:
+    """``POPULATION`` with some traits' (median, σ) replaced — for ``delay`` (mean, sd) — each
+    change's source saying it was changed: the person model's sensitivity analysis
+    (``simulate study --person``, ``power --simulate --person``). An unknown trait, a negative
+    σ, or a median that makes no person is an InputError: ``delay`` must lie in its clip range
+    [0.15, 0.30] s, ``predict_over_delay`` be >= 0 (0: judging position alone),
+    ``engage_over_release`` > 1 (they take hold farther out than they let go), the rest > 0."""
+    pop = dict(POPULATION)
+    for name, (median, sigma) in (changes or {}).items():
+        if name not in POPULATION:
+            raise InputError(f"person: no trait {name!r}; one of {', '.join(POPULATION)}")
+        low, high, low_ok = _MEDIAN_RANGE.get(name, (0.0, math.inf, False))
+        inside = (median >= low if low_ok else median > low) and median <= high
+        if not (math.isfinite(median) and math.isfinite(sigma) and inside and sigma >= 0):
+            needs = f"in [{low:g}, {high:g}]" if high < math.inf else (
+                f"{'>=' if low_ok else '>'} {low:g}")
+            raise InputError(f"person: {name} needs a median {needs} and a spread >= 0, got "
+                             f"{median:g},{sigma:g}")
+        pop[name] = (float(median), float(sigma), f"CHANGED for this run (the model's: "
+                     f"{POPULATION[name][0]}, σ {POPULATION[name][1]})")
+    return pop
 
 
 def realistic_push(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out) -> Need:

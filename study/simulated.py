@@ -41,13 +41,14 @@ is per answer, both from the participant's seed. Items whose topic is not one of
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hardware.participants import RealisticParticipant
+from hardware.participants import RealisticParticipant, Traits, population
 from hardware.samples import CEDED, INTERACTING, RAMP
 from hardware.sim import LinearJoints
 from hardware.trial import FAMILIES, TrialSpec
@@ -103,11 +104,15 @@ class PoolJob:
     robot: str
     plant: tuple[tuple[float, ...], tuple[float, ...], float]  # inertia, damping, dt
     trials: tuple[PlannedTrial, ...]
+    person: tuple[tuple[str, float, float], ...] = ()  # population changes: (trait, median, σ)
 
 
 def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "twin",
-              every_trial: bool = False) -> list[PoolJob]:
+              every_trial: bool = False, person: dict | None = None) -> list[PoolJob]:
     """Participants 1..``participants`` of a simulated study as tasks.
+
+    ``person`` changes the population the people come from, {trait: (median, σ)}
+    (``hardware.participants.population``, checked here, before anything runs).
 
     Each job holds the participant's recorded trials (``every_trial``: the familiarisation
     trials too, as ``simulate study`` runs them), with their steps and seeds from the full
@@ -119,6 +124,8 @@ def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "tw
         raise InputError(f"participants must be >= 1, got {participants}")
     if robot not in ROBOTS:
         raise InputError(f"simulated robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
+    population(person)  # an InputError now, not in a worker
+    changes = tuple((name, float(m), float(sd)) for name, (m, sd) in (person or {}).items())
     plant = (protocol.inertia, protocol.damping, protocol.dt)
     jobs = []
     for number in range(1, participants + 1):
@@ -129,14 +136,16 @@ def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "tw
                          trial_seed(p_seed, step.index))
             for step in make_plan(protocol, number)
             if step.kind == "trial" and (every_trial or step.trial_kind == "recorded"))
-        jobs.append(PoolJob(number, p_seed, robot, plant, trials))
+        jobs.append(PoolJob(number, p_seed, robot, plant, trials, changes))
     return jobs
 
 
-def make_participant(p_seed: int, dt: float):
+def make_participant(p_seed: int, dt: float, person: tuple = ()):
     """The simulated person of one participant: ``RealisticParticipant``, whose individual
-    differences (delay, stiffness, strength, when they let go, noise) come from the seed."""
-    return RealisticParticipant(p_seed, dt=dt)
+    differences (delay, stiffness, strength, when they let go, noise) come from the seed, drawn
+    from ``POPULATION`` or from it changed by ``person`` ((trait, median, σ), ``PoolJob``)."""
+    pop = population({name: (m, sd) for name, m, sd in person})
+    return RealisticParticipant(p_seed, traits=Traits.sample(p_seed, pop), dt=dt)
 
 
 def make_robot(robot: str, plant: tuple, seed: int):
@@ -162,7 +171,7 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
     out = []
     for trial in job.trials:
         start = time.process_time()
-        person = make_participant(job.seed, trial.spec.dt)
+        person = make_participant(job.seed, trial.spec.dt, job.person)
         runner = InProcessRunner(lambda t=trial: make_robot(job.robot, job.plant, t.seed),
                                  person, seed_for=lambda _spec, t=trial: t.seed)
         runner.start_trial(trial.spec)
@@ -262,11 +271,14 @@ def recorded_only(protocol: Protocol) -> Protocol:
 def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: int = 0,
                    workers: int | None = None, protocol: Protocol | None = None,
                    progress: bool = True, practice: bool = True, robot: str = "twin",
-                   scheduler: str | None = None, engine: Engine | None = None) -> dict:
+                   scheduler: str | None = None, engine: Engine | None = None,
+                   person: dict | None = None) -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
 
     Each participant is one task (``run_pool_participant``) on ``engine``, or on an
-    ``Engine(workers, scheduler)`` made for the run; this process alone writes the file, one
+    ``Engine(workers, scheduler)`` made for the run; ``person`` changes the population they come
+    from ({trait: (median, σ)}, ``pool_jobs``; the study file keeps the changes in its meta
+    table, key ``simulated_person``). This process alone writes the file, one
     participant after another in number order, so the file is the same for the same seed on
     any number of workers. ``practice=False`` runs ``recorded_only(protocol)``. Returns a
     summary: path, trials, simulated seconds, wall seconds, realtime factor, the engine.
@@ -274,7 +286,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     protocol = protocol if protocol is not None else load_protocol()
     if not practice:
         protocol = recorded_only(protocol)
-    jobs = pool_jobs(protocol, participants, seed, robot, every_trial=True)
+    jobs = pool_jobs(protocol, participants, seed, robot, every_trial=True, person=person)
     target = study_path(data_dir, seed)
     _replace_target(target)
     if engine is None:
@@ -290,7 +302,9 @@ def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: 
     _remove(partial)
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
-    store = Store(partial, create=True, protocol=protocol, durable=False, scratch=True)
+    changes = {name: [m, sd] for name, m, sd in jobs[0].person}
+    store = Store(partial, create=True, protocol=protocol, durable=False, scratch=True,
+                  meta={"simulated_person": json.dumps(changes)})
     cpu = sim_seconds = 0.0
     try:
         waiting: dict[int, list] = {}
@@ -321,7 +335,7 @@ def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: 
             "us_per_tick": 1e6 * cpu / max(sim_seconds / protocol.dt, 1),
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
             "workers": engine.info["workers"], "engine": engine.info,
-            "protocol": protocol.name, "robot": jobs[0].robot}
+            "protocol": protocol.name, "robot": jobs[0].robot, "person": changes}
 
 
 def _remove(path: Path) -> None:

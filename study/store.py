@@ -142,7 +142,7 @@ class Store:
 
     def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
                  protocol: Protocol | None = None, durable: bool = True,
-                 readonly: bool = False, scratch: bool = False):
+                 readonly: bool = False, scratch: bool = False, meta: dict | None = None):
         self.path = Path(path)
         self.readonly = readonly
         self.scratch = scratch and not readonly
@@ -156,7 +156,8 @@ class Store:
         if exists and self.path.is_dir():
             raise InputError(f"{self.path}: is a folder, not a study file")
         if not exists:
-            self._create(protocol if protocol is not None else load_protocol(), durable)
+            self._create(protocol if protocol is not None else load_protocol(), durable,
+                         meta or {})
         else:
             try:
                 self._open(durable)
@@ -214,7 +215,7 @@ class Store:
         return sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro{extra}", uri=True,
                                check_same_thread=False, timeout=10.0, isolation_level=None)
 
-    def _create(self, protocol: Protocol, durable: bool) -> None:
+    def _create(self, protocol: Protocol, durable: bool, extra: dict[str, str]) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".creating")
         tmp.unlink(missing_ok=True)
@@ -229,7 +230,8 @@ class Store:
                 "INSERT INTO meta VALUES (?, ?)",
                 [("schema_version", str(SCHEMA_VERSION)), ("protocol", protocol.to_json()),
                  ("protocol_fingerprint", protocol.fingerprint),
-                 ("protocol_source", protocol.source), ("created_at", repr(time.time()))],
+                 ("protocol_source", protocol.source), ("created_at", repr(time.time())),
+                 *extra.items()],
             )
             con.execute("PRAGMA journal_mode = WAL")
         finally:

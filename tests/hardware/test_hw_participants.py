@@ -1,6 +1,8 @@
 """Simulated people: the realistic participant's delayed decisions, lag-free aim, strength,
 intermittent corrections, zero torque off the handle, individuality; the virtual spring of the
-browser drag."""
+browser drag; a changed population (the person model's sensitivity analysis)."""
+
+import math
 
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from hardware.participants import (
     RealisticParticipant,
     Traits,
     VirtualSpringParticipant,
+    population,
 )
 from lqrl.errors import InputError
 
@@ -132,6 +135,35 @@ def test_every_population_parameter_states_its_source_or_that_it_was_calibrated(
     for name, (_, _, why) in POPULATION.items():
         assert len(why) > 20, name
 
+
+
+def test_a_changed_population_holds_the_same_people_with_only_that_trait_moved():
+    changed = population({"hold": (2.0, 0.6)})
+    assert changed["hold"][:2] == (2.0, 0.6) and changed["hold"][2].startswith("CHANGED")
+    assert POPULATION["hold"][:2] == (1.0, 0.3)  # the model itself is untouched
+    holds = []
+    for seed in range(20):
+        a, b = Traits.sample(seed), Traits.sample(seed, changed)
+        np.testing.assert_array_equal(a.kp, b.kp)
+        assert (a.release, a.pause, a.predict) == (b.release, b.pause, b.predict)
+        # the same normal draw, on the changed median and spread
+        assert math.log(b.hold / 2.0) == pytest.approx(2.0 * math.log(a.hold / 1.0))
+        holds.append(b.hold)
+    assert np.median(holds) > 1.3
+
+
+@pytest.mark.parametrize("change, says", [
+    ({"nope": (1.0, 0.1)}, "no trait 'nope'"),
+    ({"hold": (0.0, 0.1)}, "hold needs a median > 0"),
+    ({"kp": (10.0, -0.1)}, "spread >= 0"),
+    ({"delay": (0.4, 0.02)}, r"delay needs a median in \[0.15, 0.3\]"),
+    ({"engage_over_release": (1.0, 0.1)}, "engage_over_release needs a median > 1"),
+    ({"strength": (float("nan"), 0.1)}, "strength needs"),
+])
+def test_a_population_change_that_makes_no_person_is_refused(change, says):
+    with pytest.raises(InputError, match=says):
+        population(change)
+    assert population({"predict_over_delay": (0.0, 0.0)})["predict_over_delay"][0] == 0.0
 
 def test_noise_is_seeded_and_present_while_holding():
     def run(seed, trial):

@@ -1,6 +1,7 @@
 """Simulated studies end to end: a real study file, synthetic answers, export, the CLI."""
 
 import csv
+import json
 import sqlite3
 
 import numpy as np
@@ -94,6 +95,41 @@ def test_bad_folders_are_one_line_errors_and_nothing_is_written(tmp_path, capsys
     assert len(err) == 2 and all(line.startswith("lqrl-study: error:") for line in err)
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
+
+
+def test_a_study_from_a_changed_population_records_the_change_and_differs(tmp_path, capsys):
+    """``--person``: the same people with one trait moved; the study file says so."""
+    args = ["simulate", "study", "--participants", "1", "--seed", "3", "--workers", "1",
+            "--robot", "linear", "--recorded-only", "--json"]
+    assert main([*args, "--data", str(tmp_path / "a")]) == 0
+    assert main([*args, "--data", str(tmp_path / "b"), "--person", "pause=1.2,0.25",
+                 "--person", "hold=0.5,0.3"]) == 0
+    summaries = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert summaries[0]["person"] == {}
+    assert summaries[1]["person"] == {"pause": [1.2, 0.25], "hold": [0.5, 0.3]}
+    stored = []
+    for name in ("a", "b"):
+        (path,) = find_studies(tmp_path / name)
+        con = sqlite3.connect(path)
+        stored.append(json.loads(con.execute(
+            "SELECT value FROM meta WHERE key = 'simulated_person'").fetchone()[0]))
+        con.close()
+    assert stored == [{}, {"pause": [1.2, 0.25], "hold": [0.5, 0.3]}]
+    with Store(find_studies(tmp_path / "a")[0]) as a, Store(find_studies(tmp_path / "b")[0]) as b:
+        trial_a, trial_b = (int(s.trials()["trial_id"].iloc[0]) for s in (a, b))
+        assert a.samples(trial_a).tobytes() != b.samples(trial_b).tobytes()
+
+
+def test_a_population_change_that_makes_no_person_is_one_line_before_anything_runs(
+        tmp_path, capsys):
+    for change in ("hold=1.0", "nope=1,0.1", "delay=0.5,0.02"):
+        with pytest.raises(SystemExit) as stop:  # argparse's exit, before any command runs
+            main(["simulate", "study", "--participants", "1", "--data", str(tmp_path),
+                  "--person", change])
+        assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all("error: argument --person:" in line for line in err)
+    assert "simulating on Dask" not in "".join(err) and not any(tmp_path.iterdir())
 
 def _samples(reached, interacting=0.5, resisting=0.0):
     """Correct FE position 0.3 rad; the desired one moves from 0 to ``reached`` (θ stays 0);
