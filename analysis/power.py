@@ -258,7 +258,7 @@ def simulated_source(protocol, pool: int, seed: int, engine,
     about = {"kind": "simulate", "protocol": protocol.name, "pool": pool, "seed": seed,
              "excluded": int((~keep).sum()), "robot": "twin",
              "model": "bootstrap of whole simulated participants",
-             "person": {name: [m, sd] for name, (m, sd) in (person or {}).items()}}
+             "person": {name: list(change) for name, change in jobs[0].person}}
     return Bootstrap(strategies, tasks,
                      {m: cube[keep, i] for i, m in enumerate(ANOVA_MEASURES)}, about)
 

@@ -104,7 +104,7 @@ class PoolJob:
     robot: str
     plant: tuple[tuple[float, ...], tuple[float, ...], float]  # inertia, damping, dt
     trials: tuple[PlannedTrial, ...]
-    person: tuple[tuple[str, float, float], ...] = ()  # population changes: (trait, median, σ)
+    person: tuple[tuple[str, tuple[float, float]], ...] = ()  # changes: (trait, (median, σ))
 
 
 def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "twin",
@@ -125,7 +125,7 @@ def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "tw
     if robot not in ROBOTS:
         raise InputError(f"simulated robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
     population(person)  # an InputError now, not in a worker
-    changes = tuple((name, float(m), float(sd)) for name, (m, sd) in (person or {}).items())
+    changes = tuple((name, (float(m), float(sd))) for name, (m, sd) in (person or {}).items())
     plant = (protocol.inertia, protocol.damping, protocol.dt)
     jobs = []
     for number in range(1, participants + 1):
@@ -143,8 +143,8 @@ def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "tw
 def make_participant(p_seed: int, dt: float, person: tuple = ()):
     """The simulated person of one participant: ``RealisticParticipant``, whose individual
     differences (delay, stiffness, strength, when they let go, noise) come from the seed, drawn
-    from ``POPULATION`` or from it changed by ``person`` ((trait, median, σ), ``PoolJob``)."""
-    pop = population({name: (m, sd) for name, m, sd in person})
+    from ``POPULATION`` or from it changed by ``person`` ((trait, (median, σ)), ``PoolJob``)."""
+    pop = population(dict(person))
     return RealisticParticipant(p_seed, traits=Traits.sample(p_seed, pop), dt=dt)
 
 
@@ -302,7 +302,7 @@ def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: 
     _remove(partial)
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
-    changes = {name: [m, sd] for name, m, sd in jobs[0].person}
+    changes = {name: list(change) for name, change in jobs[0].person}
     store = Store(partial, create=True, protocol=protocol, durable=False, scratch=True,
                   meta={"simulated_person": json.dumps(changes)})
     cpu = sim_seconds = 0.0
