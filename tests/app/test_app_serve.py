@@ -3,6 +3,7 @@ and stopping mid-trial keeps the trial (marked) with the robot safe. Uses the re
 process on the twin."""
 
 import argparse
+import importlib.util
 import socket
 import subprocess
 import sys
@@ -37,11 +38,8 @@ def test_a_port_in_use_is_one_line_exit_2_and_nothing_written(tmp_path):
 
 
 def test_openwrist_without_the_quanser_sdk_is_one_line_exit_2(tmp_path):
-    try:
-        import quanser  # noqa: F401
+    if importlib.util.find_spec("quanser") is not None:
         pytest.skip("the Quanser SDK is installed here")
-    except ImportError:
-        pass
     r = _serve("--robot", "openwrist", "--data", str(tmp_path), "--console-port", str(free_port()),
                "--participant-port", str(free_port()))
     assert r.returncode == 2, r.stderr
