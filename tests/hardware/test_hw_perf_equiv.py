@@ -11,9 +11,10 @@ recorded on). A last-bit difference in the state is invisible until it sits on a
 count's rounding edge; there it flips the reading by one count, the controller answers with a
 torque one count's worth different, and from then on the runs differ by about that much — they
 do not part further, the loop is stable. So, against the reference: time, the correct
-trajectory and the flags exactly; q and q̇ within one count (rad, rad/s), q in at most a few
-samples; u_r within the gain times one count of q and of q̇; u_h, ξ and θ (what the person and
-the learning made of that torque) within 1e-3.
+trajectory and the flags exactly; q within one count (rad) in at most a few samples, q̇
+within two (rad/s: each reading of velocities that differ by about a count rounds to a
+count); u_r within the gain times those; u_h, ξ and θ (what the person and the learning made
+of that torque) within 1e-3.
 
 The reference file holds every 20th sample of each trial. Regenerate it (only when the model
 itself changes on purpose) with ``python tests/hardware/test_hw_perf_equiv.py``.
@@ -77,16 +78,19 @@ def test_trial_samples_match_the_recorded_ones_within_what_x86_64_guarantees(nam
     for field in ("t", "xi_star", "flags"):
         np.testing.assert_array_equal(got[field], expected[field], err_msg=f"{name}: {field}")
     slack = 1e-9  # a count is a float too: rounding of count × resolution
-    for field in ("q", "qd"):
+    # q within one count; q̇ within two: once the runs differ by a count's worth of torque their
+    # true velocities differ by up to about one count per second, and each reading rounds to a
+    # count (seen on an AMD EPYC with AVX-512: deform_local's last sample, FE, two counts)
+    for field, counts in (("q", 1), ("qd", 2)):
         off = np.abs(got[field] - expected[field])
-        assert np.all(off <= COUNT + slack), f"{name}: {field} more than one count off"
+        assert np.all(off <= counts * COUNT + slack), f"{name}: {field} > {counts} count(s) off"
     # a velocity count is small against how fast q̇ changes, so once the states differ at all
     # the velocity readings flip often; positions only where they sit on a count's edge
     off_q = np.abs(got["q"] - expected["q"]).max(axis=1)
     assert np.count_nonzero(off_q > slack) <= 0.05 * len(got), f"{name}: the runs parted"
     gain = np.abs(np.asarray(_spec(name).gain))
-    one_count = gain @ np.concatenate((COUNT, COUNT))
-    assert np.all(np.abs(got["u_r"] - expected["u_r"]) <= one_count + slack), f"{name}: u_r"
+    counts = gain @ np.concatenate((COUNT, 2 * COUNT))
+    assert np.all(np.abs(got["u_r"] - expected["u_r"]) <= counts + slack), f"{name}: u_r"
     for field in ("u_h", "xi", "theta"):
         np.testing.assert_allclose(got[field], expected[field], rtol=0, atol=DOWNSTREAM,
                                    err_msg=f"{name}: field {field}")
