@@ -335,6 +335,7 @@ class RealisticParticipant(Participant):
         self._lag = np.zeros((len(LAG), self.n))
         self._draws = np.zeros((0, self.n))
         self._effort = 0.0
+        self._contact = 0.0
 
     @property
     def holding(self) -> bool:
@@ -347,6 +348,12 @@ class RealisticParticipant(Participant):
         applied, as they feel it, whatever the robot's sensors make of it."""
         return self._effort
 
+    @property
+    def contact(self) -> float:
+        """Seconds they have had hold of the handle since the trial began (one nominal ``dt``
+        per tick held): how long they were correcting, as they feel it, pushing hard or not."""
+        return self._contact
+
     def torque(self, t, x, xi, xi_star):
         out = np.empty(self.n)
         while need := realistic_torque(float(t), x, xi_star, self._seen, self._state,
@@ -358,6 +365,7 @@ class RealisticParticipant(Participant):
             else:
                 self._grow_delay_line()
         self._effort += math.sqrt(float(out @ out)) * self.dt
+        self._contact += self.dt * float(self._state[COUNTER.holding])
         return out
 
     def _grow_delay_line(self) -> None:

@@ -12,7 +12,7 @@ from app.cli import main
 from hardware.samples import INTERACTING, RAMP, sample_dtype
 from lqrl.trajectories import WristFamily
 from study.protocol import load_protocol
-from study.simulated import Experience, experience, synthetic_answers
+from study.simulated import Experience, experience, synthetic_answers, topic_scores
 from study.store import SCRATCH_PAGE_SIZE, Store, find_studies
 
 
@@ -188,8 +188,31 @@ def test_the_persons_effort_is_the_torque_they_applied_even_where_the_robot_cann
     for k in range(1000):
         p.torque(k * 1e-3, x, x, target)
     assert p.effort == pytest.approx(0.1 * 0.8, rel=0.01)  # 0.1 N·m from 0.2 s to 1 s
+    assert p.contact == pytest.approx(0.8, abs=0.002)  # they had hold from 0.2 s on
     p.reset(1)
-    assert p.effort == 0.0
+    assert p.effort == 0.0 and p.contact == 0.0
+
+
+def test_a_robot_that_gives_way_but_keeps_its_trajectory_is_rated_half_quick():
+    # Share: no push-back while they interact, but the trajectory never changes; the speed
+    # items ask both how readily it responded and whether "it took a while to change"
+    family = WristFamily()
+    learns = experience(_samples(0.3, interacting=0.3), family, 0.1, 2.0)
+    yields = experience(_samples(0.0, interacting=0.3), family, 0.1, 2.0)
+    resists = experience(_samples(0.0, interacting=0.3, resisting=1.5), family, 0.1, 2.0)
+    speed = [topic_scores([e])["speed"] for e in (learns, yields, resists)]
+    assert speed[0] == pytest.approx(0.5 + 0.5 * learns.learned) and learns.learned > 0.8
+    assert speed[1] == pytest.approx(0.5, abs=0.05)
+    assert speed[2] == pytest.approx(0.0, abs=0.05)
+
+
+def test_holding_on_longer_is_more_effort_at_the_same_force():
+    family = WristFamily()
+    brief = experience(_samples(0.0), family, effort=0.1, strength=2.0, held=0.1)
+    long = experience(_samples(0.0), family, effort=0.1, strength=2.0, held=0.6)
+    e_brief, e_long = topic_scores([brief])["effort"], topic_scores([long])["effort"]
+    assert e_brief - e_long == pytest.approx(0.25, abs=1e-9)  # ½ of the 0.5 more of the trial
+    assert brief.held == 0.1 and long.held == 0.6
 
 
 def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_deadband():
