@@ -202,8 +202,8 @@ def test_a_robot_that_gives_way_but_keeps_its_trajectory_is_rated_half_quick():
     resists = experience(_samples(0.0, interacting=0.3, resisting=1.5), family, 0.1, 2.0)
     speed = [topic_scores([e])["speed"] for e in (learns, yields, resists)]
     assert speed[0] == pytest.approx(0.5 + 0.5 * learns.learned) and learns.learned > 0.8
-    assert speed[1] == pytest.approx(0.5, abs=0.05)
-    assert speed[2] == pytest.approx(0.0, abs=0.05)
+    assert speed[1] == 0.5 and yields.learned == 0.0 and yields.resisted == 0.0
+    assert speed[2] == 0.0  # pushed back with 0.75 of their strength: past the ½ that is slow
 
 
 def test_holding_on_longer_is_more_effort_at_the_same_force():
