@@ -8,10 +8,7 @@ from __future__ import annotations
 import io
 import math
 import multiprocessing as mp
-import os
-import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import matplotlib
 
@@ -25,7 +22,6 @@ from analysis import labels, stats  # noqa: E402
 from analysis.load import fork_workers  # noqa: E402
 from analysis.pipeline import ANOVA_MEASURES, StudyResults, scales_of  # noqa: E402
 from analysis.stats import MeasureAnalysis  # noqa: E402
-from lqrl.errors import InputError  # noqa: E402
 
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
                      "axes.spines.right": False, "svg.hashsalt": "lqrl-study"})
@@ -249,44 +245,3 @@ def render_all(jobs: dict[str, tuple[str, tuple]]) -> dict[str, dict[str, bytes]
 
 def _metadata(fmt: str) -> dict:
     return {"Date": None} if fmt == "svg" else {"Software": "lqrl-study (matplotlib)"}
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` whole or not at all (temp file + rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        # mkstemp makes the file 0600; a report is shared like any file the user writes
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_folder(out: Path, files: dict[str, bytes], what: str) -> dict[str, Path]:
-    """Write ``files`` (name -> bytes) into the folder ``out``, each whole (``write_atomic``).
-
-    InputError, before anything is written, when ``out`` is a file or cannot be made or
-    written (``what`` names the output in the message). Returns the paths by name.
-    """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; choose another --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".lqrl-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"{out}: cannot write {what} here ({exc.strerror or exc}); "
-                         "choose another --out") from None
-    written = {}
-    for name, data in files.items():
-        write_atomic(out / name, data)
-        written[name] = out / name
-    return written

@@ -10,6 +10,7 @@ import pandas as pd
 
 from analysis import figures, labels
 from analysis.report import dumps, inline_svg
+from study.output_files import OutputFolder
 
 OUTPUTS = ("power.json", "power.csv", "power.png", "power.svg", "power.html")
 
@@ -145,6 +146,14 @@ def build(res: dict) -> dict[str, bytes]:
             "power.html": page.encode()}
 
 
-def write(res: dict, out_dir: str | Path) -> dict[str, Path]:
-    """Write the outputs into ``out_dir`` (each whole); InputError when it cannot be written."""
-    return figures.write_folder(Path(out_dir), build(res), "the power analysis")
+def output_folder(out_dir: str | Path, force: bool = False) -> OutputFolder:
+    """The outputs' folder, checked before any work (``study.output_files``)."""
+    folder = OutputFolder(out_dir, what="the power analysis", force=force)
+    folder.check(OUTPUTS)
+    return folder
+
+
+def write(res: dict, out_dir: str | Path, force: bool = False) -> dict[str, Path]:
+    """Write the outputs into ``out_dir`` (each whole); InputError when it cannot be written or
+    an output's name is taken by a file an earlier run did not write (``force``: replace it)."""
+    return output_folder(out_dir, force).write(build(res))

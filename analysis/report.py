@@ -18,7 +18,7 @@ import pingouin as pg
 
 from analysis import figures, labels, metrics, paper_findings, pipeline, stats
 from analysis.load import StudyData
-from lqrl.errors import InputError
+from study.output_files import OutputFolder
 
 ANOVA_KEYS = ("effect", "F", "df1", "df2", "p", "p_gg", "eps", "effect_size")
 #: every file a report folder can hold
@@ -348,15 +348,22 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
     return "\n".join(parts)
 
 
+def report_folder(out_dir: str | Path, force: bool = False) -> OutputFolder:
+    """The report's folder, checked (``study.output_files``): InputError, one line, when it
+    cannot be written or a report file's name is taken by something an earlier report did not
+    write (``force``: anything but a study file, a folder or a non-regular file)."""
+    folder = OutputFolder(out_dir, what="the report", force=force)
+    folder.check(sorted(OUTPUTS))
+    return folder
+
+
 def write_report(study: StudyData, res: pipeline.StudyResults,
-                 out_dir: str | Path) -> dict[str, Path]:
+                 out_dir: str | Path, force: bool = False) -> dict[str, Path]:
     """Write the whole report folder; returns the written files by name.
 
     Raises InputError when the folder cannot be written (nothing is written then).
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; choose another --out")
+    folder = report_folder(out_dir, force)
     panels = pipeline.trajectories(study)
     t1_rows = figures.table1_rows(res, study.protocol) if res.questionnaire is not None else []
     jobs = {"fig7": ("fig7", (panels, study.protocol.family, study.tasks, study.synthetic)),
@@ -374,7 +381,6 @@ def write_report(study: StudyData, res: pipeline.StudyResults,
     files["answers.csv"] = _tidy_answers(study).to_csv(index=False).encode()
     files["results.json"] = (dumps(results_json(res)) + "\n").encode()
     files["report.html"] = build_html(study, res, built, t1_rows).encode()
-    written = figures.write_folder(out, files, "the report")
-    for name in OUTPUTS - set(files):  # a previous run's file this run does not make
-        (out / name).unlink(missing_ok=True)
+    written = folder.write(files)
+    folder.remove_stale(files)  # a previous run's file this run does not make, if unchanged
     return written

@@ -116,6 +116,12 @@ def table(scenario: str, summary: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(columns).rename_axis("hidden_weight_rad").reset_index()
 
 
+#: the figures (file stems) each scenario draws
+FIGURES = {"best-case": ("best_case", "best_case_learning"),
+           "observation-model": ("observation_model",),
+           "hypothesis-space": ("hypothesis_space",)}
+
+
 def simulate(scenario: str, seed: int = 0, **small) -> tuple[pd.DataFrame, dict]:
     """Run ``scenario``; returns (its summary, its figures by file stem). ``small`` shortens
     runs (tests): best-case ``duration``; observation-model ``people``; hypothesis-space

@@ -50,6 +50,7 @@ import msgspec
 from viser import _messages
 
 from lqrl.errors import InputError
+from study.output_files import CreatedFile
 
 TOKEN_PARAM = "token"
 LOOPBACK_NAMES = frozenset({"127.0.0.1", "localhost"})
@@ -308,37 +309,22 @@ def _finite(value) -> bool:
 
 
 # -- the token file ----------------------------------------------------------------------------
-def check_token_file(path: Path) -> None:
-    """InputError unless ``path``'s folder exists (checked before anything starts)."""
-    if path.is_dir():
-        raise InputError(f"--console-token-file {path}: is a folder, not a file")
-    if not path.parent.is_dir():
-        raise InputError(f"--console-token-file {path}: folder {path.parent} does not exist")
+def reserve_token_file(path: Path, data: Path) -> CreatedFile:
+    """The token file, reserved before anything starts (``study.output_files.CreatedFile``):
+    InputError, one line, when anything is already at ``path`` or it lies in the data folder
+    ``data`` (where the study file and the folder's lock live)."""
+    option = "--console-token-file"
+    where, folder = path.absolute().parent.resolve(), data.absolute().resolve()
+    if where == folder or folder in where.parents:
+        raise InputError(f"{option} {path}: is inside the data folder {data}; put it "
+                         "elsewhere (e.g. /tmp or your home folder)")
+    return CreatedFile.reserve(path, option)
 
 
-def write_token_file(path: Path, url: str, token: str) -> None:
-    """``path`` as JSON {"url", "token", "pid"}, readable by its owner only (0600), written
-    whole or not at all (a temporary file beside it, renamed)."""
+def publish_token_file(file: CreatedFile, url: str, token: str) -> None:
+    """Write {"url", "token", "pid"} (JSON, mode 0600) to the reserved token file."""
     text = json.dumps({"url": url, "token": token, "pid": os.getpid()}) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise InputError(f"--console-token-file {path}: cannot write it ({exc.strerror})") \
-            from None
-
-
-def remove_token_file(path: Path | None) -> None:
-    if path is not None:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
+    file.publish(text.encode())
 
 
 def host_names(host: str) -> frozenset[str]:

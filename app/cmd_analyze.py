@@ -172,6 +172,7 @@ def _warm_imports() -> None:
 def run(args) -> int:
     data_dir = Path(args.data_dir)
     out = Path(args.out) if args.out else data_dir / "report"
+    force = getattr(args, "force", False)
     # with --json, stdout carries only the JSON; everything for people goes to stderr
     console = Console(stderr=bool(args.json), highlight=False)
     status = Console(stderr=True)
@@ -187,8 +188,9 @@ def run(args) -> int:
                            skip_damaged=args.skip_damaged)
     from analysis import pipeline, report
 
+    report.report_folder(out, force)  # checked before the statistics and figures are made
     res = pipeline.analyze(study, paper=bool(getattr(args, "paper", False)))
-    written = report.write_report(study, res, out)
+    written = report.write_report(study, res, out, force)
     if args.json:
         sys.stdout.write(report.dumps(report.results_json(res)) + "\n")
         sys.stdout.flush()

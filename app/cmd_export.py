@@ -6,13 +6,17 @@ practice, aborted, incomplete), ``answers.csv`` (one row per questionnaire answe
 ``participants.csv``, ``events.csv``, ``protocol.json`` and ``samples/trial_<id>.csv`` (one row
 per 1 kHz tick of each recorded trial, one column per joint or parameter). Written to a
 temporary folder on ``<out>``'s file system first and renamed into place, so it appears whole or
-not at all; a place it cannot write (missing, read-only, full) is one line, exit 2.
+not at all; a place it cannot write (missing, read-only, full) is one line, exit 2. An existing
+``<out>/<name>/`` is replaced only when it is an earlier export left unchanged (each folder keeps
+the record of what it holds, ``study.output_files``), or with ``--force`` — never when a study
+file is in it.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +24,7 @@ import pandas as pd
 
 from hardware.samples import CEDED, INTERACTING, RAMP, SAFE, SATURATED
 from lqrl.errors import InputError
+from study.output_files import OutputFolder
 from study.store import Store, find_studies
 
 WRIST_JOINTS = ("PS", "FE", "RU")
@@ -93,11 +98,14 @@ def export_study(path: Path, out: Path) -> Path:
         for trial_id in recorded["trial_id"]:
             write_samples_csv(samples_frame(store.samples(int(trial_id))),
                               folder / "samples" / f"trial_{int(trial_id)}.csv")
+    OutputFolder(folder).record_all()  # what a later export may replace
     return folder
 
 
-def _check_out(out: Path) -> None:
-    """``--out`` is a folder, or a new one in a folder that exists."""
+def _check_out(out: Path, names: list[str], force: bool) -> None:
+    """``--out`` is a folder, or a new one in a folder that exists, and each study's folder in
+    it is free, an earlier export left unchanged, or (``force``) anything but a folder holding
+    a study file."""
     parent = out.absolute().parent
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a folder; choose another --out")
@@ -105,18 +113,33 @@ def _check_out(out: Path) -> None:
         what = "is a file, not a folder" if parent.exists() else "does not exist"
         raise InputError(f"--out {out}: its parent {parent} {what}; create it first or choose "
                          "another --out")
+    for name in names:
+        final = out / name
+        if not os.path.lexists(final):
+            continue
+        if final.is_symlink() or not final.is_dir():
+            raise InputError(f"--out {out}: {name} is already there and is not an export "
+                             "folder; move it away or choose another --out")
+        previous = OutputFolder(final)
+        if previous.contains_study_file():
+            raise InputError(f"--out {out}: {name}/ holds a study file; it is never replaced: "
+                             "move it away or choose another --out")
+        if not (force or previous.owns_everything()):
+            raise InputError(f"--out {out}: {name}/ is already there and holds files this "
+                             "export did not write (or that changed since); move it away or "
+                             "pass --force to replace it")
 
 
 def _move_into(staged: Path, out: Path) -> None:
     """Put the staged export in place: ``staged`` becomes ``out``, or each of its study folders
-    replaces the one of the same name in an existing ``out`` (renames: whole or not at all)."""
+    replaces the one of the same name in an existing ``out`` (checked by ``_check_out``;
+    renames: whole or not at all)."""
     if not out.exists():
         staged.replace(out)
         return
     for folder in sorted(staged.iterdir()):
         final = out / folder.name
-        old = out / f".{folder.name}.old"
-        shutil.rmtree(old, ignore_errors=True)
+        old = staged / f".{folder.name}.old"
         if final.exists():
             final.replace(old)
         folder.replace(final)
@@ -124,19 +147,25 @@ def _move_into(staged: Path, out: Path) -> None:
     staged.rmdir()
 
 
-def export(data: Path, out: Path) -> list[Path]:
+def export(data: Path, out: Path, force: bool = False) -> list[Path]:
     """Every study of ``data`` into ``out/<stem>/``; returns the folders written.
 
     Written into a temporary folder (in ``out``, or beside it) and renamed into place, so a
     failure (no space, no permission) leaves nothing behind: one InputError line instead.
     """
     studies = find_studies(data)
-    _check_out(out)
+    _check_out(out, [path.stem for path in studies], force)
     # on the file system the export ends on (renames do not cross file systems)
-    staged = (out if out.exists() else out.absolute().parent) / f".exporting-{os.getpid()}"
+    place = out if out.exists() else out.absolute().parent
     try:
-        shutil.rmtree(staged, ignore_errors=True)  # a previous run's, killed
-        staged.mkdir()
+        staged = Path(tempfile.mkdtemp(prefix=".exporting-", dir=place))  # new: nobody's but ours
+        umask = os.umask(0)
+        os.umask(umask)
+        staged.chmod(0o777 & ~umask)  # mkdtemp's 0700 would become the export's own mode
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write the export there ({exc.strerror}); "
+                         "nothing was written") from None
+    try:
         for path in studies:
             export_study(path, staged)
         _move_into(staged, out)
@@ -153,7 +182,7 @@ def export(data: Path, out: Path) -> list[Path]:
 def run(args) -> int:
     data = Path(args.data_dir)
     out = Path(args.out) if args.out else data / "export"
-    for folder in export(data, out):
+    for folder in export(data, out, force=getattr(args, "force", False)):
         n = len(list((folder / "samples").glob("*.csv")))
         print(f"{folder.name}.sqlite -> {folder}/ (trials.csv, answers.csv, {n} sample files)")
     return 0

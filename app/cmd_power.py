@@ -96,6 +96,8 @@ def run(args) -> int:
     power.check_settings(args.participants, args.sims, args.alpha, args.target,
                          args.correction)
     out = _out_dir(args)
+    force = getattr(args, "force", False)
+    power_output.output_folder(out, force)  # checked before any work: a refusal costs nothing
     signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, write nothing
     console = Console(stderr=bool(args.json), highlight=False)
     status = Console(stderr=True)
@@ -121,7 +123,7 @@ def run(args) -> int:
                                    alpha=args.alpha, target=args.target,
                                    correction=args.correction, engine=engine,
                                    on_done=follow("datasets (chunks)"))
-    written = power_output.write(res, out)
+    written = power_output.write(res, out, force)
     if args.json:
         sys.stdout.write(power_output.dumps(res) + "\n")
         sys.stdout.flush()

@@ -26,12 +26,11 @@ import threading
 from pathlib import Path
 
 from app.access import (
-    check_token_file,
     console_access,
     new_token,
     participant_access,
-    remove_token_file,
-    write_token_file,
+    publish_token_file,
+    reserve_token_file,
 )
 from app.console import Console
 from app.controller_keeper import ControllerKeeper
@@ -93,13 +92,18 @@ class Served:
         self.process = None
         self.servers = []
         self.token = new_token()  # the console's per-run secret (app.access)
-        self.token_file = None
+        # reserved first, before the data folder is touched: a path where anything already is,
+        # or one inside the data folder, is refused (never overwritten, never removed later)
+        token_file = getattr(args, "console_token_file", None)  # None: not asked for
+        self.token_file = (reserve_token_file(Path(token_file), data)
+                           if token_file is not None else None)
         self.urls = (f"http://{console_host}:{args.console_port}/?token={self.token}",
                      f"http://{args.participant_host}:{args.participant_port}")
         # one process per data folder, for the whole run (checks --data: a folder whose parent
         # exists); a second serve or simulate study on it is refused, naming this one
-        self.lock = FolderLock.acquire(data, "lqrl-study serve")
+        self.lock = None
         try:
+            self.lock = FolderLock.acquire(data, "lqrl-study serve")
             self._build(args, make_process, console_host, SessionManager, data, protocol)
         except BaseException:
             self.close()
@@ -108,10 +112,6 @@ class Served:
     def _build(self, args, make_process, console_host, session_cls, data, protocol):
         # servers first, then the controller (the servers' start-up does not compete with the
         # loop's first ticks), then the study file (not created when the robot cannot start)
-        token_file = getattr(args, "console_token_file", None)  # None: not asked for
-        if token_file is not None:
-            check_token_file(Path(token_file))
-
         def log(message: str) -> None:
             print(message, file=sys.stderr, flush=True)
 
@@ -163,15 +163,17 @@ class Served:
                                    console=slow)
         app.start()
         self.publisher.start()
-        if token_file is not None:  # last: a lab script waiting for it finds serve ready
-            write_token_file(Path(token_file), self.urls[0], self.token)
-            self.token_file = Path(token_file)
+        if self.token_file is not None:  # last: a lab script waiting for it finds serve ready
+            publish_token_file(self.token_file, self.urls[0], self.token)
 
     def close(self, reason: str = "stopped by the experimenter") -> bool:
         """Stop everything; ``reason`` marks a running trial. False when a controller was
         running and could not confirm that it released (disabled) the robot."""
         process = self.app.keeper.tee.process if self.app is not None else self.process
-        remove_token_file(self.token_file)
+        if self.token_file is not None:
+            left = self.token_file.remove()  # only the very file it wrote, still unchanged
+            if left:
+                print(f"lqrl-study: {left}", file=sys.stderr, flush=True)
         if self.publisher is not None:
             self.publisher.stop()
         if self.app is not None:
@@ -185,7 +187,8 @@ class Served:
                 server.stop()
         if self.store is not None:
             self.store.close()
-        self.lock.release()
+        if self.lock is not None:
+            self.lock.release()
         return getattr(process, "released", None) is not False
 
 

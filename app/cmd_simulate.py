@@ -8,30 +8,13 @@ or with ``--json`` only one JSON object.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from pathlib import Path
 
 import pandas as pd
 
 from analysis import simulations
-from analysis.figures import render, write_atomic
-from lqrl.errors import InputError
-
-
-def _out_dir(path: str | None) -> Path:
-    out = Path("data/simulations" if path is None else path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out, prefix=".probe.")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise InputError(
-            f"cannot write to the output folder {str(out)!r} ({exc.strerror or exc}); "
-            "pass a writable folder with --out"
-        ) from None
-    return out
+from analysis.figures import render
+from analysis.simulations import FIGURES
+from study.output_files import OutputFolder
 
 
 def _print_table(title: str, table: pd.DataFrame) -> None:
@@ -47,19 +30,21 @@ def _print_table(title: str, table: pd.DataFrame) -> None:
 
 
 def run(args) -> int:
-    out = _out_dir(args.out)
-    summary, figures = simulations.simulate(args.scenario, seed=args.seed)
     stem = args.scenario.replace("-", "_")
+    out = OutputFolder("data/simulations" if args.out is None else args.out,
+                       what="the simulation's results", force=getattr(args, "force", False))
+    out.check([f"{stem}.csv", f"{stem}.json", *(f"{n}.png" for n in FIGURES[args.scenario])])
+    summary, figures = simulations.simulate(args.scenario, seed=args.seed)
     table = simulations.table(args.scenario, summary)
     result = simulations.as_json(args.scenario, summary)
     # the CSV as Python's csv module writes it (RFC 4180 line ends), numbers to 6 digits
-    write_atomic(out / f"{stem}.csv", table.to_csv(index=False, float_format="%.6g",
-                                                  lineterminator="\r\n").encode())
-    write_atomic(out / f"{stem}.json", json.dumps(result, indent=2).encode())
-    for name, fig in figures.items():
-        write_atomic(out / f"{name}.png", render(fig)["png"])
+    files = {f"{stem}.csv": table.to_csv(index=False, float_format="%.6g",
+                                         lineterminator="\r\n").encode(),
+             f"{stem}.json": json.dumps(result, indent=2).encode()}
+    files |= {f"{name}.png": render(fig)["png"] for name, fig in figures.items()}
+    out.write(files)
     if args.json:
         print(json.dumps(result))
     else:
-        _print_table(f"Section 6: {args.scenario} (seed {args.seed}) → {out}", table)
+        _print_table(f"Section 6: {args.scenario} (seed {args.seed}) → {out.path}", table)
     return 0

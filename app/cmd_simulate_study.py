@@ -9,7 +9,7 @@ import sys
 from study.engine import Engine
 from study.folder_lock import FolderLock
 from study.protocol import load_protocol
-from study.simulated import simulate_study
+from study.simulated import check_target, simulate_study, study_path
 
 
 def _interrupt(signum, frame):
@@ -21,6 +21,8 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, no partial file
     as_json = getattr(args, "json", False)
     with FolderLock.acquire(args.data, "lqrl-study simulate study"):  # it writes into --data
+        force = getattr(args, "force", False)
+        check_target(study_path(args.data, args.seed), force)  # before any cluster starts
         with Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None)) as engine:
             info = engine.info
             print(f"lqrl-study: simulating on Dask, scheduler {info['scheduler']}, "
@@ -34,6 +36,7 @@ def run(args) -> int:
                 protocol=protocol, progress=not as_json and sys.stderr.isatty(),
                 practice=not getattr(args, "recorded_only", False),
                 robot=getattr(args, "sim_robot", "twin"), person=dict(args.person),
+                force=force,
             )
     if as_json:
         print(json.dumps(summary))

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +64,7 @@ from hardware.twin import OpenWristTwin
 from lqrl.errors import InputError
 from study.counterbalance import make_plan
 from study.engine import Engine
+from study.output_files import is_study_file
 from study.protocol import Protocol, load_protocol
 from study.session import InProcessRunner, SessionManager
 from study.store import Store
@@ -260,14 +262,23 @@ def synthetic_answers(protocol: Protocol, exps: list[Experience],
 # --- the study -------------------------------------------------------------------------------
 
 
-def _replace_target(path: Path) -> None:
-    """Refuse to overwrite a study holding real participants."""
-    if not path.exists():
+def check_target(path: Path, force: bool) -> None:
+    """Refuse to replace what is at ``path`` unless it is a study file of simulated people
+    only and ``force`` asks for it (``study.output_files``: never a study of real people,
+    never a file that is not a study file)."""
+    if not os.path.lexists(path):
         return
-    with Store(path) as old:
+    if path.is_symlink() or not is_study_file(path):
+        raise InputError(f"{path}: is already there and is not a study file; move it away or "
+                         "choose another --data folder")
+    with Store(path, readonly=True) as old:
         people = old.participants()
     if len(people) and not people["synthetic"].all():
-        raise InputError(f"{path}: holds real participants; choose another --data folder")
+        raise InputError(f"{path}: holds real participants; it is never replaced: choose "
+                         "another --data folder")
+    if not force:
+        raise InputError(f"{path}: a simulated study with this seed is already there; pass "
+                         "--force to replace it, or choose another --seed or --data folder")
 
 
 def recorded_only(protocol: Protocol) -> Protocol:
@@ -285,7 +296,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
                    workers: int | None = None, protocol: Protocol | None = None,
                    progress: bool = True, practice: bool = True, robot: str = "twin",
                    scheduler: str | None = None, engine: Engine | None = None,
-                   person: dict | None = None) -> dict:
+                   person: dict | None = None, force: bool = False) -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
 
     Each participant is one task (``run_pool_participant``) on ``engine``, or on an
@@ -293,7 +304,9 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     from ({trait: (median, σ)}, ``pool_jobs``; the study file keeps the changes in its meta
     table, key ``simulated_person``). This process alone writes the file, one
     participant after another in number order, so the file is the same for the same seed on
-    any number of workers. ``practice=False`` runs ``recorded_only(protocol)``. Returns a
+    any number of workers. ``practice=False`` runs ``recorded_only(protocol)``. An existing
+    file of that seed is replaced only with ``force`` and only when it holds simulated people
+    alone. Returns a
     summary: path, trials, simulated seconds, wall seconds, realtime factor, the engine.
     """
     protocol = protocol if protocol is not None else load_protocol()
@@ -301,7 +314,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
         protocol = recorded_only(protocol)
     jobs = pool_jobs(protocol, participants, seed, robot, every_trial=True, person=person)
     target = study_path(data_dir, seed)
-    _replace_target(target)
+    check_target(target, force)
     if engine is None:
         with Engine(workers=workers, scheduler=scheduler) as own:
             return _write_study(target, protocol, jobs, own, progress) | {"seed": seed}
