@@ -100,6 +100,12 @@ def _engine_flags(parser: argparse.ArgumentParser, scope: str, more: str) -> Non
                              f"else a local cluster{more})")
 
 
+def _force_flag(parser: argparse.ArgumentParser, text: str) -> None:
+    """``--force``: the user's leave to replace output files lqrl-study did not write
+    (``study.output_files``)."""
+    parser.add_argument("--force", action="store_true", help=text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="lqrl-study", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -135,6 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--robot", dest="sim_robot", choices=("twin", "linear"), default="twin",
                    help="(study) the OpenWrist twin, or its linearised joints (faster)")
     _person_flag(m, "(study) ")
+    _force_flag(m, "replace an earlier simulated study of this seed, or result files an earlier "
+                   "run did not write (never a study of real people)")
 
     b = sub.add_parser("bench", help="measure strategy steps, or the 1 kHz loop with --loop")
     b.add_argument("--loop", action="store_true", help="the controller loop at 1 kHz")
@@ -143,7 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("export", help="write a study's records as tidy CSV")
     e.add_argument("data_dir", metavar="DATA_DIR")
-    e.add_argument("--out", default=None)
+    e.add_argument("--out", default=None, help="export folder (default: DATA_DIR/export/)")
+    _force_flag(e, "replace a study's export folder that holds files an earlier export did not "
+                   "write (never one holding a study file)")
 
     a = sub.add_parser("analyze", help="the paper's statistics, figures and tables")
     a.add_argument("data_dir", metavar="DATA_DIR")
@@ -154,6 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--paper", action="store_true",
                    help="put the study next to the paper: Section 7.5's 18 pairwise findings "
                         "and 3 interaction F values, each marked reproduced or not")
+    _force_flag(a, "replace report files an earlier report did not write, or that changed since "
+                   "(never a study file)")
 
     w = sub.add_parser("power", help="how many participants: the power of every test analyze "
                                      "reports, for each N")
@@ -181,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", default=None,
                    help="output folder (default: DIR/power/ with --from, else data/power/)")
     w.add_argument("--json", action="store_true", help="print power.json on stdout")
+    _force_flag(w, "replace output files an earlier run did not write, or that changed since "
+                   "(never a study file)")
     _engine_flags(w, "(--simulate) ", "; with --design/--from: run the tests there")
     return p
 

@@ -6,3 +6,11 @@ class InputError(ValueError):
 
     The command line turns it into a one-line message and exit code 2.
     """
+
+
+class Fault(RuntimeError):
+    """Something outside the person's input failed (e.g. a Dask scheduler that cannot be reached
+    or lost its workers); the message says what, in one line.
+
+    The command line turns it into that line and exit code 1.
+    """

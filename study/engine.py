@@ -8,6 +8,16 @@ yields ``(key, result)`` as tasks finish. Tasks carry their inputs and return re
 calls ``map`` does any writing. Each worker process lives for the whole engine, so its numba
 kernels are compiled (or loaded from their on-disk cache) once per worker, not once per task.
 
+Addresses and faults. An address is checked before anything starts (``check_address``: a
+``tcp://HOST:PORT``, or ``tls://HOST:PORT`` when Dask's configuration holds a TLS context);
+a bad one is the person's mistake (``InputError``). What then goes wrong out there is a
+``Fault``, raised within a stated bound: no Dask scheduler answering at the address within
+``CONNECT_TIMEOUT`` (a port where nothing, or something else such as an HTTP server,
+listens), no worker within ``WORKER_TIMEOUT``, the scheduler's connection lost mid-run (at
+once: distributed cancels every future), or no worker left for ``WORKER_TIMEOUT`` while tasks
+wait (checked every ``WATCH`` s). A local cluster gets at most one worker per core this process
+may run on (``usable_cores``); asking for more says so in one line.
+
 Stopping. The terminal's Ctrl-C goes to the whole foreground process group, workers included;
 a worker interrupted mid-task prints tracebacks. So SIGINT is blocked while the local cluster
 starts, and the worker processes inherit that mask (it survives fork and exec): only this
@@ -25,16 +35,56 @@ import asyncio
 import logging
 import os
 import signal
+import sys
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import CancelledError
 from typing import Any
 
-from lqrl.errors import InputError
+from lqrl.errors import Fault, InputError
 
 ADDRESS_VARIABLE = "DASK_SCHEDULER_ADDRESS"
-CONNECT_TIMEOUT = 10.0  # s to reach a scheduler given by address
-WORKER_TIMEOUT = 30.0  # s to wait for that scheduler's first worker
+CONNECT_TIMEOUT = 10.0  # s for a scheduler given by address to answer
+WORKER_TIMEOUT = 30.0  # s to wait for that scheduler's first worker, or for one to come back
+WATCH = 1.0  # s between checks that the cluster still has workers while tasks run
 STOP_GRACE = 0.5  # s a stopped local worker has to end its task before it is terminated
+SCHEMES = ("tcp", "tls")  # the transports lqrl-study connects by
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no sched_getaffinity (macOS)
+        return max(1, os.cpu_count() or 1)
+
+
+def check_address(address: str, origin: str | None = "--scheduler") -> str:
+    """``address`` if it names a Dask scheduler lqrl-study can connect to, else InputError
+    naming ``origin`` (the option or variable it came from) and what is expected."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.security import Security
+
+    origin = f"{origin}: " if origin else ""
+    expected = f"{origin}expected tcp://HOST:PORT (a Dask scheduler), got {address!r}"
+    if not isinstance(address, str) or "://" not in address or not address.isprintable():
+        raise InputError(expected)
+    try:
+        scheme, location = parse_address(address, strict=True)
+        host, port = parse_host_port(location)
+    except (TypeError, ValueError):
+        raise InputError(expected) from None
+    if scheme not in SCHEMES:
+        raise InputError(f"{origin}the {scheme}:// transport is not supported; "
+                         f"expected tcp://HOST:PORT, got {address!r}")
+    if not host or not 0 < port < 65536:
+        raise InputError(expected)
+    if scheme == "tls" and Security().get_connection_args("client")["ssl_context"] is None:
+        raise InputError(f"{origin}{address} needs a TLS configuration (Dask's "
+                         "distributed.comm.tls settings: ca-file, client cert and key); "
+                         "without one use tcp://")
+    return address
 
 
 class EngineStopped(KeyboardInterrupt):
@@ -51,7 +101,12 @@ class Engine:
             raise InputError("--workers sets the size of a local cluster; a scheduler given "
                              "by address has the workers started for it")
         self.workers = workers
-        self.scheduler = scheduler or os.environ.get(ADDRESS_VARIABLE) or None
+        if scheduler:
+            self.scheduler = check_address(scheduler)
+        elif os.environ.get(ADDRESS_VARIABLE):
+            self.scheduler = check_address(os.environ[ADDRESS_VARIABLE], ADDRESS_VARIABLE)
+        else:
+            self.scheduler = None
         self.client = None
         self.cluster = None
         self._futures: list = []  # the tasks of the current ``map``
@@ -79,7 +134,11 @@ class Engine:
     def _start_local(self) -> None:
         from distributed import Client, LocalCluster
 
-        n = self.workers or os.cpu_count() or 1
+        cores = usable_cores()
+        n = min(self.workers or cores, cores)
+        if self.workers is not None and self.workers > cores:
+            print(f"lqrl-study: {self.workers} workers asked for, but this machine runs "
+                  f"{cores} at once; starting {cores}", file=sys.stderr, flush=True)
         main = threading.current_thread() is threading.main_thread()
         if main:  # the workers (and the cluster's own threads) inherit the blocked SIGINT;
             # SIGTERM waits too (a recording handler: exec resets it in the workers), since a
@@ -107,21 +166,19 @@ class Engine:
     def _connect(self, address: str) -> None:
         from distributed import Client
 
-        if "://" not in address:
-            raise InputError(f"Dask scheduler address must look like tcp://HOST:PORT, "
-                             f"got {address!r}")
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        _quiet_distributed()
+        _probe(address)  # distributed's own connect waits forever on a listener that is silent
         try:
             self.client = Client(address, timeout=CONNECT_TIMEOUT)
-        except OSError as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {address} "
-                             f"(is `dask scheduler` running there?): {exc}") from None
+        except (OSError, TimeoutError) as exc:
+            raise Fault(f"cannot reach the Dask scheduler at {address} "
+                        f"(is `dask scheduler` running there?): {exc}") from None
         try:
             self.client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
         except TimeoutError:
-            raise InputError(f"the Dask scheduler at {address} has no workers after "
-                             f"{WORKER_TIMEOUT:.0f} s; start some with "
-                             f"`dask worker {address}`") from None
+            raise Fault(f"the Dask scheduler at {address} has no workers after "
+                        f"{WORKER_TIMEOUT:.0f} s; start some with "
+                        f"`dask worker {address}`") from None
 
     def close(self) -> None:
         """Close the client and, for a local cluster, the cluster (idempotent)."""
@@ -146,6 +203,14 @@ class Engine:
             self.cluster.sync(close_nannies)
         self.close()
 
+    def _workers_now(self) -> int | None:
+        """How many workers the scheduler has now (None: it did not answer within ``WATCH``)."""
+        try:
+            return int(self.client.sync(self.client.scheduler.identity, n_workers=0,
+                                        callback_timeout=WATCH)["n_workers"])
+        except (OSError, TimeoutError, CancelledError, RuntimeError):
+            return None
+
     # --- use --------------------------------------------------------------------------------
     @property
     def info(self) -> dict:
@@ -160,7 +225,7 @@ class Engine:
         ``on_done(n_done, n_total)`` is called at the start and after each task.
         A task's exception is raised here, and the other tasks are cancelled.
         """
-        from distributed import as_completed
+        from distributed import wait
 
         items = list(items)
         keys = list(range(len(items))) if keys is None else list(keys)
@@ -170,16 +235,29 @@ class Engine:
         name = {f.key: k for f, k in zip(futures, keys, strict=True)}
         total, done = len(futures), 0
         finished = False
+        pending = set(futures)
+        alone_since = None  # when the cluster was last seen without a worker
         try:
             if on_done is not None:
                 on_done(done, total)
-            for future in as_completed(futures):
-                result = future.result()
-                future.release()  # the worker may drop it now: results can be large
-                done += 1
-                if on_done is not None:
-                    on_done(done, total)
-                yield name[future.key], result
+            while pending:
+                try:
+                    ready = wait(list(pending), timeout=WATCH, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    alone_since = self._check_workers(alone_since)
+                    continue
+                except CancelledError:  # distributed cancels every future when it is lost
+                    raise self._lost() from None
+                for future in ready.done:
+                    pending.discard(future)
+                    if future.cancelled():
+                        raise self._lost()
+                    result = future.result()
+                    future.release()  # the worker may drop it now: results can be large
+                    done += 1
+                    if on_done is not None:
+                        on_done(done, total)
+                    yield name[future.key], result
             finished = True
         except KeyboardInterrupt:
             self._stop()
@@ -187,3 +265,59 @@ class Engine:
         finally:
             if not finished and self.client is not None:  # a task failed, or the caller left
                 self.client.cancel(futures, force=True)
+
+    def _where(self) -> str:
+        return f"at {self.scheduler}" if self.scheduler else "of the local cluster"
+
+    def _lost(self) -> Fault:
+        return Fault(f"lost the connection to the Dask scheduler {self._where()} mid-run; "
+                     "nothing was written")
+
+    def _check_workers(self, alone_since: float | None) -> float | None:
+        """Between waits: a Fault once the cluster has had no worker (or its scheduler has not
+        answered) for ``WORKER_TIMEOUT``; returns when it was first seen so (None: it has)."""
+        if self._workers_now():
+            return None
+        now = time.monotonic()
+        if alone_since is None:
+            return now
+        if now - alone_since >= WORKER_TIMEOUT:
+            raise Fault(f"the Dask scheduler {self._where()} has had no "
+                        f"worker for {WORKER_TIMEOUT:.0f} s (the last one was lost) while "
+                        "tasks waited; nothing was written")
+        return alone_since
+
+
+def _quiet_distributed() -> None:
+    """distributed's loggers print tracebacks of a lost connection on stderr; the engine says
+    what happened in one line instead."""
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+def _probe(address: str) -> None:
+    """A Fault unless a Dask scheduler answers at ``address`` within ``CONNECT_TIMEOUT``: one
+    connection, one ``identity`` request, its reply, all under one deadline."""
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    async def identity() -> dict:
+        comm = await connect(address, timeout=CONNECT_TIMEOUT,
+                             **Security().get_connection_args("client"))
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), CONNECT_TIMEOUT))
+    except (OSError, TimeoutError) as exc:
+        raise Fault(f"cannot reach the Dask scheduler at {address} within "
+                    f"{CONNECT_TIMEOUT:.0f} s (is `dask scheduler` running there?)"
+                    + (f": {exc}" if str(exc) else "")) from None
+    except Exception as exc:  # whatever else a stranger at that port answers with
+        raise Fault(f"no Dask scheduler answers at {address}: {type(exc).__name__}") from None
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise Fault(f"no Dask scheduler answers at {address} (something else listens there)")

@@ -8,7 +8,7 @@ import operator
 
 import pytest
 
-from lqrl.errors import InputError
+from lqrl.errors import Fault, InputError
 from study import engine as engine_module
 from study.engine import Engine
 from study.simulated import pool_jobs, run_pool_participant
@@ -51,7 +51,7 @@ def test_people_get_one_line_errors_for_a_bad_scheduler(monkeypatch):
         Engine(workers=2, scheduler="tcp://127.0.0.1:1")
     monkeypatch.setattr(engine_module, "CONNECT_TIMEOUT", 1.0)
     monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:1")  # nothing listens there
-    with pytest.raises(InputError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:1"):
+    with pytest.raises(Fault, match="cannot reach the Dask scheduler at tcp://127.0.0.1:1"):
         with Engine():
             pass
 
