@@ -205,10 +205,18 @@ class Controller:
         return from_rows(self.row, self.n, self.m)[0]
 
     def run(self, duration: float) -> np.ndarray:
-        """Tick unpaced from t = 0 for ``duration`` s; the structured samples, one per tick."""
+        """Tick unpaced from t = 0 for ``duration`` s; the structured samples, one per tick.
+
+        Where ``hardware.compiled_tick.compiled_for`` accepts this controller the trial runs
+        as one compiled loop of the same tick (``CompiledTrial``, tested equal to ``tick``
+        sample for sample); else ``tick`` runs here, once per tick."""
         if not duration > 0:
             raise InputError(f"trial duration must be > 0 s, got {duration}")
         steps = int(round(duration / self.dt))
+        from hardware import compiled_tick  # its kernels load in ~1 s: only where a run needs them
+
+        if compiled_tick.compiled_for(self):  # the same ticks, in one compiled loop
+            return from_rows(compiled_tick.CompiledTrial(self, steps).run(), self.n, self.m)
         rows = np.zeros((steps, self.width))
         dt = self.dt
         xi_star = self.correct.sample(self.theta_star, np.arange(steps) * dt)  # at each k·dt

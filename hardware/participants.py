@@ -365,14 +365,18 @@ class RealisticParticipant(Participant):
         while need := realistic_torque(float(t), x, xi_star, self._seen, self._state,
                                         self._clock, self._p, self._gains, self._lag,
                                         self._draws, out):
-            if need == Need.DRAWS:  # standard normals, 1000 ticks at a time
-                self._draws = self._rng.normal(0.0, 1.0, (1000, self.n))
-                self._state[COUNTER.draw] = 0
+            if need == Need.DRAWS:
+                self._refill()
             else:
                 self._grow_delay_line()
         self._effort += math.sqrt(float(out @ out)) * self.dt
         self._contact += self.dt * float(self._state[COUNTER.holding])
         return out
+
+    def _refill(self) -> None:
+        """The next standard normals of the noise stream, 1000 ticks at a time."""
+        self._draws = self._rng.normal(0.0, 1.0, (1000, self.n))
+        self._state[COUNTER.draw] = 0
 
     def _grow_delay_line(self) -> None:
         """Twice the room, the observations in order from the start (ticks came faster than

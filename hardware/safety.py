@@ -169,7 +169,7 @@ class Supervisor:
         if not problem:
             return tau, False
         if problem == Problem.TORQUE_NOT_FINITE:
-            self.trip("the strategy asked for a torque that is not finite", t)
+            self.trip(self.describe(problem, -1, 0.0, 0.0, 0.0, 0.0), t)
             return self._zeros.copy(), False
         return self._clamped.copy(), True
 
@@ -210,14 +210,23 @@ class Supervisor:
         if not problem:  # Problem.NONE (an enum member's lookup costs a tick's µs)
             return None
         j = int(self._joint[0])
+        step = abs(q[j] - prev[j]) if problem == Problem.JUMP else 0.0
+        return self.describe(problem, j, q[j] if j >= 0 else 0.0, qd[j] if j >= 0 else 0.0,
+                             step, elapsed)
+
+    @staticmethod
+    def describe(problem: Problem, j: int, q_j: float, qd_j: float, step: float,
+                 elapsed: float) -> str:
+        """The one-line cause of a check's ``Problem`` at joint j (−1: none), from that joint's
+        q and q̇, and for a jump its step (rad) over ``elapsed`` (s)."""
         if problem in (Problem.Q_NOT_FINITE, Problem.QD_NOT_FINITE):
             return "reading is not finite (NaN or inf in q or q̇)"
         if problem == Problem.TAU_H_NOT_FINITE:
             return "human torque reading is not finite (NaN or inf)"
+        if problem == Problem.TORQUE_NOT_FINITE:
+            return "the strategy asked for a torque that is not finite"
         if problem == Problem.JUMP:
-            return (f"impossible jump in joint {j}: {abs(q[j] - prev[j]):.4f} rad in "
-                    f"{1e3 * elapsed:.1f} ms")
+            return f"impossible jump in joint {j}: {step:.4f} rad in {1e3 * elapsed:.1f} ms"
         if problem == Problem.SOFT_LIMIT:
-            return f"joint {j} beyond its soft limit ({math.degrees(q[j]):.1f}°)"
-        return (f"joint {j} faster than the velocity limit "
-                f"({math.degrees(abs(qd[j])):.0f}°/s)")
+            return f"joint {j} beyond its soft limit ({math.degrees(q_j):.1f}°)"
+        return f"joint {j} faster than the velocity limit ({math.degrees(abs(qd_j)):.0f}°/s)"

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import from_dtype, njit, types
 
-from lqrl.layouts import PARAMETER, RULE, SHARE, InputProblem
+from lqrl.layouts import CEDES, PARAMETER, RULE, SHARE, STEP_CLOCKS, InputProblem, StepKind
 
 _F64, _I64 = types.float64, types.int64
 _VEC, _MAT, _OUT, _MAT_OUT = types.float64[:], types.float64[:, :], types.float64[::1], \
@@ -243,3 +243,54 @@ def deform_tick(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r):
     for j in range(n):
         buffer[j, start + N - 1] = new_point[j]
     return start
+
+
+_STEP_CLOCKS = {name: i for i, name in enumerate(STEP_CLOCKS.names)}
+_TAU, _NEXT, _START = (_STEP_CLOCKS[k] for k in ("tau", "next", "start"))
+
+
+#: the types of a strategy's state in ``strategy_step`` (``KernelState``'s params, rule, share,
+#: buffer and H)
+STEP_STATE = (_PARAMETERS, _RULE, _SHARE, _MAT_OUT, _CONST_VEC)
+
+
+@_kernel(_I64(_I64, _F64, _VEC, _VEC, _F64, _MAT, _OUT, _OUT, *STEP_STATE, _F64, _F64, _VEC,
+              _OUT, _OUT, _OUT))
+def strategy_step(kind, t, x, u_h, dt, K, theta, clocks, params, rule, share, buffer, H, mu,
+                  step_dt, theta0, work, xi, u_r):
+    """One ``Strategy.step`` of the strategy whose kernel and state are ``kind`` (a
+    ``StepKind``) and the arrays of its ``kernel_state``, for compiled loops
+    (``hardware.compiled_tick``): the same kernels, in the same order, as the strategy's own
+    ``step``. θ moves in place, ``clocks`` (``STEP_CLOCKS``) on by dt (Deform's next point by
+    its own ``step_dt``). ``work``: scratch of θ's size. Returns ``CEDES`` or 0; −1, having
+    changed nothing, if x or u_h is refused."""
+    n = u_r.shape[0]
+    tau = clocks[_TAU]
+    if kind == StepKind.LQRL_WRIST:
+        tau = wrist_lqrl_tick(u_h, x, K, params, rule, theta, tau, dt, work, xi, u_r)
+        if tau != tau:
+            return -1
+        theta[:] = work
+        clocks[_TAU] = tau + dt
+        return 0
+    if kind == StepKind.DEFORM:
+        wrist_state(theta0, clocks[_NEXT], work[:2 * n])
+        start = deform_tick(buffer, int(clocks[_START]), H, u_h, mu, step_dt, work[:2 * n], K,
+                            x, xi, u_r)
+        if start < 0:
+            return -1
+        clocks[_START] = start
+        clocks[_NEXT] += step_dt
+        clocks[_TAU] = tau + dt
+        return 0
+    wrist_state(theta0, tau, xi)  # Share and Impedance track ξ(θ0)
+    if kind == StepKind.SHARE:
+        if not share_tick(K, xi, x, u_h, t, share, u_r):
+            return -1
+        clocks[_TAU] = tau + dt
+        return CEDES if share[0]["scale"] == 0.0 else 0
+    if input_problem(x, u_h, n):
+        return -1
+    eq12(K, xi, x, 1.0, u_r)
+    clocks[_TAU] = tau + dt
+    return 0

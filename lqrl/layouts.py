@@ -43,3 +43,22 @@ SHARE = np.dtype(
      ("last", np.float64), ("scale", np.float64)],
     align=True,
 )
+
+
+class StepKind(enum.IntEnum):
+    """Which strategy kernel ``lqrl._compiled.strategy_step`` runs (each strategy object names
+    its own: ``Strategy.kernel_state``)."""
+
+    LQRL_WRIST = 1  # ``lqr_learning.lqrl_tick`` for the wrist family
+    SHARE = 2  # ``share.share_tick`` on ξ(θ0)
+    DEFORM = 3  # ``deform.deform_tick``
+    IMPEDANCE = 4  # Eq. 12 on ξ(θ0)
+
+
+#: A strategy's clocks as ``strategy_step`` moves them: its trajectory clock τ, and Deform's
+#: time of the next original point and the start of its window in the buffer.
+STEP_CLOCKS = np.dtype([("tau", np.float64), ("next", np.float64), ("start", np.float64)])
+
+#: ``strategy_step``'s return bit: the strategy has ceded the robot to the person (Share's
+#: gains are off); a negative return: the inputs were refused, nothing changed.
+CEDES = 1

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import NamedTuple
 
 import numpy as np
 
 from lqrl import _compiled
 from lqrl.errors import InputError
-from lqrl.layouts import InputProblem
-from lqrl.trajectories import Lookahead, Trajectory
+from lqrl.layouts import PARAMETER, RULE, SHARE, STEP_CLOCKS, InputProblem
+from lqrl.trajectories import Lookahead, Trajectory, WristFamily
 
 
 def input_problem(x, u_h, n: int) -> InputProblem:
@@ -24,6 +25,44 @@ def input_problem(x, u_h, n: int) -> InputProblem:
 
 #: each equation of this module and its compiled kernel
 KERNELS = {input_problem: _compiled.input_problem}
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a).view()
+    a.setflags(write=False)
+    return a
+
+
+class KernelState(NamedTuple):
+    """What ``lqrl._compiled.strategy_step`` needs of one strategy (``Strategy.kernel_state``):
+    its kernel (``kind``) and its state as arrays. θ and ``clocks`` (``STEP_CLOCKS``) are
+    copies the kernel moves on, handed back by ``Strategy.load_kernel_state``; ``share`` and
+    ``buffer`` are the strategy's own arrays (moved in place). Arrays a kernel does not use are
+    placeholders of the same type, so one compiled loop serves every kind."""
+
+    kind: int
+    theta: np.ndarray
+    clocks: np.ndarray
+    params: np.ndarray
+    rule: np.ndarray
+    share: np.ndarray
+    buffer: np.ndarray
+    H: np.ndarray
+    mu: float
+    step_dt: float
+    theta0: np.ndarray
+
+    @classmethod
+    def of(cls, strategy: Strategy, kind: int, **arrays) -> KernelState:
+        clocks = np.zeros(len(STEP_CLOCKS.names))
+        clocks[0] = strategy.tau
+        parts = {"params": np.zeros(strategy.family.n_params, PARAMETER),
+                 "rule": np.zeros(1, RULE), "share": np.zeros(1, SHARE),
+                 "buffer": np.zeros((1, 1)), "H": np.zeros(1), "mu": 0.0, "step_dt": 0.0} | arrays
+        for name in ("params", "rule", "H"):
+            parts[name] = _frozen(parts[name])
+        return cls(int(kind), strategy.theta.copy(), clocks, theta0=strategy.theta0.copy(),
+                   **parts)
 
 
 class Strategy(ABC):
@@ -64,6 +103,21 @@ class Strategy(ABC):
     def step(self, t: float, x: np.ndarray, u_h: np.ndarray, dt: float):
         """One control tick: returns (u_r, desired state)."""
 
+    def kernel_state(self) -> KernelState | None:
+        """This strategy's kernel and state for a compiled loop (``hardware.compiled_tick``),
+        or None: it has no kernel, the loop runs its ``step`` in Python."""
+        return None
+
+    def load_kernel_state(self, ks: KernelState) -> None:
+        """Take back what a compiled loop moved on: θ and the trajectory clock τ."""
+        self.theta = ks.theta.copy()
+        self.tau = float(ks.clocks[0])
+        self._path = None  # ξ(θ0) is sampled afresh from τ (the same numbers)
+
+    def _on_wrist(self) -> bool:
+        """Whether the compiled kernels know this strategy's family (the wrist family's ξ)."""
+        return type(self.family) is WristFamily
+
     def trajectory(self, times) -> np.ndarray:
         """The joint positions the strategy would now follow at ``times`` if nobody pushed: its
         learned trajectory ξ(θ) (for Share, Deform and Impedance the initial one)."""
@@ -93,3 +147,8 @@ class Strategy(ABC):
         u_r = np.empty(self.gain.shape[0])
         _compiled.eq12(self.gain, xi, x, 1.0, u_r)
         return u_r
+
+
+#: the strategies' steps and the kernel that runs each of them for a compiled loop (tested equal
+#: step for step: tests/hardware/test_hw_compiled_tick.py)
+KERNELS[Strategy.step] = _compiled.strategy_step

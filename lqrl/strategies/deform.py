@@ -13,8 +13,9 @@ import numpy as np
 
 from lqrl import _compiled
 from lqrl.errors import InputError
+from lqrl.layouts import StepKind
 from lqrl.lqr import eq12
-from lqrl.strategies.base import Strategy, input_problem
+from lqrl.strategies.base import KernelState, Strategy, input_problem
 from lqrl.trajectories import Lookahead
 
 
@@ -116,3 +117,18 @@ class Deform(Strategy):
         self._next += self.dt
         self.tau += dt
         return u_r, xi
+
+    def kernel_state(self):
+        """``deform_tick``'s kernel on this strategy's own buffer; the next original point is
+        ξ(θ0) at ``next``, as ``Lookahead`` samples it."""
+        if not self._on_wrist():
+            return None
+        ks = KernelState.of(self, StepKind.DEFORM, buffer=self._buffer, H=self.H, mu=self.mu,
+                            step_dt=self.dt)
+        ks.clocks[1:] = self._next, self._start
+        return ks
+
+    def load_kernel_state(self, ks):
+        super().load_kernel_state(ks)
+        self._next, self._start = float(ks.clocks[1]), int(ks.clocks[2])
+        self._original = Lookahead(self.family, self.theta, self._next, self.dt)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from lqrl.strategies.base import Strategy
+from lqrl.layouts import StepKind
+from lqrl.strategies.base import KernelState, Strategy
 
 
 class Impedance(Strategy):
@@ -15,3 +16,6 @@ class Impedance(Strategy):
         xi = self._fixed_state(dt)
         self.tau += dt
         return self._track(x, xi), xi
+
+    def kernel_state(self):
+        return KernelState.of(self, StepKind.IMPEDANCE) if self._on_wrist() else None

@@ -10,9 +10,10 @@ from typing import NamedTuple
 import numpy as np
 
 from lqrl import _compiled
+from lqrl.layouts import StepKind
 from lqrl.learning import LearningRule, eq9
 from lqrl.lqr import eq12
-from lqrl.strategies.base import Strategy, input_problem
+from lqrl.strategies.base import KernelState, Strategy, input_problem
 from lqrl.trajectories import Stirring, WristFamily
 
 
@@ -86,3 +87,10 @@ class LQRLearning(Strategy):
         self.theta = theta
         self.tau = tau + dt
         return u_r, xi
+
+    def kernel_state(self):
+        """``wrist_lqrl_tick`` (the wrist family's ``lqrl_tick``) on this rule."""
+        if not self._on_wrist():
+            return None
+        return KernelState.of(self, StepKind.LQRL_WRIST, params=self._params,
+                              rule=self.rule.options)

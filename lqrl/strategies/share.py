@@ -7,9 +7,9 @@ import math
 import numpy as np
 
 from lqrl import _compiled
-from lqrl.layouts import SHARE
+from lqrl.layouts import SHARE, StepKind
 from lqrl.lqr import eq12
-from lqrl.strategies.base import Strategy, input_problem
+from lqrl.strategies.base import KernelState, Strategy, input_problem
 
 
 def share_tick(K, xi, x, u_h, t, share, u_r) -> bool:
@@ -75,3 +75,8 @@ class Share(Strategy):
             self._reject(x, u_h)
         self.tau += dt
         return u_r, xi
+
+    def kernel_state(self):
+        """``share_tick``'s kernel on this strategy's own ``SHARE`` record."""
+        return KernelState.of(self, StepKind.SHARE, share=self._share) if self._on_wrist() \
+            else None
