@@ -18,6 +18,7 @@ from st_helpers import tiny_dict, to_toml
 
 from app.cli import main
 from lqrl.errors import InputError
+from study.folder_lock import FolderLock
 from study.output_files import RECORD_NAME, CreatedFile, OutputFolder, is_study_file
 
 DESIGNS = Path(__file__).resolve().parents[2] / "analysis" / "designs"
@@ -305,4 +306,14 @@ def test_analyze_refuses_a_study_file_at_a_report_file_before_the_statistics(sim
     before = _snapshot(tmp_path)
     assert main(["analyze", str(simulated_folder), "--out", str(out)]) == 2
     assert "results.json" in _one_line_error(capsys)
+    assert _snapshot(tmp_path) == before
+
+
+def test_a_data_folder_path_holding_a_file_is_refused_and_left_alone(tmp_path, intruder):
+    """serve's and simulate study's --data: the folder lock refuses a file, a link to one or a
+    read-only file there before anything is written (``study.folder_lock``)."""
+    intruder(tmp_path / "data")
+    before = _snapshot(tmp_path)
+    with pytest.raises(InputError, match="--data .*is a file, not a folder"):
+        FolderLock.acquire(tmp_path / "data", "lqrl-study serve")
     assert _snapshot(tmp_path) == before
