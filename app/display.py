@@ -5,7 +5,9 @@ deviation (RU) up, in degrees, with the joint limits drawn; pronation/supination
 second view, a horizontal gauge under the plane. Drawn: the correct trajectory ξ(θ*) and the
 point the robot should be at now (green), the robot's current position and its recent trail
 (blue), optionally the robot's current learned trajectory ξ(θ) (orange, off by default as in the
-paper). On the twin, a drag handle pulls the simulated participant's hand (virtual spring).
+paper). On the twin, two drag handles pull the simulated participant's hand (virtual spring): the
+FE-RU arrows push FE and RU, the PS arrow pushes PS; a joint whose handle is not held gets no
+push, and that handle follows the robot.
 
 The display never builds experimenter controls: its server has no GUI but a status line, the
 share button hidden and the share-tunnel request handler removed (DESIGN.md §3).
@@ -86,6 +88,15 @@ def polyline(points: np.ndarray, closed: bool = False) -> np.ndarray:
     return np.stack([start, ends], axis=1).astype(np.float32)
 
 
+def handle_angles(plane_xy, ps_x: float, plane_held: bool, ps_held: bool) -> np.ndarray:
+    """The handles' scene positions → the joint angles (rad, PS/FE/RU) they pull the hand to;
+    NaN for a joint whose handle is not held (the hand pushes that joint not at all)."""
+    nan = math.nan
+    return np.array([ps_x / (RAD * PS_SCALE) if ps_held else nan,
+                     plane_xy[0] / RAD if plane_held else nan,
+                     plane_xy[1] / RAD if plane_held else nan])
+
+
 def trajectory_curve(family, theta: np.ndarray, n: int = 240) -> tuple[np.ndarray, np.ndarray]:
     """One period of ξ(θ, ·) of the wrist family: (FE-RU points (n, 3), PS angles (n,))."""
     theta = np.asarray(theta, dtype=float)
@@ -100,8 +111,9 @@ def trajectory_curve(family, theta: np.ndarray, n: int = 240) -> tuple[np.ndarra
 class ParticipantDisplay:
     """Builds the participant's scene on ``server`` and updates it from frames.
 
-    ``on_handle(q)`` is called with the handle's joint position (rad, PS/FE/RU) while the
-    participant drags it, and with None when they let go; pass None to draw no handle.
+    ``on_handle(q)`` is called with the handles' joint positions (rad, PS/FE/RU; NaN for the
+    joints of a handle not held, ``handle_angles``) while the participant drags one, and with
+    None when they let go of both; pass None to draw no handle.
     ``root`` puts the whole scene under one frame of that name (the console's live mirror and
     its trial review share a server: each can be shown alone, ``visible``); ``learned_hz`` None
     redraws the learned trajectory on every update (a review's scrubber).
@@ -228,13 +240,12 @@ class ParticipantDisplay:
                 self._dragging.discard(key)
             else:
                 self._dragging.add(key)
-            dragging = bool(self._dragging)
-        if not dragging:
+            held = set(self._dragging)
+        if not held:
             self._on_handle(None)
             return
-        x, y, _ = self.handle.position
-        ps = self.ps_handle.position[0]
-        self._on_handle(np.array([ps / (RAD * PS_SCALE), x / RAD, y / RAD]))
+        self._on_handle(handle_angles(self.handle.position, self.ps_handle.position[0],
+                                      id(self.handle) in held, id(self.ps_handle) in held))
 
     @property
     def visible(self) -> bool:
@@ -316,7 +327,11 @@ class ParticipantDisplay:
                     points, _ = trajectory_curve(family, frame.theta)
                     self.learned.points = polyline(points, closed=True)
                     self.learned.visible = True
-            if self.handle is not None and not self.dragging:
-                self.handle.position = robot
-                self.ps_handle.position = gauge(frame.q[0])
+            if self.handle is not None:  # a handle the participant is not dragging follows
+                with self._lock:
+                    held = set(self._dragging)
+                if id(self.handle) not in held:
+                    self.handle.position = robot
+                if id(self.ps_handle) not in held:
+                    self.ps_handle.position = gauge(frame.q[0])
         self.server.flush()  # send now rather than at the next 1/60 s window

@@ -391,9 +391,10 @@ class RealisticParticipant(Participant):
 class VirtualSpringParticipant(Participant):
     """A hand on a spring to a handle set from outside (the browser drag on the twin).
 
-    u_h = clip(k (q_handle − q) − b q̇, ±max_torque) while a handle is set; 0 once released
-    (``set_handle(None)``). ``set_handle`` may be called from another thread between ticks;
-    ``reset`` keeps the handle.
+    u_h = clip(k (q_handle − q) − b q̇, ±max_torque) on each joint whose handle angle is set; 0
+    on a joint whose angle is NaN (the person holds another joint's handle, not this one) and on
+    every joint once released (``set_handle(None)``). ``set_handle`` may be called from another
+    thread between ticks; ``reset`` keeps the handle.
     """
 
     def __init__(self, k=8.0, b=0.1, max_torque=3.0, n_joints: int = 3):
@@ -404,14 +405,15 @@ class VirtualSpringParticipant(Participant):
         self._handle: np.ndarray | None = None
 
     def set_handle(self, q) -> None:
-        """Where the handle is (rad), or None when the person lets go."""
+        """Where the handle is (rad; NaN for a joint not held), or None when the person lets go."""
         if q is None:
             self._handle = None
             return
         q = np.asarray(q, dtype=float)
-        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
-            raise InputError(f"handle position must be {self.n} finite angles in rad, got {q!r}")
-        self._handle = q.copy()
+        if q.shape != (self.n,) or np.any(np.isinf(q)):
+            raise InputError(f"handle position must be {self.n} angles in rad (NaN: not held), "
+                             f"got {q!r}")
+        self._handle = None if np.all(np.isnan(q)) else q.copy()
 
     @property
     def handle(self) -> np.ndarray | None:
@@ -425,4 +427,6 @@ class VirtualSpringParticipant(Participant):
         if h is None:
             return np.zeros(self.n)
         n = self.n
-        return np.clip(self.k * (h - x[:n]) - self.b * x[n:], -self.max_torque, self.max_torque)
+        held = ~np.isnan(h)
+        pull = self.k * (np.where(held, h, x[:n]) - x[:n]) - self.b * x[n:]
+        return np.where(held, np.clip(pull, -self.max_torque, self.max_torque), 0.0)

@@ -258,11 +258,13 @@ class ControllerProcess:
                 mem.status.f.parent_hb[0] = time.monotonic()
 
     def set_handle(self, q) -> None:
-        """The drag handle (rad, one angle per joint), or None when the participant lets go."""
+        """The drag handle (rad, one angle per joint; NaN for a joint not held), or None when the
+        participant lets go."""
         if q is not None:
             q = np.asarray(q, dtype=float)
-            if q.shape != (N_JOINTS,) or not np.all(np.isfinite(q)):
-                raise InputError(f"handle must be {N_JOINTS} finite angles in rad, got {q!r}")
+            if q.shape != (N_JOINTS,) or np.any(np.isinf(q)):
+                raise InputError(f"handle must be {N_JOINTS} angles in rad (NaN: not held), "
+                                 f"got {q!r}")
         with self._memory() as mem:
             if mem is None:
                 return

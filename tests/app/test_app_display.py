@@ -8,7 +8,7 @@ import pytest
 from app_helpers import free_port
 
 from app.access import participant_access
-from app.display import PS_SCALE, RAD, ParticipantDisplay, plane, trajectory_curve
+from app.display import RAD, ParticipantDisplay, plane, trajectory_curve
 from app.live import Publisher
 from app.servers import bind
 from hardware.samples import INTERACTING, sample_dtype
@@ -83,7 +83,8 @@ def test_drag_handle_reports_joint_angles_and_release(server):
     display.ps_handle.position = (0.2, -0.62, 0.0)
     display._handle_moved(SimpleNamespace(phase="start", target=display.handle))
     assert display.dragging
-    assert got[-1] == pytest.approx(np.array([0.2 / PS_SCALE, 0.3, -0.1]) / RAD)
+    # only the dragged handle's joints are pulled (PS: NaN, not held)
+    assert got[-1] == pytest.approx(np.array([np.nan, 0.3, -0.1]) / RAD, nan_ok=True)
     display._handle_moved(SimpleNamespace(phase="end", target=display.handle))
     assert got[-1] is None and not display.dragging
 

@@ -192,4 +192,4 @@ def test_virtual_spring_pulls_towards_the_handle_and_stops_when_released():
     p.set_handle(None)
     assert np.all(p.torque(0.0, x, x, x) == 0.0)
     with pytest.raises(InputError, match="handle"):
-        p.set_handle([0.0, np.nan, 0.0])
+        p.set_handle([0.0, np.inf, 0.0])
