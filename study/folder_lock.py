@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from lqrl.errors import InputError
+from study.output_files import is_study_file
 
 LOCK_NAME = ".lqrl-study.lock"
 
@@ -61,9 +62,15 @@ class FolderLock:
         path = folder / LOCK_NAME
         try:
             while True:
-                try:
-                    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+                if is_study_file(path):  # it is truncated below: never a study file
+                    raise InputError(f"--data {folder}: {LOCK_NAME} is a study file; move it "
+                                     "away (lqrl-study keeps its lock there)")
+                try:  # never through a symlink: it could point at anyone's file
+                    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
                 except OSError as exc:
+                    if exc.errno == errno.ELOOP:
+                        raise InputError(f"--data {folder}: {LOCK_NAME} is a symlink; remove "
+                                         "it (lqrl-study keeps its lock file there)") from None
                     raise InputError(f"--data {folder}: cannot write there ({exc.strerror}); "
                                      "use a folder you may write to") from None
                 try:

@@ -317,3 +317,20 @@ def test_a_data_folder_path_holding_a_file_is_refused_and_left_alone(tmp_path, i
     with pytest.raises(InputError, match="--data .*is a file, not a folder"):
         FolderLock.acquire(tmp_path / "data", "lqrl-study serve")
     assert _snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("what", ["symlink to a study file", "study file"])
+def test_the_folder_lock_never_truncates_a_file_through_its_name(tmp_path, what):
+    """The lock file is truncated when taken: a link at its name (to a study file elsewhere) or
+    a study file of that name is refused, and left as it was."""
+    data = tmp_path / "data"
+    data.mkdir()
+    if what == "study file":
+        _study_file(data / ".lqrl-study.lock")
+    else:
+        _study_file(tmp_path / "study.sqlite")
+        (data / ".lqrl-study.lock").symlink_to(tmp_path / "study.sqlite")
+    before = _snapshot(tmp_path)
+    with pytest.raises(InputError, match=".lqrl-study.lock is a (symlink|study file)"):
+        FolderLock.acquire(data, "lqrl-study serve")
+    assert _snapshot(tmp_path) == before
