@@ -1,7 +1,7 @@
 """Movement smoothness: the spectral arc length (SPARC) of a speed profile.
 
 Balasubramanian, Melendez-Calderon, Roby-Brami & Burdet, "On the analysis of movement
-smoothness", J NeuroEng Rehabil 2015 (the paper's ref. [6], Section 7.2). DESIGN.md §4 has the
+smoothness", J NeuroEng Rehabil 2015 (the paper's ref. [6], Section 7.2). docs/design.md §4 has the
 definition and the published check value.
 """
 

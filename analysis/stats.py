@@ -113,7 +113,7 @@ def rm_anova_two_way(
     (uncorrected), p_gg, eps (GG ε; 1 for a two-level factor), df1_gg = ε·df1 and
     df2_gg = ε·df2, mauchly_W/mauchly_p, effect_size (η²_G) and np2 (partial η²).
 
-    Example (pingouin's ``rm_anova2`` data, DESIGN.md §4):
+    Example (pingouin's ``rm_anova2`` data, docs/design.md §4):
 
     >>> r = rm_anova_two_way(pg.read_dataset("rm_anova2"), "Performance", ("Time", "Metric"),
     ...                      "Subject").set_index("effect")

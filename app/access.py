@@ -1,4 +1,4 @@
-"""Who may reach the two viser servers, and what their pages may send (DESIGN.md §3).
+"""Who may reach the two viser servers, and what their pages may send (docs/design.md §3).
 
 viser checks no ``Origin`` and has no authentication, so any web page open in the
 experimenter's browser could otherwise drive the console over a websocket to 127.0.0.1.

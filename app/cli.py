@@ -1,6 +1,6 @@
 """The ``lqrl-study`` command line: one parser, each command's work in its own ``cmd_*`` module.
 
-Errors a person can cause end in one line on stderr and exit code 2 (DESIGN.md §5).
+Errors a person can cause end in one line on stderr and exit code 2 (docs/design.md §5).
 """
 
 from __future__ import annotations

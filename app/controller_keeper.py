@@ -2,7 +2,7 @@
 
 The keeper starts the process, replaces one that died (or the twin, when the experimenter
 restarts it) and stops it when serve stops. Its ``stopping`` flag is set first when serve stops:
-from then on no controller is started again (DESIGN.md §3, "the parent owns the controller
+from then on no controller is started again (docs/design.md §3, "the parent owns the controller
 process's life").
 
 The tee exists because the display and the store both need every new sample while the controller

@@ -10,7 +10,7 @@ FE-RU arrows push FE and RU, the PS arrow pushes PS; a joint whose handle is not
 push, and that handle follows the robot.
 
 The display never builds experimenter controls: its server has no GUI but a status line, the
-share button hidden and the share-tunnel request handler removed (DESIGN.md §3).
+share button hidden and the share-tunnel request handler removed (docs/design.md §3).
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ class ParticipantDisplay:
         scene, r = self.server.scene, self.root
         if limits is not None:
             q_min, q_max = np.asarray(limits.q_min), np.asarray(limits.q_max)
-        else:  # the OpenWrist's limits (DESIGN.md §4)
+        else:  # the OpenWrist's limits (docs/design.md §4)
             q_min = np.radians([-86.1123, -63.2490, -42.0321])
             q_max = np.radians([86.1123, 68.2490, 30.9087])
         fe0, fe1 = q_min[1] * RAD, q_max[1] * RAD

@@ -1,4 +1,4 @@
-"""Binding the two viser servers safely (DESIGN.md §3: explicit host, checked port, no tunnel,
+"""Binding the two viser servers safely (docs/design.md §3: explicit host, checked port, no tunnel,
 access checked).
 
 viser binds 0.0.0.0 unless told otherwise, silently moves to the next port when one is taken

@@ -2,7 +2,7 @@
 compiled: one tick of the OpenWrist twin, its current sense and the u_h estimator, the
 supervisor's checks, the strategy's kernel, the simulated person's push and the sample record
 as one numba function (``step``) over named flat state, and a whole unpaced trial as a loop
-of it (``run_ticks``) that Python enters once (DESIGN.md §3: one tick for everyone).
+of it (``run_ticks``) that Python enters once (docs/design.md §3: one tick for everyone).
 
 Every piece is the kernel the Python tick itself calls, in the same order with the same
 inputs: ``hardware._compiled.advance``/``read`` (the twin), ``reading_fault``/``clamp``

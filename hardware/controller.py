@@ -1,10 +1,10 @@
 """THE controller tick: one piece of code for the OpenWrist, its twin, the Section 6 simulations
-and the simulated studies (DESIGN.md §3).
+and the simulated studies (docs/design.md §3).
 
 Every tick:  (simulations: advance the world over the dt since the last tick) → read robot →
 safety check → human torque u_h (the robot's measurement, through the estimator if any) →
 strategy.step → gravity compensation → safety clamp → write torque → record. The supervisor is
-attached to every run, paced or not (DESIGN.md §3: a simulated session is a session).
+attached to every run, paced or not (docs/design.md §3: a simulated session is a session).
 
 ``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.loop`` paces the
 same ``tick`` at 1 kHz in its own process.

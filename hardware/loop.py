@@ -1,5 +1,5 @@
 """The 1 kHz loop of ``serve``, in the child process that ``hardware.realtime.ControllerProcess``
-spawns (DESIGN.md §3): it owns the robot and runs ``hardware.controller.Controller.tick`` — the
+spawns (docs/design.md §3): it owns the robot and runs ``hardware.controller.Controller.tick`` — the
 one tick — every period.
 
 - timing: hybrid wait — sleep until ``spin`` s before the deadline, then spin; the tick gets the

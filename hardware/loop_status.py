@@ -1,5 +1,5 @@
 """The status block that the 1 kHz loop (``hardware.loop``) and its parent
-(``hardware.realtime.ControllerProcess``) share, as a named layout (DESIGN.md §3).
+(``hardware.realtime.ControllerProcess``) share, as a named layout (docs/design.md §3).
 
 ``STATUS`` is a numpy structured dtype laid over the shared memory; every number is a float64
 (one aligned 8-byte store: the other process never reads half of one). The loop writes the live

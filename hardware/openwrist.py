@@ -1,7 +1,7 @@
 """The OpenWrist on a Quanser Q8-USB, through Quanser's HIL Python API (``quanser.hardware``).
 
 The SDK is imported only when this robot is built; without it the error says what is needed
-and where it comes from. Wiring (DESIGN.md §4), one channel per joint j = 0 PS, 1 FE, 2 RU:
+and where it comes from. Wiring (docs/design.md §4), one channel per joint j = 0 PS, 1 FE, 2 RU:
 
     encoder j              → q_j     = sign_j · counts · 2π/2000 · η_j + offset_j      (rad)
     other 14000 + j        → q̇_j     = sign_j · counts/s · 2π/2000 · η_j               (rad/s)

@@ -1,4 +1,4 @@
-"""The OpenWrist's numbers (DESIGN.md §4, from mahilab/OpenWrist ``OwParameters.hpp``), one place
+"""The OpenWrist's numbers (docs/design.md §4, from mahilab/OpenWrist ``OwParameters.hpp``), one place
 for the real robot and its twin. Joints 0 PS, 1 FE, 2 RU; SI units.
 """
 

@@ -1,4 +1,4 @@
-"""The parent side of the 1 kHz controller of ``serve`` (DESIGN.md §3): ``ControllerProcess``,
+"""The parent side of the 1 kHz controller of ``serve`` (docs/design.md §3): ``ControllerProcess``,
 the API the app and the session manager use. It spawns the child that runs the loop
 (``hardware.loop``) and talks to it through shared memory — the sample ring (``hardware.ring``)
 that ``drain()`` empties, the status block (``hardware.loop_status``) and a ring of per-tick

@@ -67,7 +67,7 @@ class Robot(ABC):
     #: simulations) or "disable" (amplifiers off, for real robots)
     safe_action: str = "damp"
     #: the longest gap between two control ticks (s) before the supervisor calls the loop
-    #: stalled and trips: 10 ms protects a physical robot (DESIGN.md §3, the project's limit)
+    #: stalled and trips: 10 ms protects a physical robot (docs/design.md §3, the project's limit)
     stall_limit: float = 0.010
 
     @abstractmethod

@@ -1,4 +1,4 @@
-"""The safety supervisor: below every strategy, every tick (DESIGN.md §3).
+"""The safety supervisor: below every strategy, every tick (docs/design.md §3).
 
 Whatever a strategy asks, the supervisor
 - clamps each joint's torque to ``tau_max`` (flagged SATURATED, not a fault), and

@@ -6,7 +6,7 @@ robot's motors, friction, hard stops and encoders.
 - M, c, τ_g: ``hardware.wrist_model`` (``model=``: the OpenWrist's by default, or a lab's
   ``WristModel`` or the path of its TOML file). ``gravity(q)`` = −τ_g(q) is the compensation
   the controller adds.
-- viscous b and Coulomb F_k·tanh(10 q̇) friction (DESIGN.md §4's values, from mahilab/OpenWrist
+- viscous b and Coulomb F_k·tanh(10 q̇) friction (docs/design.md §4's values, from mahilab/OpenWrist
   ``OwParameters.hpp``; ``friction_scale=0.5`` gives the authors' simulator).
 - hard stops at the joint limits: a spring-damper (``hard_stop`` = (N·m/rad, N·m·s/rad); by
   default 200 N·m/rad, stiffer than the authors' simulator's 50 so that a joint driven into

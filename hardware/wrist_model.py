@@ -17,7 +17,7 @@ The paper's Eq. 1, ẋ = F(x)x + G(x)(u_r + u_h), for this robot is the rigid-bo
   both from Euler's equations about the fixed centre (``inverse_dynamics``, the Newton-Euler
   recursion of Siciliano et al., *Robotics*, 2009, §7.5, for a chain that only rotates).
 
-Parameters and their sources: the link masses are the OpenWrist's (DESIGN.md §4, mahilab/
+Parameters and their sources: the link masses are the OpenWrist's (docs/design.md §4, mahilab/
 OpenWrist ``OwParameters.hpp``) and so is the reflected rotor inertia J_m/η²; the centres of
 mass and the inertias about them are assumptions, chosen so that the joint inertias fall in the
 DESIGN's ranges (PS 0.005-0.011, FE 0.0014-0.0046, RU 0.0002-0.0005 kg·m²). A lab that has

@@ -30,7 +30,7 @@ GAIN_KEYS = {"kp", "kd"}  # [strategies.<name>] kp, kd: a PD gain instead of the
 
 #: what LQR+L learns in a task (``[tasks.<name>] learn``): every parameter of θ in one tick;
 #: only the path's shape (all but the family's rate g); only the timing g. The authors' study
-#: program learned shape and timing in separate, key-toggled modes (DESIGN.md §4).
+#: program learned shape and timing in separate, key-toggled modes (docs/design.md §4).
 LEARN_MODES = ("both", "shape", "timing")
 
 
@@ -104,7 +104,7 @@ class Protocol:
         return K
 
     def gain_report(self) -> str:
-        """The LQR gains next to the authors' effective PD gains (DESIGN.md §4)."""
+        """The LQR gains next to the authors' effective PD gains (docs/design.md §4)."""
         K = self.gain()
         n = K.shape[0]
         kp, kd = np.diag(K[:, :n]), np.diag(K[:, n:])

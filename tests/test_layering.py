@@ -1,4 +1,4 @@
-"""DESIGN.md §2: app → study → hardware → lqrl, and analysis → study → lqrl, never back."""
+"""docs/design.md §2: app → study → hardware → lqrl, and analysis → study → lqrl, never back."""
 
 import ast
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""SPARC (DESIGN.md §4): the published check value and the behaviour an analyst relies on."""
+"""SPARC (docs/design.md §4): the published check value and the behaviour an analyst relies on."""
 
 import math
 
@@ -46,7 +46,7 @@ def test_no_movement_is_nan_and_bad_input_is_refused():
 
 
 def _reference(v, fs, padlevel=4, fc=10.0, amp_th=0.05):
-    """DESIGN.md §4's definition, literally: the full two-sided nfft-point spectrum."""
+    """docs/design.md §4's definition, literally: the full two-sided nfft-point spectrum."""
     nfft = 2 ** (math.ceil(math.log2(v.size)) + padlevel)
     f = np.arange(nfft) * fs / nfft
     mag = np.abs(np.fft.fft(v, nfft))

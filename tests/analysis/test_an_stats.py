@@ -1,4 +1,4 @@
-"""The statistics reproduce DESIGN.md §4's reference values and agree with statsmodels."""
+"""The statistics reproduce docs/design.md §4's reference values and agree with statsmodels."""
 
 import json
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""Real-browser test infrastructure: Debian's Chromium driven by Playwright (DESIGN.md §4).
+"""Real-browser test infrastructure: Debian's Chromium driven by Playwright (docs/design.md §4).
 
 ``playwright install`` cannot download browsers here, so Playwright launches /usr/bin/chromium.
 Without it the browser tests skip — unless LQRL_REQUIRE_BROWSER=1 (CI), where they fail.

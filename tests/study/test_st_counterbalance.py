@@ -10,7 +10,7 @@ from study.protocol import load_protocol
 
 
 def test_williams_matches_the_textbook_squares():
-    # DESIGN.md §4: for 3, 123 231 312 321 132 213 (0-based here)
+    # docs/design.md §4: for 3, 123 231 312 321 132 213 (0-based here)
     assert williams(3) == [[0, 1, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0], [0, 2, 1], [1, 0, 2]]
     assert williams(4)[0] == [0, 1, 3, 2]
 
