@@ -1,8 +1,8 @@
 """The questionnaire after a strategy block, as one participant's modal (Table 1's 7-point items).
 
 Each item is a slider 1..7 with its anchors (a slider shows the choice; a button group shows no
-selected state, docs/design.md §4). Every slider must be moved before the answers can be sent, so an
-untouched default is never recorded as an answer; the answers are sent once.
+selected state, docs/design.md §4). Every slider must be moved before the answers can be sent,
+so an untouched default is never recorded as an answer; the answers are sent once.
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ from lqrl.errors import InputError
 from lqrl.strategies import Strategy
 from lqrl.trajectories import WristFamily
 
-#: the authors' PD gains once ramped (docs/design.md §4): Kp = [6.25, 5, 5], Kd = [0.29, 0.25, 0.0625]
+#: the authors' PD gains once ramped (docs/design.md §4):
+#: Kp = [6.25, 5, 5], Kd = [0.29, 0.25, 0.0625]
 HOLD_GAIN = np.hstack([np.diag([6.25, 5.0, 5.0]), np.diag([0.2875, 0.25, 0.0625])])
 
 

@@ -1,5 +1,5 @@
-"""The OpenWrist's numbers (docs/design.md §4, from mahilab/OpenWrist ``OwParameters.hpp``), one place
-for the real robot and its twin. Joints 0 PS, 1 FE, 2 RU; SI units.
+"""The OpenWrist's numbers (docs/design.md §4, from mahilab/OpenWrist ``OwParameters.hpp``),
+one place for the real robot and its twin. Joints 0 PS, 1 FE, 2 RU; SI units.
 """
 
 from __future__ import annotations
