@@ -3,6 +3,12 @@
 The default is the paper's study (Section 7, ``study/protocols/paper.toml``); any other protocol
 is a TOML file of the same shape. A bad file gets one ``InputError`` naming the file, the key and
 what is wrong. ``Protocol.trial_spec(strategy, task)`` is what the controller runs.
+
+Whatever the reader accepts can run: it checks, before any study file exists, what the 1 kHz
+loop, the plan, the participant display and the figures will need (the bounds below): dt is
+the loop's period, a trial's samples fit in memory, windows and ramps are > 0, counts and
+scales are ones a session can go through, θ stays in a range the trajectory (Eq. 2) can be
+evaluated in, and every string shown to a person is plain text.
 """
 
 from __future__ import annotations
@@ -12,12 +18,14 @@ import hashlib
 import inspect
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from hardware.samples import sample_dtype
 from hardware.trial import FAMILIES, TrialSpec
 from lqrl.errors import InputError
 from lqrl.learning import LearningRule, TimingRule
@@ -32,6 +40,28 @@ GAIN_KEYS = {"kp", "kd"}  # [strategies.<name>] kp, kd: a PD gain instead of the
 #: only the path's shape (all but the family's rate g); only the timing g. The authors' study
 #: program learned shape and timing in separate, key-toggled modes (docs/design.md §4).
 LEARN_MODES = ("both", "shape", "timing")
+
+# --- the bounds of a protocol that can run ---------------------------------------------------
+#: study.dt: the controller's period (``hardware.realtime.RealtimeLoop``'s 1 kHz loop)
+LOOP_PERIOD = 1e-3
+#: a trial's samples in memory (the controller's rows and the stored samples: two records of
+#: ``hardware.samples.sample_dtype`` a tick): 1 GiB is ~34 min of 1 kHz samples
+MAX_TRIAL_BYTES = 2**30
+MAX_PRACTICE = 10  # study.practice_trials: familiarisation trials per condition
+MAX_TASKS = 12
+MAX_ITEMS = 50  # questionnaire items
+MAX_SCALE_POINTS = 11  # an item is a row of buttons, one per point of its scale
+#: |θ_i| (rad, rad/s): far beyond any joint's range and any rate a person can follow, and far
+#: from where sin, cos and the cost of Eq. 3 lose their precision or overflow
+MAX_THETA = 100.0
+MAX_NAME = 64  # characters of a name, id, anchor or topic
+MAX_TEXT = 500  # characters of a questionnaire item's text
+MAX_DEFORM_WINDOW = 10.0  # s: strategies.deform.window (the authors' is 1 s)
+#: task names that mean something else in analyze's and power's tables (the over-all-tasks rows)
+RESERVED_TASKS = ("all",)
+#: strategy options that are divided by or sized from, so must be > 0 (the rest: >= 0)
+POSITIVE_OPTIONS = {"share": {"ramp"}, "deform": {"window"}}
+_MARKUP = re.compile(r"<\s*[A-Za-z!/?]|&#?\w+;")  # an HTML tag, comment or entity
 
 
 @dataclass(frozen=True)
@@ -249,22 +279,36 @@ class _Reader:
             self.fail(key, f"expected true or false, got {value!r}")
         return value
 
-    def string(self, data, key, default=None):
+    def string(self, data, key, default=None, limit: int = MAX_NAME):
         value = _get(data, key, default)
         if not isinstance(value, str) or not value.strip():
             self.fail(key, f"expected a non-empty string, got {value!r}")
+        return self.text(value, key, limit)
+
+    def text(self, value: str, key: str, limit: int = MAX_NAME) -> str:
+        """``value`` if it is plain text a page or a figure can show as it is: printable, no
+        HTML markup, at most ``limit`` characters."""
+        if not value.isprintable():
+            self.fail(key, f"expected plain text on one line, got {value[:40]!r}")
+        if _MARKUP.search(value):
+            self.fail(key, f"expected plain text, not HTML markup, got {value[:40]!r}")
+        if len(value) > limit:
+            self.fail(key, f"expected at most {limit} characters, got {len(value)}")
         return value
 
-    def vector(self, data, key, length: int, default=None, *, positive=False):
+    def vector(self, data, key, length: int, default=None, *, positive=False, limit=None):
         value = _get(data, key, default)
         if (not isinstance(value, list) or len(value) != length
                 or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
-            self.fail(key, f"expected a list of {length} numbers, got {value!r}")
+            got = (f"{len(value)}" if isinstance(value, list) else repr(value)[:40])
+            self.fail(key, f"expected a list of {length} numbers, got {got}")
         arr = np.asarray(value, dtype=float)
         if not np.all(np.isfinite(arr)):
             self.fail(key, "values must be finite")
         if positive and np.any(arr <= 0):
             self.fail(key, f"values must be > 0, got {value}")
+        if limit is not None and np.any(np.abs(arr) > limit):
+            self.fail(key, f"values must be within ±{limit:g}, got {value}")
         return tuple(float(v) for v in arr)
 
     def matrix(self, data, key, size: int) -> np.ndarray:
@@ -336,6 +380,10 @@ def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int,
             out[k] = {"step": step, "bounds": list(bounds)}
         elif name == "lqrl" and k == "sparse":
             out[k] = r.integer(opts, sub, minimum=1)
+            if out[k] > n_params:
+                r.fail(sub, f"must be at most the {n_params} parameters of θ, got {out[k]}")
+        elif k in POSITIVE_OPTIONS.get(name, ()):
+            out[k] = r.number(opts, sub, positive=True)
         else:
             out[k] = r.number(opts, sub, minimum=0.0)
     return out
@@ -373,8 +421,20 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
     ramp = r.number(st, "study.ramp", 0.0, minimum=0.0)
     if ramp >= duration:
         r.fail("study.ramp", f"must be shorter than the trial ({duration} s), got {ramp}")
-    dt = r.number(st, "study.dt", 1e-3, positive=True)
+    dt = r.number(st, "study.dt", LOOP_PERIOD, positive=True)
+    if abs(dt - LOOP_PERIOD) > 1e-12:
+        r.fail("study.dt", f"must be the controller loop's period, {LOOP_PERIOD} s (1 kHz), "
+               f"got {dt}")
+    ticks = round(duration / dt)
+    need = ticks * 2 * sample_dtype(n, m).itemsize
+    if need > MAX_TRIAL_BYTES:
+        r.fail("study.duration", f"a trial of {duration:g} s holds {ticks:,} samples, "
+               f"{need / 2**30:,.1f} GiB in memory; at most {MAX_TRIAL_BYTES / 2**30:g} GiB "
+               f"({MAX_TRIAL_BYTES // (2 * sample_dtype(n, m).itemsize) * dt:,.0f} s)")
     practice = r.integer(st, "study.practice_trials", 1, minimum=0)
+    if practice > MAX_PRACTICE:
+        r.fail("study.practice_trials", f"at most {MAX_PRACTICE} familiarisation trials per "
+               f"condition, got {practice}")
     threshold = r.number(st, "study.interaction_threshold", 0.01, minimum=0.0)
 
     cost = r.table(raw, "cost", allowed={"Q", "R"})
@@ -393,9 +453,16 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
     tasks_raw = r.table(raw, "tasks")
     if not tasks_raw:
         r.fail("tasks", "a protocol needs at least one task")
+    if len(tasks_raw) > MAX_TASKS:
+        r.fail("tasks", f"at most {MAX_TASKS} tasks, got {len(tasks_raw)}")
     tasks = {}
     for tname in tasks_raw:
         key = f"tasks.{tname}"
+        r.text(tname, key)
+        if tname.strip() != tname or not tname or tname in RESERVED_TASKS:
+            r.fail(key, f"a task name must be text without surrounding spaces and not "
+                   f"{' or '.join(map(repr, RESERVED_TASKS))} (the over-all-tasks rows of "
+                   "the analysis)")
         t = r.table(tasks_raw, key, allowed={"theta0", "theta_star", "recorded", "learn"})
         learn = r.string(t, f"{key}.learn", "both")
         if learn not in LEARN_MODES:
@@ -405,8 +472,8 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
                    "use learn = \"both\"")
         tasks[tname] = Task(
             name=tname,
-            theta0=r.vector(t, f"{key}.theta0", m),
-            theta_star=r.vector(t, f"{key}.theta_star", m),
+            theta0=r.vector(t, f"{key}.theta0", m, limit=MAX_THETA),
+            theta_star=r.vector(t, f"{key}.theta_star", m, limit=MAX_THETA),
             recorded=r.boolean(t, f"{key}.recorded", True),
             learn=learn,
         )
@@ -415,10 +482,16 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
 
     strat_raw = r.table(raw, "strategies", allowed=set(STRATEGIES), required=False)
     options = {s: _read_strategy_options(r, strat_raw, s, m, n) for s in strategies}
+    window = options.get("deform", {}).get("window", 0.0)
+    if window > MAX_DEFORM_WINDOW:
+        r.fail("strategies.deform.window", f"must be at most {MAX_DEFORM_WINDOW:g} s (Deform "
+               f"reshapes the whole window within a 1 ms tick), got {window:g}")
 
     items_raw = _get(raw, "questionnaire", [])
     if not isinstance(items_raw, list):
         r.fail("questionnaire", "expected a list of [[questionnaire]] tables")
+    if len(items_raw) > MAX_ITEMS:
+        r.fail("questionnaire", f"at most {MAX_ITEMS} items, got {len(items_raw)}")
     items: list[Item] = []
     for i, it in enumerate(items_raw):
         key = f"questionnaire[{i}]"
@@ -436,14 +509,21 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
                 or not all(isinstance(v, int) and not isinstance(v, bool) for v in scale)
                 or scale[0] >= scale[1]):
             r.fail(f"{key}.scale", f"expected [low, high] whole numbers, got {scale!r}")
+        if scale[1] - scale[0] + 1 > MAX_SCALE_POINTS:
+            r.fail(f"{key}.scale", f"at most {MAX_SCALE_POINTS} points (one button each), "
+                   f"got {scale!r}")
         anchors = _get(it, "anchors", list(Item.anchors))
         if (not isinstance(anchors, list) or len(anchors) != 2
                 or not all(isinstance(a, str) for a in anchors)):
             r.fail(f"{key}.anchors", f"expected two labels, got {anchors!r}")
+        for a in anchors:
+            r.text(a, f"{key}.anchors")
         topic = _get(it, "topic", "")
         if not isinstance(topic, str):
             r.fail(f"{key}.topic", f"expected a string, got {topic!r}")
-        items.append(Item(id=iid, text=r.string(it, f"{key}.text"), scale=tuple(scale),
+        r.text(topic, f"{key}.topic")
+        items.append(Item(id=iid, text=r.string(it, f"{key}.text", limit=MAX_TEXT),
+                          scale=tuple(scale),
                           reverse=r.boolean(it, f"{key}.reverse", False),
                           anchors=tuple(anchors), topic=topic))
 

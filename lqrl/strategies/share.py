@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from lqrl import _compiled
+from lqrl.errors import InputError
 from lqrl.layouts import SHARE, StepKind
 from lqrl.lqr import eq12
 from lqrl.strategies.base import KernelState, Strategy, input_problem
@@ -47,6 +48,11 @@ class Share(Strategy):
 
     def __init__(self, family, theta0, gain, threshold=0.01, quiet=1.0, ramp=2.5):
         self.threshold, self.quiet, self.ramp = float(threshold), float(quiet), float(ramp)
+        if not (self.ramp > 0 and self.quiet >= 0 and self.threshold >= 0) or not all(
+                map(math.isfinite, (self.threshold, self.quiet, self.ramp))):
+            raise InputError(f"share: ramp must be > 0 s (share_tick divides by it), quiet and "
+                             f"threshold finite and >= 0; got ramp={ramp}, quiet={quiet}, "
+                             f"threshold={threshold}")
         super().__init__(family, theta0, gain)
 
     def reset(self, t0: float = 0.0) -> None:
