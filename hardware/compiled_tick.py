@@ -79,9 +79,9 @@ _F, _I, _V, _M, _IV = (types.float64, types.int64, types.float64[::1], types.flo
 #: ``step``'s arguments after k: the loop, the rows, ξ*, the twin (w, p, reading, noise, kt/η),
 #: the supervisor (bounds, tau_max, damping, its two outputs), the estimator (b, a, z, deadband,
 #: filtered), the person (seen, counters, clock, traits, gains, lag, draws), the strategy
-#: (kind, K, θ, clocks, its state, μ, its dt, θ0, scratch)
+#: (kind, K, θ, clocks, its state, μ, its dt, θ0, its scratch), and the tick's own scratch (6 × 3)
 _ARGS = (_V, _M, _M, _V, _V, _V, _M, _V, _M, _V, _V, _IV, _V, _V, _V, _M, _V, _V, _M, _IV, _V,
-         _V, _M, _M, _M, _I, _M, _V, _V, *STEP_STATE, _F, _F, _V, _V)
+         _V, _M, _M, _M, _I, _M, _V, _V, *STEP_STATE, _F, _F, _V, _V, _M)
 
 
 def _kernel(signature):
@@ -114,7 +114,8 @@ def _safe_torque(x, damping, tau_max, out):
 @_kernel(_I(_I, *_ARGS))
 def step(k, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, joint, clamped,
          eb, ea, ez, width, filtered, seen, pstate, pclock, pp, gains, lag, draws,
-         kind, K, theta, clocks, params, rule, share, buffer, H, mu, step_dt, theta0, work):
+         kind, K, theta, clocks, params, rule, share, buffer, H, mu, step_dt, theta0, work,
+         scratch):
     """Tick ``k`` of ``Controller.tick`` at t = k·dt into ``rows[k]``: returns ``DONE``, or
     what it needs first (the person's draws or room: tick k is then sensed and resumes at the
     person) or ``REFUSED`` (the strategy refused its inputs)."""
@@ -156,7 +157,9 @@ def step(k, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, j
     ok = s[L.safe] == 0.0
     ramping = t < s[L.ramp]
     xi = s[L.xi:L.xi + 6]
-    pushed = np.zeros(3)
+    pushed, u_h, gravity, tau, u_r, zeros = (scratch[0], scratch[1], scratch[2], scratch[3],
+                                             scratch[4], scratch[5])
+    pushed[:] = 0.0
     if s[L.person] != 0.0:
         if ok and not ramping:
             need = hk.realistic_torque(t, x, xi_star[k], seen, pstate, pclock, pp, gains, lag,
@@ -170,7 +173,7 @@ def step(k, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, j
             s[L.contact] += s[L.person_dt] * pstate[hk.COUNTER.holding]
         for j in range(3):
             w[_W.ext + j] = pushed[j]
-    u_h = np.zeros(3)
+    u_h[:] = 0.0
     if ok:
         if s[L.estimate] != 0.0:
             hk.estimate(eb, ea, ez, tau_h, width, filtered, u_h)
@@ -178,14 +181,13 @@ def step(k, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, j
             u_h[:] = tau_h
     flags = 0
     push = math.inf
-    gravity = np.zeros(3)
-    tau = np.empty(3)
+    gravity[:] = 0.0
     if ok:
         for j in range(3):
             gravity[j] = buf[_R.g + j]
-        u_r = np.empty(3)
         if ramping:
-            got = strategy_step(kind, t, x, np.zeros(3), dt, K, theta, clocks, params, rule,
+            zeros[:] = 0.0
+            got = strategy_step(kind, t, x, zeros, dt, K, theta, clocks, params, rule,
                                 share, buffer, H, mu, step_dt, theta0, work, xi, u_r)
             for j in range(3):
                 u_r[j] = u_r[j] * (t / s[L.ramp])
@@ -225,14 +227,14 @@ def step(k, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, j
 def run_ticks(k0, k1, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, joint,
               clamped, eb, ea, ez, width, filtered, seen, pstate, pclock, pp, gains, lag, draws,
               kind, K, theta, clocks, params, rule, share, buffer, H, mu, step_dt, theta0,
-              work):
+              work, scratch):
     """Ticks k0 … k1 − 1 (``step``); returns (the tick reached, ``DONE`` or why it stopped
     there: tick k then resumes where it stopped)."""
     for k in range(k0, k1):
         got = step(k, s, rows, xi_star, w, p, buf, noise, tpa, bounds, tau_max, damping, joint,
                    clamped, eb, ea, ez, width, filtered, seen, pstate, pclock, pp, gains, lag,
                    draws, kind, K, theta, clocks, params, rule, share, buffer, H, mu, step_dt,
-                   theta0, work)
+                   theta0, work, scratch)
         if got != DONE:
             return k, got
     return k1, DONE
@@ -287,7 +289,7 @@ class CompiledTrial:
         self.state["fresh"] = 1.0 if c.fresh else 0.0
         sup = c.supervisor
         self.bounds = np.array([sup._lo, sup._hi, sup.qd_max, sup._jump_rate])  # BOUND_ROWS
-        self.work = np.empty(c.m)
+        self.work, self.scratch = np.empty(c.m), np.zeros((6, 3))
         self.K = np.ascontiguousarray(c.strategy.gain, dtype=float)
 
     # -- the objects' state in and out ----------------------------------------------------
@@ -361,7 +363,7 @@ class CompiledTrial:
                     self.c.supervisor._joint, self.c.supervisor._clamped, *self.est, *self.person,
                     ks.kind, self.K, ks.theta,
                     ks.clocks, ks.params, ks.rule, ks.share, ks.buffer, ks.H, ks.mu, ks.step_dt,
-                    ks.theta0, self.work)
+                    ks.theta0, self.work, self.scratch)
                 if got == NEEDS_DRAWS:
                     self.c.participant._refill()
                 elif got == NEEDS_ROOM:
