@@ -12,7 +12,7 @@ import signal
 import sys
 import threading
 
-from lqrl.errors import InputError
+from lqrl.errors import Fault, InputError
 
 SCENARIOS = ("best-case", "observation-model", "hypothesis-space", "study")
 
@@ -91,11 +91,23 @@ def _participants(text: str) -> int:
     return n
 
 
+def _scheduler(text: str) -> str:
+    """``--scheduler``: a Dask scheduler's address (``study.engine.check_address``)."""
+    from study.engine import check_address
+
+    try:
+        return check_address(text, None)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _engine_flags(parser: argparse.ArgumentParser, scope: str, more: str) -> None:
     """--workers and --scheduler: where simulations run (study.engine, Dask)."""
     parser.add_argument("--workers", type=_positive_int, default=None,
-                        help=f"{scope}local Dask worker processes (default: the core count)")
-    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                        help=f"{scope}local Dask worker processes (default and at most: the "
+                             "core count)")
+    parser.add_argument("--scheduler", type=_scheduler, default=None,
+                        metavar="tcp://HOST:PORT",
                         help=f"an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, "
                              f"else a local cluster{more})")
 
@@ -258,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"lqrl-study: error: {exc}", file=sys.stderr)
         return 2
+    except Fault as exc:  # not the person's mistake: something the command relied on failed
+        print(f"lqrl-study: fault: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("lqrl-study: interrupted", file=sys.stderr)
         return 130
