@@ -29,6 +29,7 @@ import gc
 import math
 import os
 import signal
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -250,8 +251,15 @@ class Loop:
             if hb != self.hb_seen:
                 self.hb_seen = hb
                 self.sup.heartbeat(hb)
-            while conn.poll():
-                self._command(conn.recv(), start)
+            while not self.stop and conn.poll():
+                try:
+                    command = conn.recv()
+                except EOFError:  # serve's end of the pipe closed: serve is gone
+                    print("lqrl-study controller: serve has gone (its command pipe closed); "
+                          "disabling the robot and stopping", file=sys.stderr, flush=True)
+                    self.stop = True
+                    break
+                self._command(command, start)
             if self.participant is not None and f.handle_seq[0] != self.handle_seq:
                 self.handle_seq = f.handle_seq[0]
                 handle = f.handle.copy() if f.handle_valid[0] else None
