@@ -67,8 +67,11 @@ def test_export_appears_whole_with_the_usual_permissions_and_replaces_an_old_one
     export = data / "export"
     assert [p.name for p in export.iterdir()] == ["lqrl-study"]
     assert stat.S_IMODE(export.stat().st_mode) == 0o777 & ~_umask()
+    assert main(["export", str(data)]) == 0  # its own earlier export: replaced
     (export / "lqrl-study" / "stale.csv").write_text("from before")
-    assert main(["export", str(data)]) == 0
+    assert main(["export", str(data)]) == 2  # a file it did not write: only with --force
+    assert (export / "lqrl-study" / "stale.csv").exists()
+    assert main(["export", str(data), "--force"]) == 0
     assert [p.name for p in export.iterdir()] == ["lqrl-study"]  # no temporary folders
     assert not (export / "lqrl-study" / "stale.csv").exists()
     assert (export / "lqrl-study" / "trials.csv").exists()
