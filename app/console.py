@@ -47,13 +47,33 @@ def _box(lines: list[str], height_em: float) -> str:
             f"line-height:1.4em;padding:0 0.2em'>{body}</div>")
 
 
+#: the robot is at rest after a trial when it is this close to its rest pose and this still
+AT_REST_RAD = math.radians(1.0)
+STILL_RAD_S = math.radians(1.0)
+
+
+def at_rest(status: dict, rest=(0.0, 0.0, 0.0)) -> bool:
+    """Whether the robot has come to rest (``rest``: the controller's rest pose, serve's
+    default) — the end of the minimum-jerk return after a trial."""
+    q, qd = status.get("q"), status.get("qd")
+    if q is None or qd is None:
+        return False
+    return bool(np.max(np.abs(np.asarray(q, float) - rest)) < AT_REST_RAD
+                and np.max(np.abs(np.asarray(qd, float))) < STILL_RAD_S)
+
+
 def status_text(status: dict, frame: Frame | None, duration: float | None,
                 display: dict | None = None) -> str:
-    """The live status block in plain words (HTML, always five lines high)."""
+    """The live status block in plain words (HTML, always five lines high). The missed ticks
+    are those of the running (or last) trial, from ``display["trial_missed"]`` (the
+    publisher's count of its LATE samples): between trials the loop's own count keeps
+    growing with every busy moment of the machine, and nothing depends on it."""
     state = status.get("state", "?")
     words = {
         "idle": "idle — no trial running", "ramp": "trial starting (gains ramping up)",
-        "running": "trial running", "done": "trial finished, robot returning to rest",
+        "running": "trial running",
+        "done": ("trial finished, robot at rest" if at_rest(status)
+                 else "trial finished, robot returning to rest"),
         "safe": "ROBOT IN SAFE STATE", "fault": "FAULT — robot stopped",
     }.get(state, state)
     if not status.get("alive", True):
@@ -72,10 +92,13 @@ def status_text(status: dict, frame: Frame | None, duration: float | None,
     else:
         lines.append("&nbsp;")
     rate = status.get("rate_hz")
+    missed = (display or {}).get("trial_missed")
+    which = "this trial" if status.get("trial_running") else "last trial"
     lines.append(
         f"<b>Loop:</b> {rate or 0:.0f} Hz · late p50 {status.get('late_p50_us', 0):.0f} µs · "
         f"p99 {status.get('late_p99_us', 0):.0f} µs · max {status.get('late_max_us', 0):.0f}"
-        f" µs · missed {status.get('missed', 0)}")
+        " µs · " + (f"missed ticks {which}: {missed}" if missed is not None
+                    else "no trial yet"))
     if display and display.get("updates"):
         lines.append(f"<b>Participant display:</b> {display['rate_hz']:.0f} Hz · tick→sent "
                      f"p50 {display['delay_p50_ms']:.1f} ms · p99 {display['delay_p99_ms']:.1f} ms")

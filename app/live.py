@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from app.display import Frame
-from hardware.samples import INTERACTING
+from hardware.samples import INTERACTING, LATE
 
 
 class Publisher:
@@ -51,6 +51,7 @@ class Publisher:
         self.delays: collections.deque = collections.deque(maxlen=3000)
         self.waits: collections.deque = collections.deque(maxlen=3000)  # tick → pull share
         self.errors = 0
+        self.trial_missed: int | None = None  # LATE ticks of the running (or last) trial
         self._idle_q = None
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=self._run, name="publisher", daemon=True)]
@@ -84,9 +85,10 @@ class Publisher:
         return float(len(gaps) / gaps.sum()) if len(gaps) and gaps.sum() > 0 else 0.0
 
     def stats(self) -> dict:
-        """Display rate (Hz) and tick-to-send delay percentiles (ms) over the recent rounds."""
+        """Display rate (Hz) and tick-to-send delay percentiles (ms) over the recent rounds;
+        ``trial_missed``: the running (or last) trial's missed ticks (None before the first)."""
         d = np.array(self.delays) * 1e3
-        out = {"rate_hz": self.rate(), "updates": len(d)}
+        out = {"rate_hz": self.rate(), "updates": len(d), "trial_missed": self.trial_missed}
         if len(d):
             w = np.array(self.waits) * 1e3
             out |= {"delay_p50_ms": float(np.percentile(d, 50)),
@@ -97,8 +99,10 @@ class Publisher:
     def _frame(self, samples: np.ndarray, state: str) -> Frame | None:
         if len(samples):
             newest = samples[-1]
-            if self.last is not None and newest["t"] < self.last["t"]:
+            if self.last is None or newest["t"] < self.last["t"]:
                 self.trail.clear()  # a new trial: its clock starts again
+                self.trial_missed = 0
+            self.trial_missed += int(np.count_nonzero(samples["flags"].astype(int) & LATE))
             self.last = newest
             self.trail.append(np.array(newest["q"], dtype=float))
         if self.last is None:

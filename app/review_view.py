@@ -12,9 +12,12 @@ playback stopped, the live view shown), and it reads the store only between tria
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
+
+import numpy as np
 
 from app.display import BLUE, GREEN, ORANGE, ParticipantDisplay
 from app.review import TrialReview, load_review, trial_choices
@@ -27,8 +30,43 @@ PALETTE = ((37, 99, 235), (234, 88, 12), (22, 163, 74), (147, 51, 234), (219, 39
            (8, 145, 178), (161, 98, 7))
 
 
-def _rgb(c) -> str:
-    return f"rgb({c[0]},{c[1]},{c[2]})"
+def _rgb(c, alpha: float = 1.0) -> str:
+    return f"rgba({c[0]},{c[1]},{c[2]},{alpha})"
+
+
+def slider_end(duration: float) -> float:
+    """The time slider's end: the trial's duration up to the slider's 0.01 s step (a trial's
+    last sample is at 34.999 s of a 35 s trial; the slider reads 35)."""
+    return max(math.ceil(round(duration * 100, 6)) / 100, 0.01)
+
+
+def theta_chart(review: TrialReview):
+    """θ(t) and θ* of the learned components as a uPlot chart's data, series and axes: the
+    angles in degrees, the rate (θ_g) in rad/s on its own axis at the right; each θ* a wide
+    pale band of its θ's colour under that θ's thin line, so a θ that reached θ* is seen
+    inside its band instead of hiding it."""
+    data, names = review.theta_plot()
+    half = len(names) // 2
+    ks = review.learned_parameters()
+    rate = getattr(review.family, "rate_index", None)
+    t, values = data[0], data[1:]
+    series: list[dict] = [{"label": "t (s)"}]
+    out = [t]
+    for target in (True, False):
+        for j, k in enumerate(ks):
+            y = values[half + j] if target else values[j]
+            is_rate = k == rate
+            unit = "rad/s" if is_rate else "°"
+            colour = PALETTE[j % len(PALETTE)]
+            name = names[half + j] if target else names[j]
+            series.append({"label": f"{name} ({unit})", "scale": "rate" if is_rate else "deg",
+                           "stroke": _rgb(colour, 0.3 if target else 1.0),
+                           "width": 6.0 if target else 1.5})
+            out.append(np.asarray(y, float) if is_rate else np.degrees(y))
+    axes = [{"label": "t (s)"}, {"scale": "deg", "label": "θ (°)"}]
+    if rate in ks:
+        axes.append({"scale": "rate", "side": 1, "label": "θ_g (rad/s)", "grid": {"show": False}})
+    return tuple(out), tuple(series), tuple(axes)
 
 
 class ReviewView:
@@ -155,7 +193,7 @@ class ReviewView:
         if h:
             h["measures"].content = review.measures_text()
             self._charts(review)
-            h["time"].max = max(review.duration, 0.01)
+            h["time"].max = slider_end(review.duration)
             h["time"].disabled = h["play"].disabled = h["live"].disabled = False
             h["pause"].disabled = True
             h["note"].content = f"Reviewing **{review.label}**."
@@ -169,13 +207,7 @@ class ReviewView:
         h = self.h
         for chart in h["charts"]:
             chart.remove()
-        theta, theta_names = review.theta_plot()
-        half = len(theta_names) // 2
-        theta_series = [{"label": "t (s)"}]
-        theta_series += [{"label": n, "stroke": _rgb(PALETTE[k % len(PALETTE)]), "width": 1.5}
-                         for k, n in enumerate(theta_names[:half])]
-        theta_series += [{"label": n, "stroke": _rgb(PALETTE[k % len(PALETTE)]), "width": 1.0,
-                          "dash": [6, 4]} for k, n in enumerate(theta_names[half:])]
+        theta, theta_series, theta_axes = theta_chart(review)
         u, u_names = review.u_h_plot()
         u_series = [{"label": "t (s)"}] + [
             {"label": f"u_h {n} (N·m)", "stroke": _rgb(c), "width": 1.2}
@@ -183,10 +215,12 @@ class ReviewView:
         scales = {"x": {"time": False}}
         with h["plots"]:
             h["charts"] = [
-                self._gui.add_uplot(theta, tuple(theta_series), title="θ(t) against θ* (dashed)",
-                                    scales=scales, aspect=1.6),
+                self._gui.add_uplot(theta, theta_series,
+                                    title="θ(t) against θ* (the wide pale lines)",
+                                    scales=scales, axes=theta_axes, aspect=1.6),
                 self._gui.add_uplot(u, tuple(u_series), title="u_h(t), the participant's torque",
-                                    scales=scales, aspect=1.6),
+                                    scales=scales, axes=({"label": "t (s)"},
+                                                         {"label": "u_h (N·m)"}), aspect=1.6),
             ]
 
     def show(self, t: float) -> None:

@@ -34,3 +34,97 @@ def test_when_serve_dies_the_controller_says_so_in_one_line(tmp_path):
              and "resource_tracker" not in line and "warnings.warn(" not in line]
     assert lines == ["lqrl-study controller: serve has gone (its command pipe closed); "
                      "disabling the robot and stopping"], r.stderr
+
+
+# -- the console's words ------------------------------------------------------------------------
+def _status(state, q=(0.0, 0.0, 0.0), qd=(0.0, 0.0, 0.0), **more):
+    return {"state": state, "alive": True, "q": list(q), "qd": list(qd), "rate_hz": 1000.0,
+            "late_p50_us": 5.0, "late_p99_us": 20.0, "late_max_us": 50.0, "missed": 123456,
+            **more}
+
+
+def test_between_trials_the_console_says_when_the_robot_is_at_rest():
+    from app.console import status_text
+
+    returning = status_text(_status("done", q=(0.0, 0.2, -0.1), qd=(0.0, -0.3, 0.1)), None, 35)
+    assert "returning to rest" in returning
+    # the return path starts from standstill too: still is not enough, it must be at rest
+    assert "returning to rest" in status_text(_status("done", q=(0.0, 0.2, -0.1)), None, 35)
+    rested = status_text(_status("done"), None, 35)
+    assert "robot at rest" in rested and "returning" not in rested
+
+
+def test_the_missed_ticks_shown_are_the_trials_not_the_loops_lifetime_count():
+    from app.console import status_text
+
+    idle = status_text(_status("idle"), None, None, {"updates": 0, "trial_missed": None})
+    assert "123456" not in idle and "no trial yet" in idle
+    running = status_text(_status("running", trial_running=True), None, 35,
+                          {"updates": 0, "trial_missed": 3})
+    assert "missed ticks this trial: 3" in running and "123456" not in running
+    after = status_text(_status("done"), None, 35, {"updates": 0, "trial_missed": 3})
+    assert "missed ticks last trial: 3" in after
+
+
+def test_the_publisher_counts_the_late_ticks_of_each_trial():
+    import numpy as np
+
+    from app.live import Publisher
+    from hardware.samples import LATE, sample_dtype
+
+    def batch(t0, n, late):
+        s = np.zeros(n, sample_dtype(3, 7))
+        s["t"] = t0 + 1e-3 * np.arange(n)
+        s["flags"][late] = LATE
+        return s
+
+    batches = [batch(0.0, 100, [3, 50]), batch(0.1, 100, [7]), batch(0.0, 50, [])]
+    status = {"state": "running", "trial_running": True, "t": 0.0, "q": [0, 0, 0]}
+    pub = Publisher(lambda: batches.pop(0), lambda: status, display=lambda frame: None)
+    assert pub.stats()["trial_missed"] is None
+    pub.round()
+    pub.round()
+    assert pub.stats()["trial_missed"] == 3
+    pub.round()  # a new trial: its clock starts again
+    assert pub.stats()["trial_missed"] == 0
+
+
+# -- the review -----------------------------------------------------------------------------------
+def test_the_review_slider_ends_at_the_trials_duration_in_its_step():
+    from app.review_view import slider_end
+
+    assert slider_end(34.999162) == 35.0
+    assert slider_end(12.3) == 12.3 and slider_end(0.0) == 0.01
+
+
+def test_the_theta_plot_has_units_and_a_target_unlike_its_theta():
+    import numpy as np
+
+    from app.review import TrialReview
+    from app.review_view import theta_chart
+    from hardware.samples import sample_dtype
+    from hardware.trial import build_family
+    from study.protocol import load_protocol
+
+    protocol = load_protocol(None)
+    spec = protocol.trial_spec("lqrl", "timing")
+    samples = np.zeros(200, sample_dtype(3, 7))
+    samples["t"] = 1e-3 * np.arange(200)
+    samples["theta"] = np.asarray(spec.theta0, float)
+    review = TrialReview(row={}, samples=samples, family=build_family(spec),
+                         theta0=np.asarray(spec.theta0, float),
+                         theta_star=np.asarray(spec.theta_star, float), measures=None)
+    data, series, axes = theta_chart(review)
+    labels = [s["label"] for s in series[1:]]
+    assert all(label.endswith(("(°)", "(rad/s)")) for label in labels), labels
+    rate = [s for s in series[1:] if s["label"].endswith("(rad/s)")]
+    assert rate and all(s["scale"] == "rate" for s in rate)
+    assert {a.get("scale") for a in axes} >= {"deg", "rate"}
+    half = (len(series) - 1) // 2
+    for target, theta in zip(series[1:1 + half], series[1 + half:], strict=True):
+        assert target["label"].split(" ")[0] == theta["label"].split(" ")[0] + "*"
+        assert target["width"] > 2 * theta["width"] and target["stroke"] != theta["stroke"]
+    for j, k in enumerate(review.learned_parameters()):
+        theta = samples["theta"][:, k]
+        assert np.allclose(data[1 + half + j],
+                           theta if k == review.family.rate_index else np.degrees(theta))
