@@ -262,8 +262,15 @@ def _load(name: str):
     return module
 
 
+#: what a command says at once, before the seconds its modules take to load
+STARTING = {"serve": "lqrl-study serve: starting (loading the study's modules, then the "
+                     "controller and the two web servers)…"}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command in STARTING:
+        print(STARTING[args.command], file=sys.stderr, flush=True)
     previous, sys.unraisablehook = sys.unraisablehook, reraise_dropped_interrupts
     try:
         return int(_load(_handler(args)).run(args) or 0)

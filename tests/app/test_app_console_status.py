@@ -128,3 +128,19 @@ def test_the_theta_plot_has_units_and_a_target_unlike_its_theta():
         theta = samples["theta"][:, k]
         assert np.allclose(data[1 + half + j],
                            theta if k == review.family.rate_index else np.degrees(theta))
+
+
+# -- what the commands say while they work -----------------------------------------------------
+def test_serve_says_it_is_starting_before_its_modules_load(monkeypatch, capsys, tmp_path):
+    from app import cli
+    from lqrl.errors import InputError
+
+    said_before = []
+
+    def load(name):  # stands for the seconds of imports: what was said by then?
+        said_before.append(capsys.readouterr().err)
+        raise InputError("stopped here by the test")
+
+    monkeypatch.setattr(cli, "_load", load)
+    assert cli.main(["serve", "--data", str(tmp_path)]) == 2
+    assert said_before and said_before[0].startswith("lqrl-study serve: starting"), said_before
