@@ -164,8 +164,12 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("export", help="write a study's records as tidy CSV")
     e.add_argument("data_dir", metavar="DATA_DIR")
     e.add_argument("--out", default=None, help="export folder (default: DATA_DIR/export/)")
-    _force_flag(e, "replace a study's export folder that holds files an earlier export did not "
-                   "write (never one holding a study file)")
+    e.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="the tidy tables as CSV (default) or Parquet, with codebook.json")
+    e.add_argument("--bids", default=None, metavar="OUT",
+                   help="write the study as one BIDS dataset at OUT instead (docs/sharing.md)")
+    _force_flag(e, "replace a study's export folder (or --bids OUT) that holds files an "
+                   "earlier export did not write (never one holding a study file)")
 
     a = sub.add_parser("analyze", help="the paper's statistics, figures and tables")
     a.add_argument("data_dir", metavar="DATA_DIR")
@@ -190,8 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a pool of simulated participants run through the protocol")
     w.add_argument("--resample", action="store_true",
                    help="(--from) bootstrap whole participants instead of a multivariate normal")
-    w.add_argument("--pool", type=_positive_int, default=None,
-                   help="(--simulate) simulated participants in the pool (default 24)")
+    w.add_argument("--skip-damaged", action="store_true",
+                   help="(--from) read the other study files when one is damaged, as analyze")
+    w.add_argument("--pool", type=_participants, default=None,
+                   help=f"(--simulate) simulated participants in the pool (default 24, at most "
+                        f"{MAX_SIMULATED_PARTICIPANTS})")
     w.add_argument("--participants", type=_n_list, default=[6, 9, 12, 18, 24],
                    metavar="N,N,...", help="the numbers of participants to evaluate")
     w.add_argument("--sims", type=_positive_int, default=1000, help="datasets per N")
@@ -262,14 +269,15 @@ def _load(name: str):
     return module
 
 
-#: what a command says at once, before the seconds its modules take to load
+#: what a command says at once, before the seconds its modules take to load (to a person at a
+#: terminal: piped, stderr stays the one line of an error, and stdout says when serve is up)
 STARTING = {"serve": "lqrl-study serve: starting (loading the study's modules, then the "
                      "controller and the two web servers)…"}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command in STARTING:
+    if args.command in STARTING and sys.stderr.isatty():
         print(STARTING[args.command], file=sys.stderr, flush=True)
     previous, sys.unraisablehook = sys.unraisablehook, reraise_dropped_interrupts
     try:
