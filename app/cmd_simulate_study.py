@@ -33,7 +33,8 @@ def run(args) -> int:
                       f"{changed} (kept in the study file)", file=sys.stderr, flush=True)
             summary = simulate_study(
                 args.data, participants=args.participants, seed=args.seed, engine=engine,
-                protocol=protocol, progress=not as_json and sys.stderr.isatty(),
+                protocol=protocol,
+                progress=False if as_json else "bar" if sys.stderr.isatty() else "lines",
                 practice=not getattr(args, "recorded_only", False),
                 robot=getattr(args, "sim_robot", "twin"), person=dict(args.person),
                 force=force,

@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -294,7 +295,7 @@ def recorded_only(protocol: Protocol) -> Protocol:
 
 def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: int = 0,
                    workers: int | None = None, protocol: Protocol | None = None,
-                   progress: bool = True, practice: bool = True, robot: str = "twin",
+                   progress: bool | str = True, practice: bool = True, robot: str = "twin",
                    scheduler: str | None = None, engine: Engine | None = None,
                    person: dict | None = None, force: bool = False) -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
@@ -322,7 +323,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
 
 
 def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: Engine,
-                 progress: bool) -> dict:
+                 progress: bool | str) -> dict:
     """Run ``jobs`` on ``engine`` and write their participants into ``target`` (whole)."""
     partial = target.with_name(target.name + ".partial")
     _remove(partial)
@@ -396,36 +397,57 @@ def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: 
 
 
 class _Progress:
-    """A rich progress bar over participants, one per finished task (or nothing)."""
+    """Progress over participants, one step per finished task: ``mode`` True or "bar" a rich
+    progress bar (participants done, time elapsed and left), "lines" one plain line per
+    participant on stderr (a log or a pipe: no bar redrawn there), False nothing."""
 
-    def __init__(self, enabled: bool, participants: int, engine: dict):
-        self.enabled = enabled
+    def __init__(self, mode: bool | str, participants: int, engine: dict):
+        self.mode = "bar" if mode is True else mode or None
+        if self.mode not in (None, "bar", "lines"):
+            raise ValueError(f"progress must be True, False, 'bar' or 'lines', got {mode!r}")
         self.participants = participants
         self.where = f"{engine['workers']} Dask workers at {engine['scheduler']}"
+        self._t0 = time.perf_counter()
 
     def __enter__(self):
-        if self.enabled:
+        self._t0 = time.perf_counter()
+        if self.mode == "bar":
+            from rich.console import Console
             from rich.progress import (
                 BarColumn,
                 MofNCompleteColumn,
                 Progress,
                 TextColumn,
                 TimeElapsedColumn,
+                TimeRemainingColumn,
             )
 
             self.bar = Progress(TextColumn("[bold]simulated study"), BarColumn(),
                                 MofNCompleteColumn(),
                                 TextColumn("participants  {task.fields[info]}"),
-                                TimeElapsedColumn())
+                                TimeElapsedColumn(), TextColumn("elapsed,"),
+                                TimeRemainingColumn(), TextColumn("left"),
+                                console=Console(stderr=True))  # stdout: the summary
             self.bar.__enter__()
             self.task = self.bar.add_task("participants", total=self.participants,
                                           info=self.where)
         return self
 
+    def line(self, done: int, total: int) -> str:
+        """The plain line for ``done`` of ``total`` participants."""
+        elapsed = time.perf_counter() - self._t0
+        if done == 0:
+            return f"simulated study: 0/{total} participants, on {self.where}"
+        left = elapsed / done * (total - done)
+        return (f"simulated study: {done}/{total} participants, {elapsed:.0f} s elapsed, "
+                f"about {left:.0f} s left")
+
     def update(self, done: int, total: int) -> None:
-        if self.enabled:
+        if self.mode == "bar":
             self.bar.update(self.task, completed=done)
+        elif self.mode == "lines":
+            print(self.line(done, total), file=sys.stderr, flush=True)
 
     def __exit__(self, *exc):
-        if self.enabled:
+        if self.mode == "bar":
             self.bar.__exit__(*exc)

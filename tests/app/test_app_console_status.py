@@ -144,3 +144,46 @@ def test_serve_says_it_is_starting_before_its_modules_load(monkeypatch, capsys, 
     monkeypatch.setattr(cli, "_load", load)
     assert cli.main(["serve", "--data", str(tmp_path)]) == 2
     assert said_before and said_before[0].startswith("lqrl-study serve: starting"), said_before
+
+
+def test_simulate_study_shows_participants_done_and_time_left(capsys):
+    from rich.progress import TimeRemainingColumn
+
+    from study.simulated import _Progress
+
+    where = {"workers": 2, "scheduler": "tcp://127.0.0.1:1"}
+    with _Progress("lines", 3, where) as progress:  # piped: plain lines on stderr
+        for done in range(4):
+            progress.update(done, 3)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "simulated study: 0/3 participants, on 2 Dask workers at tcp://127.0.0.1:1"
+    assert [line.split(", ")[0] for line in lines[1:]] == [
+        f"simulated study: {n}/3 participants" for n in (1, 2, 3)]
+    assert all("s elapsed, about" in line and line.endswith("s left") for line in lines[1:])
+    with _Progress(True, 3, where) as progress:  # a terminal: rich's bar, on stderr
+        assert any(isinstance(c, TimeRemainingColumn) for c in progress.bar.columns)
+        assert progress.bar.console.stderr
+        progress.update(1, 3)
+    assert capsys.readouterr().out == ""
+
+
+def test_simulate_study_piped_prints_lines_and_json_nothing(monkeypatch, tmp_path):
+    import argparse
+    import contextlib
+
+    from app import cmd_simulate_study
+
+    seen = []
+    monkeypatch.setattr(cmd_simulate_study, "simulate_study", lambda *a, **k: seen.append(
+        k["progress"]) or {"path": "p", "participants": 1, "trials": 1, "simulated_s": 1,
+                           "wall_s": 1, "workers": 1, "realtime_factor": 1, "robot": "twin"})
+    monkeypatch.setattr(cmd_simulate_study, "Engine", lambda **k: contextlib.nullcontext(
+        type("E", (), {"info": {"scheduler": "s", "workers": 1}})()))
+    args = argparse.Namespace(protocol=None, data=str(tmp_path), workers=1, scheduler=None,
+                              participants=1, seed=0, person=[], recorded_only=False,
+                              sim_robot="twin", force=False, json=False)
+    monkeypatch.setattr("sys.stderr.isatty", lambda: False)
+    cmd_simulate_study.run(args)
+    args.json = True
+    cmd_simulate_study.run(args)
+    assert seen == ["lines", False]
