@@ -53,6 +53,24 @@ MIN_N = 3  # the RM-ANOVA's Mauchly test needs N − 1 >= 2 (analysis.load.MIN_P
 CORRECTIONS = ("gg", "none")
 IN_PROCESS = {"scheduler": "in-process", "workers": 1}
 
+# --- the bounds of a power analysis that can run ---------------------------------------------
+#: N per dataset: a within-participants robot study of more is beyond any lab, and a chunk of
+#: CHUNK datasets at N holds CHUNK·N·cells numbers several times over (``chunk_bytes``)
+MAX_N = 1000
+#: datasets per N: the Monte Carlo SE is then below 0.0016 (√(.25/K)); 1e5 × 5 N take minutes
+MAX_SIMS = 100_000
+MAX_LEVELS = 12  # strategies, tasks of a design file (as study.protocol's MAX_TASKS)
+#: |value| of a design's means and sds: the tests square sums of them, which must stay finite
+MAX_MAGNITUDE = 1e100
+#: one chunk's arrays in memory (``chunk_bytes``)
+MAX_CHUNK_BYTES = 2**30
+#: how many (K, N, cells) float64 arrays a chunk's tests hold at once at their peak (the draw,
+#: its contrast scores and deviations): 3.0 measured (tracemalloc, the 3 × 3 example design,
+#: N = 100 and 400), one more as a margin
+WORK_COPIES = 4
+#: the aggregate rows' task: the pairwise tests over all tasks (a design may not name a task so)
+ALL_TASKS = "all"
+
 
 # --- sources of the effects -----------------------------------------------------------------
 
@@ -87,7 +105,11 @@ class Normal:
 def _factor(cov: np.ndarray, what: str) -> np.ndarray:
     """L with L Lᵀ = cov, for a positive semi-definite cov (eigen-decomposition: a singular
     covariance, e.g. from fewer participants than cells, is allowed)."""
-    w, v = np.linalg.eigh(cov)
+    try:
+        w, v = np.linalg.eigh(cov)
+    except np.linalg.LinAlgError:
+        raise InputError(f"{what}: the covariance (sd and r) has no eigen-decomposition; "
+                         "check sd and r") from None
     if w.min() < -1e-9 * max(w.max(), 1e-300):
         raise InputError(f"{what}: the covariance (sd and r) is not positive semi-definite; "
                          "check the correlation matrix r")
@@ -115,19 +137,33 @@ class Bootstrap:
 
 def _names(raw: dict, key: str, where: str) -> list[str]:
     names = raw.get(key)
-    if (not isinstance(names, list) or len(names) < 2
-            or not all(isinstance(x, str) and x for x in names) or len(set(names)) != len(names)):
-        raise InputError(f"{where}: {key} must be a list of at least 2 distinct names, "
-                         f"got {names!r}")
+    if (not isinstance(names, list) or not 2 <= len(names) <= MAX_LEVELS
+            or not all(isinstance(x, str) and x.strip() and x.isprintable()
+                       and len(x) <= 64 for x in names) or len(set(names)) != len(names)):
+        raise InputError(f"{where}: {key} must be a list of at least 2 distinct names (at "
+                         f"most {MAX_LEVELS}, plain text of at most 64 characters), got "
+                         f"{_short(names)}")
+    if key == "tasks" and ALL_TASKS in names:
+        raise InputError(f"{where}: tasks: {ALL_TASKS!r} names the rows over all tasks; call "
+                         "the task something else")
     return names
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _numbers(value, count: int, what: str) -> np.ndarray:
     ok = (isinstance(value, list) and len(value) == count
           and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value))
     if not ok or not np.all(np.isfinite(np.asarray(value, dtype=float))):
-        raise InputError(f"{what}: expected {count} finite numbers, got {value!r}")
-    return np.asarray(value, dtype=float)
+        raise InputError(f"{what}: expected {count} finite numbers, got {_short(value)}")
+    values = np.asarray(value, dtype=float)
+    if np.any(np.abs(values) > MAX_MAGNITUDE):
+        raise InputError(f"{what}: expected numbers within ±{MAX_MAGNITUDE:g}, got "
+                         f"{_short(value)}")
+    return values
 
 
 def _per_task(raw, tasks, strategies, what: str) -> np.ndarray:
@@ -153,13 +189,17 @@ def design_source(path: str | Path) -> Normal:
         raise InputError(f"{path}: cannot read the design file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
     extra = set(raw) - {"measure", "strategies", "tasks", "sd", "r", "means"}
     if extra:
         raise InputError(f"{path}: unknown key(s) {', '.join(sorted(extra))}; a design has "
                          "measure, strategies, tasks, sd, r and [means]")
     measure = raw.get("measure", "measure")
-    if not isinstance(measure, str) or not measure:
-        raise InputError(f"{path}: measure must be a name, got {measure!r}")
+    if (not isinstance(measure, str) or not measure.strip() or not measure.isprintable()
+            or len(measure) > 64):
+        raise InputError(f"{path}: measure must be a name (plain text, at most 64 "
+                         f"characters), got {_short(measure)}")
     strategies = _names(raw, "strategies", str(path))
     tasks = _names(raw, "tasks", str(path))
     cells = len(tasks) * len(strategies)
@@ -198,12 +238,13 @@ def _cells(trials, measure: str, strategies, tasks) -> np.ndarray:
     return wide[cols].to_numpy(float).reshape(len(wide), len(tasks), len(strategies))
 
 
-def study_source(data_dir: str | Path, resample: bool = False) -> Normal | Bootstrap:
+def study_source(data_dir: str | Path, resample: bool = False,
+                 skip_damaged: bool = False) -> Normal | Bootstrap:
     """The effects observed in a study folder (``analysis.load``: same files, attempts and
-    listwise exclusions as ``analyze``)."""
+    listwise exclusions as ``analyze``; ``skip_damaged`` as its --skip-damaged)."""
     from analysis.load import load_study
 
-    study = load_study(data_dir)
+    study = load_study(data_dir, skip_damaged=skip_damaged)
     pool = {m: _cells(study.trials, m, study.strategies, study.tasks) for m in ANOVA_MEASURES}
     about = {"kind": "study", "folder": str(data_dir),
              "participants": len(study.participants), "excluded": study.excluded,
@@ -323,9 +364,18 @@ def check_settings(participants, sims: int, alpha: float, target: float,
     ns = sorted(set(int(n) for n in participants))
     if not ns or ns[0] < MIN_N:
         raise InputError(f"--participants: every N must be >= {MIN_N} (the RM-ANOVA's "
-                         f"sphericity test needs it), got {list(participants)}")
+                         f"sphericity test needs it), got {_short(list(participants))}")
+    if ns[-1] > MAX_N:
+        raise InputError(f"--participants: every N must be <= {MAX_N}, got {ns[-1]} (a chunk "
+                         f"of {CHUNK} datasets of the paper's 3 × 3 design would need "
+                         f"{chunk_bytes(ns[-1], 9) / 2**30:,.1f} GiB)")
+    if len(ns) > 50:
+        raise InputError(f"--participants: at most 50 values of N, got {len(ns)}")
     if sims < 1:
         raise InputError(f"--sims must be >= 1, got {sims}")
+    if sims > MAX_SIMS:
+        raise InputError(f"--sims must be <= {MAX_SIMS:,} datasets per N (Monte Carlo SE "
+                         f"< 0.0016 already), got {sims:,}")
     if not 0 < alpha < 1:
         raise InputError(f"--alpha must be between 0 and 1, got {alpha}")
     if not 0 < target < 1:
@@ -333,6 +383,21 @@ def check_settings(participants, sims: int, alpha: float, target: float,
     if correction not in CORRECTIONS:
         raise InputError(f"--correction must be one of {', '.join(CORRECTIONS)}")
     return ns
+
+
+def chunk_bytes(n: int, cells: int) -> int:
+    """Memory one chunk's tests hold: ``WORK_COPIES`` arrays of CHUNK × n × cells float64."""
+    return WORK_COPIES * CHUNK * n * cells * 8
+
+
+def check_source(source, participants) -> None:
+    """InputError when one chunk at the largest N would not fit in ``MAX_CHUNK_BYTES``."""
+    n = max(participants)
+    cells = len(source.tasks) * len(source.strategies)
+    if chunk_bytes(n, cells) > MAX_CHUNK_BYTES:
+        raise InputError(f"--participants: N = {n} with {cells} cells would need "
+                         f"{chunk_bytes(n, cells) / 2**30:,.1f} GiB per chunk of {CHUNK} "
+                         f"datasets; at most {MAX_CHUNK_BYTES / 2**30:g} GiB: ask for fewer")
 
 
 def power_analysis(source, participants, sims: int = 1000, seed: int = 0,
@@ -345,6 +410,7 @@ def power_analysis(source, participants, sims: int = 1000, seed: int = 0,
     the other. ``on_done(chunks_done, chunks_total)`` follows the finished chunks.
     """
     ns = check_settings(participants, sims, alpha, target, correction)
+    check_source(source, ns)
     t0 = time.perf_counter()
     chunks = [(n, size, (seed, n, c)) for n in ns for c in range(math.ceil(sims / CHUNK))
               for size in [min(CHUNK, sims - c * CHUNK)]]
@@ -407,7 +473,7 @@ def _measure_result(per_n: list[dict], ns, sims, target, strategies, tasks) -> d
             posthoc.append({"task": t, "A": a, "B": b,
                             **_curve([c["within"][i, j] for c in per_n], sims, ns, target)})
     for j, (a, b, _, _) in enumerate(pairs):
-        posthoc.append({"task": "all", "A": a, "B": b,
+        posthoc.append({"task": ALL_TASKS, "A": a, "B": b,
                         **_curve([c["marginal"][j] for c in per_n], sims, ns, target)})
     return {"anova": {e: v["power"] for e, v in anova.items()},
             "simple_effects": {t: v["power"] for t, v in simple.items()},

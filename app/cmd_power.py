@@ -32,6 +32,8 @@ def _interrupt(signum, frame):
 def _check_flags(args) -> None:
     if args.resample and not args.from_dir:
         raise InputError("--resample goes with --from DIR (a bootstrap of its participants)")
+    if args.skip_damaged and not args.from_dir:
+        raise InputError("--skip-damaged goes with --from DIR (the study files it reads)")
     if args.pool is not None and not args.simulate:
         raise InputError("--pool goes with --simulate (the simulated participants to resample)")
     if args.protocol is not None and not args.simulate:
@@ -101,11 +103,18 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, write nothing
     console = Console(stderr=bool(args.json), highlight=False)
     status = Console(stderr=True)
-    source = None  # --design and --from are read (and checked) before anything starts
+    source = protocol = None  # every input is read (and checked) before anything starts
     if args.design:
         source = power.design_source(args.design)
     elif args.from_dir:
-        source = power.study_source(args.from_dir, resample=args.resample)
+        source = power.study_source(args.from_dir, resample=args.resample,
+                                    skip_damaged=args.skip_damaged)
+    else:
+        from study.protocol import load_protocol
+
+        protocol = load_protocol(args.protocol)
+    if source is not None:
+        power.check_source(source, args.participants)
     engine = _engine(args)
     with engine if engine is not None else contextlib.nullcontext(), _bars(status) as follow:
         info = engine.info if engine is not None else dict(power.IN_PROCESS)
@@ -113,9 +122,7 @@ def run(args) -> int:
                  f"on Dask, scheduler {info['scheduler']}, {info['workers']} workers")
         status.print(f"lqrl-study: power analysis {where}", highlight=False)
         if source is None:
-            from study.protocol import load_protocol
-
-            source = power.simulated_source(load_protocol(args.protocol), args.pool or 24,
+            source = power.simulated_source(protocol, args.pool or 24,
                                             args.seed, engine,
                                             on_done=follow("simulated participants"),
                                             person=dict(args.person))

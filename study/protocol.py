@@ -554,6 +554,8 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{file}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise InputError(f"{file}: not valid TOML (nested too deeply)") from None
     return parse_protocol(raw, source)
 
 
