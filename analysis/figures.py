@@ -23,8 +23,12 @@ from analysis.load import fork_workers  # noqa: E402
 from analysis.pipeline import ANOVA_MEASURES, StudyResults, scales_of  # noqa: E402
 from analysis.stats import MeasureAnalysis  # noqa: E402
 
+#: text.parse_math off: every label is drawn as the text it is — task names, questionnaire
+#: items and strategy names are a lab's own text, and a "$" in one would otherwise start
+#: matplotlib's mathtext (a parse error, or the name drawn as math)
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
-                     "axes.spines.right": False, "svg.hashsalt": "lqrl-study"})
+                     "axes.spines.right": False, "svg.hashsalt": "lqrl-study",
+                     "text.parse_math": False})
 
 
 def _margins(fig: Figure) -> None:
