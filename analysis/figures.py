@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.transforms import offset_copy  # noqa: E402
 
 from analysis import labels, stats  # noqa: E402
 from analysis.load import fork_workers  # noqa: E402
@@ -42,13 +43,34 @@ def _bracket(ax, x1, x2, y, h, text, down=False):
             fontsize=10)
 
 
+#: Fig. 8's header, in points: the figure's title and legend on one row, above the panels'
+#: titles; each line of a panel's subtitle (its over-all-tasks comparisons) adds one more line
+FIG8_HEADER_PT, FIG8_TITLE_PT, FIG8_LINE_PT = 20.0, 20.0, 9.5
+
+
+def _marginal_lines(posthoc: pd.DataFrame) -> list[str]:
+    """A panel's subtitle: the pairs that differ over all tasks (no interaction), one a line."""
+    pairs = posthoc.loc[posthoc["significant"] & (posthoc["task"] == "all"), ["A", "B"]]
+    lines = [f"{labels.strategy(a)} vs {labels.strategy(b)}*"
+             for a, b in pairs.itertuples(index=False, name=None)]
+    return [f"(all tasks) {lines[0]}", *lines[1:]] if lines else []
+
+
 def fig8(descriptives: pd.DataFrame, measures: dict[str, MeasureAnalysis], strategies: list[str],
          tasks: list[str], synthetic: bool = False) -> Figure:
     """Fig. 8: mean ± SEM per strategy × task for each measure (``pipeline.descriptives``),
     asterisks on the pairs that differ (the measures' post hoc tests: Holm-corrected p < .05
-    within the task; over all tasks when there is no interaction, marked above the panel)."""
-    fig, axes = plt.subplots(1, len(ANOVA_MEASURES), figsize=(3.6 * len(ANOVA_MEASURES), 3.4))
-    _margins(fig)
+    within the task; over all tasks when there is no interaction, named under the panel's
+    title). The header has room for the longest subtitle: title, subtitles and legend never
+    overlap."""
+    subtitles = {m: _marginal_lines(measures[m].posthoc) for m in ANOVA_MEASURES}
+    n_lines = max(len(lines) for lines in subtitles.values())
+    base_height = 3.4
+    height = base_height + n_lines * FIG8_LINE_PT / 72.0
+    fig, axes = plt.subplots(1, len(ANOVA_MEASURES), figsize=(3.6 * len(ANOVA_MEASURES), height))
+    header = FIG8_HEADER_PT + FIG8_TITLE_PT + n_lines * FIG8_LINE_PT
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.13 * base_height / height,
+                        top=1.0 - header / (72.0 * height), wspace=0.32)
     width = 0.8 / len(strategies)
     # (measure, task, strategy) -> mean, sem: plain lookups while drawing
     cells = descriptives.set_index(["measure", "task", "strategy"])[["mean", "sem"]]
@@ -65,7 +87,8 @@ def fig8(descriptives: pd.DataFrame, measures: dict[str, MeasureAnalysis], strat
                 tops[(t, s)] = (x, mu, se)
         ax.set_xticks(np.arange(len(tasks)), [labels.task(t, tasks).replace(" (", "\n(")
                                               for t in tasks])
-        ax.set_title(labels.MEASURE[m])
+        lines = subtitles[m]
+        ax.set_title(labels.MEASURE[m], pad=6.0 + len(lines) * FIG8_LINE_PT)
         ax.axhline(0, color="black", lw=0.6)
         # significance brackets, stacked beyond the bars of each task (below for SPARC < 0)
         lo, hi = ax.get_ylim()
@@ -82,19 +105,18 @@ def fig8(descriptives: pd.DataFrame, measures: dict[str, MeasureAnalysis], strat
                 _bracket(ax, tops[(t, a)][0], tops[(t, b)][0], sign * level,
                          sign * 0.02 * span, "*", down)
                 level += 0.09 * span
-        marginal = [(a, b) for task, a, b in significant if task == "all"]
-        if marginal:
-            text = "; ".join(f"{labels.strategy(a)} vs {labels.strategy(b)}*"
-                             for a, b in marginal)
-            ax.text(0.5, 1.0, f"(all tasks) {text}", transform=ax.transAxes, ha="center",
-                    va="bottom", fontsize=7)
+        if lines:
+            ax.text(0.5, 1.0, "\n".join(lines), ha="center", va="bottom", fontsize=7,
+                    linespacing=1.15,
+                    transform=offset_copy(ax.transAxes, fig=fig, y=3.0, units="points"))
         ax.relim()
         ax.autoscale_view()
     handles, names = np.atleast_1d(axes)[0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="upper right", ncol=len(names), frameon=False, fontsize=8)
+    fig.legend(handles, names, loc="upper right", bbox_to_anchor=(0.99, 1.0), ncol=len(names),
+               frameon=False, fontsize=8, borderaxespad=0.2)
     title = "Objective measures (mean ± SEM); * Holm-corrected p < .05"
     fig.suptitle(title + ("  —  SYNTHETIC DATA" if synthetic else ""), fontsize=9, x=0.01,
-                 ha="left")
+                 y=1.0 - 4.0 / (72.0 * height), ha="left", va="top")
     return fig
 
 
@@ -160,7 +182,8 @@ def table1_rows(results: StudyResults, protocol) -> list[dict]:
             if k < len(posthoc):
                 ph = posthoc[k]
                 row["posthoc"] = (f"{labels.strategy(ph.A)} vs {labels.strategy(ph.B)}: "
-                                  f"{labels.p_text(ph.p_holm)}{labels.stars(ph.p_holm)}")
+                                  + ("no test (identical differences)" if ph.note else
+                                     f"{labels.p_text(ph.p_holm)}{labels.stars(ph.p_holm)}"))
             rows.append(row)
     return rows
 

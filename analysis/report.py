@@ -30,12 +30,24 @@ def _records(frame: pd.DataFrame) -> list[dict]:
     return frame.to_dict(orient="records")
 
 
+def _posthoc_records(frame: pd.DataFrame) -> list[dict]:
+    """Post hoc rows; "note" only on a row that has one (a pair with no test: T and p null),
+    so results.json is unchanged wherever every test could be made."""
+    return [{k: v for k, v in r.items() if k != "note" or v} for r in _records(frame)]
+
+
+def posthoc_notes(table: pd.DataFrame, by: str) -> list[str]:
+    """One line per post hoc pair that has no test (``stats.paired_tests``'s note), naming it."""
+    return [f"{getattr(r, by)}, {labels.strategy(r.A)} vs {labels.strategy(r.B)}: {r.note}"
+            for r in table.itertuples(index=False) if r.note]
+
+
 def measure_json(m: stats.MeasureAnalysis) -> dict:
     """One measure's part of results.json: anova rows with ANOVA_KEYS, every column of the
-    simple effects and post hoc tables."""
+    simple effects and post hoc tables (a post hoc "note" only where a test is missing)."""
     return {"anova": _records(m.anova[list(ANOVA_KEYS)]),
             "simple_effects": _records(m.simple_effects),
-            "posthoc": _records(m.posthoc)}
+            "posthoc": _posthoc_records(m.posthoc)}
 
 
 def questionnaire_json(q: stats.QuestionnaireAnalysis) -> dict:
@@ -45,7 +57,7 @@ def questionnaire_json(q: stats.QuestionnaireAnalysis) -> dict:
         posthoc = q.posthoc[q.posthoc["scale"] == rel.scale].drop(columns="scale")
         out[rel.scale] = {"alpha": rel.alpha, "alpha_ci": [rel.alpha_lo, rel.alpha_hi],
                           "anova": {k: anova[k] for k in ANOVA_KEYS},
-                          "posthoc": _records(posthoc)}
+                          "posthoc": _posthoc_records(posthoc)}
     return out
 
 
@@ -303,6 +315,7 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
         parts.append("<p class='note'>Post hoc: paired t-tests, Holm-corrected</p>")
         head = ["Task", "Comparison", "mean A", "mean B", "t", "df", "p", "p (Holm)", "d_av"]
         parts.append(_table(head, _posthoc_rows(r.posthoc, tasks), left=2))
+        parts += [f"<p class='note'>{_e(n)}</p>" for n in posthoc_notes(r.posthoc, "task")]
     parts.append("<h3>Final parameter error ‖θ − θ*‖ (descriptive)</h3>")
     parts.append(_table(["Task", *[labels.strategy(s) for s in strategies]],
                         _mean_sem_rows(res.descriptives, "final_parameter_error", tasks,
@@ -332,6 +345,7 @@ def build_html(study: StudyData, res: pipeline.StudyResults, figs: dict[str, dic
         head = ["Scale", "Cronbach's α", "95% CI", "F", "df", "p", "ε (GG)", "p (GG)",
                 "η²_G", *[f"LQR+L vs {o} (Holm)" for o in others]]
         parts.append(_table(head, rows, sig_col=7, sig=sig))
+        parts += [f"<p class='note'>{_e(n)}</p>" for n in posthoc_notes(q.posthoc, "scale")]
         order = figures.focus_first(strategies)
         t_rows = [[("– " + r["text"]), "" if r["alpha"] is None else labels.apa(r["alpha"]),
                    *[figures.fmt_mean_sd(*r["cells"][s]) for s in order], r["posthoc"] or ""]

@@ -63,9 +63,12 @@ def _quiet():
 #: the columns of an ANOVA table: one row per effect
 ANOVA_COLUMNS = ("effect", "F", "df1", "df2", "p", "p_gg", "eps", "df1_gg", "df2_gg",
                  "mauchly_W", "mauchly_p", "effect_size", "np2")
+#: a paired comparison whose differences have no variance (``paired_tests``'s note)
+IDENTICAL_DIFFERENCES = ("identical differences: all {n} {subject}s differ by {diff:+.3g}, so "
+                         "the differences have no variance and there is no t-test")
 #: the columns of a table of paired t-tests: one row per pair
 PAIRED_COLUMNS = ("A", "B", "mean_A", "mean_B", "T", "dof", "p", "effect_size", "p_holm",
-                  "significant")
+                  "significant", "note")
 
 
 def _check_complete(df: pd.DataFrame, dv: str, within: list[str], subject: str) -> None:
@@ -164,8 +167,12 @@ def paired_tests(
     """Paired t-tests of ``dv`` between levels of ``within`` for ``pairs``, Holm-corrected.
 
     ``df`` has one row per subject × level. One row per pair in PAIRED_COLUMNS: A, B, mean_A,
-    mean_B, T, dof, p, effect_size (Cohen's d_av), p_holm and significant (p_holm < .05). Two
-    identical columns have no difference to test: T is NaN, p 1 and d_av 0.
+    mean_B, T, dof, p, effect_size (Cohen's d_av), p_holm, significant (p_holm < .05) and note
+    ("" unless a test could not be made). Two identical columns have no difference to test: T is
+    NaN, p 1 and d_av 0. When every subject's difference is the same non-zero amount (e.g. the
+    same answers from everyone) the differences have no variance and t would be infinite: T, p
+    and p_holm are NaN (no test; the pair does not count as significant), d_av is given where
+    the columns vary, and the note says so (``IDENTICAL_DIFFERENCES``).
     """
     wide = df.pivot(index=subject, columns=within, values=dv)
     if pairs is None:
@@ -173,11 +180,20 @@ def paired_tests(
     n = len(pairs)
     mean_a, mean_b, T, p, d = (np.full(n, np.nan) for _ in range(5))
     dof = np.full(n, float(len(wide) - 1))
+    notes = [""] * n
     for k, (a, b) in enumerate(pairs):
         x, y = wide[a].to_numpy(float), wide[b].to_numpy(float)
         mean_a[k], mean_b[k] = x.mean(), y.mean()
-        if np.allclose(x - y, 0.0):
+        diff = x - y
+        if np.allclose(diff, 0.0):
             p[k], d[k] = 1.0, 0.0
+            continue
+        if np.ptp(diff) <= 1e-12 * np.abs(diff).max():
+            notes[k] = IDENTICAL_DIFFERENCES.format(n=len(diff), subject=subject,
+                                                    diff=float(diff.mean()))
+            if x.var() + y.var() > 0:
+                with _quiet():
+                    d[k] = pg.compute_effsize(x, y, paired=True, eftype="cohen")
             continue
         with _quiet():
             t = pg.ttest(x, y, paired=True).iloc[0]
@@ -185,7 +201,8 @@ def paired_tests(
     p_holm = pg.multicomp(p, method="holm")[1] if n else p
     return pd.DataFrame({"A": [a for a, _ in pairs], "B": [b for _, b in pairs],
                          "mean_A": mean_a, "mean_B": mean_b, "T": T, "dof": dof, "p": p,
-                         "effect_size": d, "p_holm": p_holm, "significant": p_holm < ALPHA})
+                         "effect_size": d, "p_holm": p_holm, "significant": p_holm < ALPHA,
+                         "note": notes})
 
 
 @dataclass(frozen=True)

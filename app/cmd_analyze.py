@@ -9,6 +9,7 @@ report folder (default DATA_DIR/report/) and prints a compact summary of every t
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -19,6 +20,9 @@ from rich.table import Table
 
 from analysis import labels
 from analysis.load import load_study
+
+#: the summary's width when not printed to a terminal: its widest table fits
+PIPED_WIDTH = 250
 
 
 def _f(x, digits=2) -> str:
@@ -109,6 +113,23 @@ def _paper_table(cmp) -> Table:
     return t
 
 
+def _print_notes(console: Console, posthoc: pd.DataFrame, by: str) -> None:
+    """The pairs of a post hoc table that have no test, and why (their t is "–")."""
+    from analysis import report
+
+    for n in report.posthoc_notes(posthoc, by):
+        console.print(f"[dim]note: {n}[/dim]")
+
+
+def output_console(stderr: bool) -> Console:
+    """The summary's console: a terminal's own width; piped or redirected, wide enough that no
+    table is cut (rich would otherwise wrap and truncate at 80 columns), without styles."""
+    console = Console(stderr=stderr, highlight=False)
+    if not console.is_terminal and "COLUMNS" not in os.environ:
+        console = Console(stderr=stderr, highlight=False, width=PIPED_WIDTH)
+    return console
+
+
 def summary(console: Console, study, res, written: dict[str, Path],
             brief: bool = False) -> None:
     """The terminal summary of ``pipeline.analyze``'s results; ``brief``: only the warnings
@@ -149,6 +170,7 @@ def summary(console: Console, study, res, written: dict[str, Path],
             title = (f"{name}: no significant interaction — paired t-tests of the strategies "
                      "over all tasks, Holm-corrected")
         console.print(_posthoc_table(title, r.posthoc, "task"))
+        _print_notes(console, r.posthoc, "task")
     if res.paper is not None:
         console.print()
         console.print(_paper_table(res.paper))
@@ -157,6 +179,7 @@ def summary(console: Console, study, res, written: dict[str, Path],
         console.print(_questionnaire_table(res.questionnaire))
         console.print(_posthoc_table("Questionnaire post hoc: paired t-tests, Holm-corrected "
                                      "within each scale", res.questionnaire.posthoc, "scale"))
+        _print_notes(console, res.questionnaire.posthoc, "scale")
     console.print()
     console.print(f"report: {written['report.html']}  (figures, trials.csv, answers.csv, "
                   "results.json beside it)")
@@ -174,7 +197,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else data_dir / "report"
     force = getattr(args, "force", False)
     # with --json, stdout carries only the JSON; everything for people goes to stderr
-    console = Console(stderr=bool(args.json), highlight=False)
+    console = output_console(stderr=bool(args.json))
     status = Console(stderr=True)
     with Progress(TextColumn("reading trials"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=status, transient=True,
