@@ -14,9 +14,11 @@ Reading (the analysis and the app): ``trials()``, ``samples(trial_id)``, ``answe
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import sqlite3
+import stat
 import tempfile
 import threading
 import time
@@ -592,6 +594,7 @@ class Store:
 
 
 SQLITE_HEADER = b"SQLite format 3\x00"  # the first 16 bytes of every SQLite database
+NAMED_DAMAGED = 3  # damaged files an error names; the rest are counted
 
 
 @dataclass
@@ -609,10 +612,14 @@ class FolderScan:
     def readable(self, skip_damaged: bool = False, how_to_skip: str = "") -> list[Path]:
         """The studies to read; an InputError naming the damaged files unless skipped."""
         if self.damaged and not skip_damaged:
-            which = "; ".join(f"{p.name} ({why})" for p, why in self.damaged)
+            which = "; ".join(f"{p.name} ({why})" for p, why in self.damaged[:NAMED_DAMAGED])
+            if len(self.damaged) > NAMED_DAMAGED:
+                which += f"; and {len(self.damaged) - NAMED_DAMAGED} more"
+            many = len(self.damaged) > 1
             raise InputError(
-                f"{self.folder}: damaged study file{'s' if len(self.damaged) > 1 else ''}: "
-                f"{which}; move it out of the folder or restore it from a backup{how_to_skip}")
+                f"{self.folder}: {len(self.damaged) if many else 'a'} damaged study "
+                f"file{'s' if many else ''}: {which}; move {'them' if many else 'it'} out of "
+                f"the folder or restore {'them' if many else 'it'} from a backup{how_to_skip}")
         if not self.studies:
             raise InputError(f"{self.folder}: not a study folder (no lqrl-study *.sqlite files "
                              "in it)")
@@ -636,8 +643,20 @@ def scan_folder(data_dir: str | Path) -> FolderScan:
     folder = Path(data_dir)
     if not folder.is_dir():
         raise InputError(f"{folder}: no such folder")
+    try:
+        names = sorted(entry.name for entry in os.scandir(folder))
+    except OSError as exc:
+        raise InputError(f"{folder}: the folder cannot be read ({exc.strerror})") from None
     scan = FolderScan(folder)
-    for path in sorted(folder.glob("*.sqlite")):
+    for path in (folder / name for name in names if name.endswith(".sqlite")):
+        try:  # a FIFO, device or folder of that name would block or fail the read below
+            mode = os.stat(path).st_mode
+        except OSError as exc:
+            scan.damaged.append((path, f"cannot be read ({exc.strerror})"))
+            continue
+        if not stat.S_ISREG(mode):
+            scan.damaged.append((path, "not a regular file: a pipe, device or folder"))
+            continue
         try:
             with path.open("rb") as f:
                 head = f.read(100)
