@@ -1,4 +1,6 @@
-"""From a data folder to the analysis's tidy tables, read through ``study.store`` only.
+"""From a data folder to the analysis's tidy tables, read through ``study.store`` only — or
+from a BIDS dataset written by ``export --bids`` (a folder with a dataset_description.json),
+read through ``study.bids.BidsStudy``, which answers the same calls.
 
 Every study file in the folder is read; they must share one protocol, and a participant may
 appear in one file only. Of each participant's recorded trials the last complete attempt per
@@ -24,6 +26,7 @@ from analysis import metrics
 from hardware.trial import build_family
 from lqrl.errors import InputError
 from lqrl.trajectories import Trajectory
+from study.bids import BidsStudy, is_bids
 from study.protocol import Protocol
 from study.store import Store, scan_folder
 
@@ -62,11 +65,16 @@ class StudyData:
         return list(pd.unique(self.answers["participant"])) if len(self.answers) else []
 
 
-def _open_all(files: list[Path]) -> list[Store]:
+def _open(path: Path) -> Store | BidsStudy:
+    """A study file, or a BIDS dataset's folder, opened read-only."""
+    return BidsStudy(path) if path.is_dir() else Store(path, readonly=True)
+
+
+def _open_all(files: list[Path]) -> list[Store | BidsStudy]:
     stores = []
     try:
         for path in files:
-            stores.append(Store(path, readonly=True))
+            stores.append(_open(path))
     except InputError:
         for s in stores:
             s.close()
@@ -118,8 +126,11 @@ def load_study(
     damaged, unless ``skip_damaged`` (then it is named in the notes). Read-only: nothing is
     written into the folder, not even SQLite's -wal or -shm files.
     """
-    scan = scan_folder(data_dir)
-    files = scan.readable(skip_damaged, ", or pass --skip-damaged to analyse the others")
+    if is_bids(data_dir):
+        scan, files = None, [Path(data_dir)]
+    else:
+        scan = scan_folder(data_dir)
+        files = scan.readable(skip_damaged, ", or pass --skip-damaged to analyse the others")
     stores = _open_all(files)
     try:
         protocol = _check_same_protocol(stores)
@@ -133,9 +144,10 @@ def load_study(
         cells = {(s, t) for s in strategies for t in tasks}
 
         chosen, excluded, synthetic = [], [], False
-        notes = [f"{p.name}: damaged ({why}), not read (--skip-damaged)"
-                 for p, why in scan.damaged]
-        notes += [f"{p.name}: not an lqrl-study file, not read" for p in scan.foreign]
+        notes = [] if scan is None else [
+            f"{p.name}: damaged ({why}), not read (--skip-damaged)" for p, why in scan.damaged]
+        notes += [] if scan is None else [
+            f"{p.name}: not an lqrl-study file, not read" for p in scan.foreign]
         all_answers = []
         for store, people in zip(stores, parts, strict=True):
             trials = store.trials()
@@ -210,7 +222,7 @@ def _check_enough(data_dir, included: list[str], excluded: list[dict]) -> None:
 def _measure_chunk(jobs: list[dict], protocol: Protocol) -> list[dict]:
     """The measures of some trials (all from one study file), as rows of the trials table."""
     rows = []
-    with Store(jobs[0]["path"], readonly=True) as store:
+    with _open(jobs[0]["path"]) as store:
         for job in jobs:
             samples = store.samples(job["trial_id"])
             task = protocol.tasks[job["task"]]

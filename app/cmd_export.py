@@ -1,74 +1,76 @@
-"""``lqrl-study export DATA_DIR [--out DIR]``: every study in a folder as tidy CSV.
+"""``lqrl-study export DATA_DIR [--out DIR] [--format {csv,parquet}] [--bids OUT]``: every
+study in a folder as tidy tables, or as one BIDS dataset.
 
 For each study file ``<name>.sqlite`` the folder ``<out>/<name>/`` holds:
 ``trials.csv`` (one row per recorded trial, the complete attempt), ``attempts.csv`` (every attempt:
 practice, aborted, incomplete), ``answers.csv`` (one row per questionnaire answer),
-``participants.csv``, ``events.csv``, ``protocol.json`` and ``samples/trial_<id>.csv`` (one row
-per 1 kHz tick of each recorded trial, one column per joint or parameter). Written to a
-temporary folder on ``<out>``'s file system first and renamed into place, so it appears whole or
-not at all; a place it cannot write (missing, read-only, full) is one line, exit 2. An existing
-``<out>/<name>/`` is replaced only when it is an earlier export left unchanged (each folder keeps
-the record of what it holds, ``study.output_files``), or with ``--force`` — never when a study
-file is in it.
+``participants.csv``, ``events.csv``, ``protocol.json``, ``codebook.json`` (every column's
+meaning, unit and levels: ``study.codebook``) and ``samples/trial_<id>.csv`` (one row per 1 kHz
+tick of each recorded trial, one column per joint or parameter). ``--format parquet`` writes the
+same tables as ``.parquet`` files, with the columns and dtypes a CSV reader gets from the CSV.
+``--bids OUT`` writes the BIDS dataset instead (``app.export_bids``).
+
+Written to a temporary folder on ``<out>``'s file system first and renamed into place, so it
+appears whole or not at all; a place it cannot write (missing, read-only, full) is one line,
+exit 2. An existing ``<out>/<name>/`` is replaced only when it is an earlier export left
+unchanged (each folder keeps the record of what it holds, ``study.output_files``), or with
+``--force`` — never when a study file is in it.
 """
 
 from __future__ import annotations
 
+import io
+import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from hardware.samples import CEDED, INTERACTING, RAMP, SAFE, SATURATED
 from lqrl.errors import InputError
+from study.codebook import SAMPLE_FLAGS, codebook, family_names, protocol_names, samples_table
 from study.output_files import OutputFolder
 from study.store import Store, find_studies
 
-WRIST_JOINTS = ("PS", "FE", "RU")
-WRIST_PARAMS = ("a", "b", "c", "d", "e", "f", "g")
+FORMATS = ("csv", "parquet")
 
 
-def sample_columns(joints=WRIST_JOINTS, params=WRIST_PARAMS) -> list[tuple[str, str, int]]:
-    """(label, field, index) of each vector entry of a sample, in the order of export's
-    columns and of the LSL samples stream: q, q̇, u_h, u_r per joint; ξ(θ) and ξ(θ*) as q then
-    q̇ per joint; θ per parameter."""
-    n = len(joints)
-    out = []
-    for field in ("q", "qd", "u_h", "u_r"):
-        out += [(f"{field}_{j}", field, k) for k, j in enumerate(joints)]
-    for field in ("xi", "xi_star"):
-        out += [(f"{field}_q_{j}", field, k) for k, j in enumerate(joints)]
-        out += [(f"{field}_qd_{j}", field, n + k) for k, j in enumerate(joints)]
-    return out + [(f"theta_{p}", "theta", i) for i, p in enumerate(params)]
-
-
-def samples_frame(samples: np.ndarray, joints=None, params=None) -> pd.DataFrame:
-    """One row per tick; vector fields split into one column per joint (or parameter)."""
-    n = samples["q"].shape[1]
-    m = samples["theta"].shape[1]
-    joints = joints or (WRIST_JOINTS if n == 3 else tuple(str(i) for i in range(n)))
-    params = params or (WRIST_PARAMS if m == 7 else tuple(str(i) for i in range(m)))
-    cols: dict[str, np.ndarray] = {"t": samples["t"]}
-    for label, field, k in sample_columns(joints, params):
-        cols[label] = samples[field][:, k]
+def samples_frame(samples: np.ndarray) -> pd.DataFrame:
+    """One row per tick, the columns of ``study.codebook.samples_table``: vector fields split
+    into one column per joint (or parameter), float64; each flag of ``SAMPLE_FLAGS`` as 0/1
+    (int64); the tick's lateness in µs."""
+    joints, params = family_names(samples["q"].shape[1], samples["theta"].shape[1])
+    cols: dict[str, np.ndarray] = {"t": np.asarray(samples["t"], dtype=float)}
+    for c in samples_table(joints, params)[1:-len(SAMPLE_FLAGS) - 1]:
+        cols[c.name] = np.asarray(samples[c.field][:, c.index], dtype=float)
     flags = samples["flags"]
-    cols["interacting"] = (flags & INTERACTING) != 0
-    cols["ceded"] = (flags & CEDED) != 0  # Share had the robot in the person's hands
-    cols["ramp"] = (flags & RAMP) != 0
-    cols["safe"] = (flags & SAFE) != 0
-    cols["saturated"] = (flags & SATURATED) != 0
+    for name, bit, _ in SAMPLE_FLAGS:
+        cols[name] = ((flags & bit) != 0).astype(np.int64)
     cols["late_us"] = samples["late"].astype(float) * 1e6
     return pd.DataFrame(cols)
 
 
 def write_samples_csv(frame: pd.DataFrame, path: Path) -> None:
     """numpy's writer (3x pandas' here): 9 significant digits, flags as 0/1."""
-    fmt = ["%d" if frame[c].dtype == bool else "%.9g" for c in frame.columns]
+    fmt = ["%d" if frame[c].dtype.kind in "iub" else "%.9g" for c in frame.columns]
     data = np.column_stack([frame[c].to_numpy(dtype=float) for c in frame.columns])
     np.savetxt(path, data, fmt=fmt, delimiter=",", header=",".join(frame.columns), comments="")
+
+
+def write_parquet(frame: pd.DataFrame, path: Path, book: dict | None = None) -> None:
+    """``frame`` as Parquet (pyarrow), each column's codebook entry in the file's metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    if book:
+        meta = dict(table.schema.metadata or {})
+        meta[b"lqrl-study.codebook"] = json.dumps(book, ensure_ascii=False).encode()
+        table = table.replace_schema_metadata(meta)
+    pq.write_table(table, path)
 
 
 def _iso(df: pd.DataFrame) -> pd.DataFrame:
@@ -79,25 +81,49 @@ def _iso(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def export_study(path: Path, out: Path) -> Path:
-    """Write one study's CSV folder ``out/<stem>`` (``out`` exists); returns it."""
+def _table_writer(fmt: str, folder: Path, book: dict) -> Callable[[str, pd.DataFrame], None]:
+    """Writes a tidy table as ``<name>.csv``, or as ``<name>.parquet`` typed as a CSV reader
+    types that CSV (the same columns and dtypes)."""
+    def write(name: str, df: pd.DataFrame) -> None:
+        text = _iso(df).to_csv(index=False)
+        if fmt == "csv":
+            (folder / f"{name}.csv").write_text(text)
+        else:
+            write_parquet(pd.read_csv(io.StringIO(text)), folder / f"{name}.parquet",
+                          book.get(name))
+    return write
+
+
+def export_study(path: Path, out: Path, fmt: str = "csv") -> Path:
+    """Write one study's folder ``out/<stem>`` (``out`` exists) in ``fmt``; returns it."""
     folder = out / path.stem
     with Store(path, readonly=True) as store:
         folder.mkdir()
         attempts = store.trials()
+        if attempts.empty:
+            raise InputError(f"{path}: no trials were run; there is nothing to export")
         recorded = attempts[(attempts["kind"] == "recorded")
                             & (attempts["status"] == "complete")].copy()
-        recorded["samples_file"] = [f"samples/trial_{int(i)}.csv" for i in recorded["trial_id"]]
-        _iso(recorded).to_csv(folder / "trials.csv", index=False)
-        _iso(attempts).to_csv(folder / "attempts.csv", index=False)
-        _iso(store.answers()).to_csv(folder / "answers.csv", index=False)
-        _iso(store.participants()).to_csv(folder / "participants.csv", index=False)
-        _iso(store.events()).to_csv(folder / "events.csv", index=False)
+        recorded["samples_file"] = [f"samples/trial_{int(i)}.{fmt}" for i in recorded["trial_id"]]
+        book = codebook(store.protocol(), *protocol_names(store.protocol())).to_json()
+        del book["measures"]  # analyze's, not export's
+        write = _table_writer(fmt, folder, book)
+        write("trials", recorded)
+        write("attempts", attempts)
+        write("answers", store.answers())
+        write("participants", store.participants())
+        write("events", store.events())
         (folder / "protocol.json").write_text(store.protocol().to_json() + "\n")
+        (folder / "codebook.json").write_text(json.dumps(book, indent=1, ensure_ascii=False)
+                                              + "\n")
         (folder / "samples").mkdir()
         for trial_id in recorded["trial_id"]:
-            write_samples_csv(samples_frame(store.samples(int(trial_id))),
-                              folder / "samples" / f"trial_{int(trial_id)}.csv")
+            frame = samples_frame(store.samples(int(trial_id)))
+            target = folder / "samples" / f"trial_{int(trial_id)}.{fmt}"
+            if fmt == "csv":
+                write_samples_csv(frame, target)
+            else:
+                write_parquet(frame, target, book["samples"])
     OutputFolder(folder).record_all()  # what a later export may replace
     return folder
 
@@ -147,42 +173,69 @@ def _move_into(staged: Path, out: Path) -> None:
     staged.rmdir()
 
 
-def export(data: Path, out: Path, force: bool = False) -> list[Path]:
-    """Every study of ``data`` into ``out/<stem>/``; returns the folders written.
-
-    Written into a temporary folder (in ``out``, or beside it) and renamed into place, so a
-    failure (no space, no permission) leaves nothing behind: one InputError line instead.
-    """
-    studies = find_studies(data)
-    _check_out(out, [path.stem for path in studies], force)
-    # on the file system the export ends on (renames do not cross file systems)
-    place = out if out.exists() else out.absolute().parent
+def staging(place: Path, option: str, out: Path) -> Path:
+    """A new temporary folder in ``place`` (on the file system the export ends on: renames do
+    not cross file systems) with the mode a new folder gets; one line if it cannot be made."""
     try:
         staged = Path(tempfile.mkdtemp(prefix=".exporting-", dir=place))  # new: nobody's but ours
         umask = os.umask(0)
         os.umask(umask)
         staged.chmod(0o777 & ~umask)  # mkdtemp's 0700 would become the export's own mode
     except OSError as exc:
-        raise InputError(f"--out {out}: cannot write the export there ({exc.strerror}); "
+        raise InputError(f"{option} {out}: cannot write the export there ({exc.strerror}); "
                          "nothing was written") from None
+    return staged
+
+
+def write_staged(staged: Path, option: str, out: Path, fill: Callable[[Path], None],
+                 move: Callable[[Path, Path], None]) -> None:
+    """``fill(staged)`` then ``move(staged, out)``; on any failure the staged folder is removed
+    (nothing half-written is left), an OSError becoming one InputError line."""
     try:
-        for path in studies:
-            export_study(path, staged)
-        _move_into(staged, out)
+        fill(staged)
+        move(staged, out)
     except OSError as exc:
         shutil.rmtree(staged, ignore_errors=True)
-        raise InputError(f"--out {out}: cannot write the export there ({exc.strerror}); "
+        raise InputError(f"{option} {out}: cannot write the export there ({exc.strerror}); "
                          "nothing was written") from None
     except BaseException:
         shutil.rmtree(staged, ignore_errors=True)
         raise
+
+
+def export(data: Path, out: Path, force: bool = False, fmt: str = "csv") -> list[Path]:
+    """Every study of ``data`` into ``out/<stem>/`` as ``fmt``; returns the folders written.
+
+    Written into a temporary folder (in ``out``, or beside it) and renamed into place, so a
+    failure (no space, no permission) leaves nothing behind: one InputError line instead.
+    """
+    studies = find_studies(data)
+    _check_out(out, [path.stem for path in studies], force)
+    staged = staging(out if out.exists() else out.absolute().parent, "--out", out)
+
+    def fill(folder: Path) -> None:
+        for path in studies:
+            export_study(path, folder, fmt)
+
+    write_staged(staged, "--out", out, fill, _move_into)
     return [out / path.stem for path in studies]
 
 
 def run(args) -> int:
     data = Path(args.data_dir)
+    force = getattr(args, "force", False)
+    if getattr(args, "bids", None):
+        from app.export_bids import export_bids
+
+        if args.out:
+            raise InputError("--bids and --out: give one (--bids writes the BIDS dataset only)")
+        summary = export_bids(data, Path(args.bids), force=force)
+        print(summary)
+        return 0
+    fmt = getattr(args, "format", None) or "csv"
     out = Path(args.out) if args.out else data / "export"
-    for folder in export(data, out, force=getattr(args, "force", False)):
-        n = len(list((folder / "samples").glob("*.csv")))
-        print(f"{folder.name}.sqlite -> {folder}/ (trials.csv, answers.csv, {n} sample files)")
+    for folder in export(data, out, force=force, fmt=fmt):
+        n = len(list((folder / "samples").glob(f"*.{fmt}")))
+        print(f"{folder.name}.sqlite -> {folder}/ (trials.{fmt}, answers.{fmt}, codebook.json, "
+              f"{n} sample files)")
     return 0

@@ -45,20 +45,16 @@ from collections.abc import Callable
 import numpy as np
 import pylsl
 
-from app.cmd_export import WRIST_JOINTS, WRIST_PARAMS, sample_columns
-from hardware.samples import CEDED, INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
+from hardware.samples import STALLED
 from lqrl.errors import InputError
+from study.codebook import FLAG_BITS, WRIST_JOINTS, WRIST_PARAMS, WRIST_THETA_UNITS, lsl_channels
 
 SAMPLES_STREAM = "lqrl-study samples"
 MARKERS_STREAM = "lqrl-study markers"
 RATE_HZ = 1000.0
 #: the sample fields on the stream, in order (the stored record's, without its lateness)
 FIELDS = ("t", "q", "qd", "u_h", "u_r", "xi", "xi_star", "theta", "flags")
-FLAG_BITS = {"interacting": INTERACTING, "ramp": RAMP, "safe": SAFE, "saturated": SATURATED,
-             "late": LATE, "stalled": STALLED, "ceded": CEDED}
 TRIAL_START, TRIAL_END = "trial_start", "trial_end"
-#: units of the wrist family's θ = (a, b, c, d, e, f, g): angles, and the frequency g of cos(g t)
-THETA_UNITS = ("rad",) * 6 + ("rad/s",)
 
 
 def use_loopback_only(session: str) -> None:
@@ -72,23 +68,10 @@ def use_loopback_only(session: str) -> None:
 
 
 def channels(joints=WRIST_JOINTS, params=WRIST_PARAMS,
-             theta_units=THETA_UNITS) -> list[tuple[str, str, str]]:
-    """(label, unit, type) of every channel of the samples stream, in ``FIELDS`` order (the
-    columns of ``export``'s samples, ``sample_columns``)."""
-    kinds = {"q": ("rad", "position"), "qd": ("rad/s", "velocity"), "u_h": ("N·m", "torque"),
-             "u_r": ("N·m", "torque")}
-    n = len(joints)
-    out = [("t", "s", "time")]
-    for label, field, k in sample_columns(joints, params):
-        if field == "theta":
-            unit, kind = theta_units[k], "parameter"
-        elif field in ("xi", "xi_star"):
-            unit, kind = kinds["q" if k < n else "qd"]
-        else:
-            unit, kind = kinds[field]
-        out.append((label, unit, kind))
-    out.append(("flags", "bitmask", "flags"))
-    return out
+             theta_units=WRIST_THETA_UNITS) -> list[tuple[str, str, str]]:
+    """(label, unit, type) of every channel of the samples stream, in ``FIELDS`` order: the
+    codebook's (``study.codebook.lsl_channels``: the names of ``export``'s samples columns)."""
+    return lsl_channels(joints, params, theta_units)
 
 
 def rows(batch: np.ndarray) -> np.ndarray:
