@@ -22,6 +22,7 @@ import numpy as np
 from app.display import BLUE, GREEN, ORANGE, ParticipantDisplay
 from app.review import TrialReview, load_review, trial_choices
 from lqrl.errors import InputError
+from study.codebook import plot_label
 
 TRAIL_POINTS = 400
 PLAY_HZ = 20.0
@@ -210,7 +211,7 @@ class ReviewView:
         theta, theta_series, theta_axes = theta_chart(review)
         u, u_names = review.u_h_plot()
         u_series = [{"label": "t (s)"}] + [
-            {"label": f"u_h {n} (N·m)", "stroke": _rgb(c), "width": 1.2}
+            {"label": plot_label(f"u_h_{n}"), "stroke": _rgb(c), "width": 1.2}
             for n, c in zip(u_names, (BLUE, ORANGE, GREEN), strict=False)]
         scales = {"x": {"time": False}}
         with h["plots"]:

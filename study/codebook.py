@@ -158,9 +158,10 @@ def lsl_channels(joints=WRIST_JOINTS, params=WRIST_PARAMS,
 
 
 def plot_label(name: str, joints=WRIST_JOINTS, params=WRIST_PARAMS) -> str:
-    """A plot's legend for a sample column: its name and unit, e.g. "u_h_PS (N·m)"."""
-    col = {c.name: c for c in samples_table(joints, params)}[name]
-    return f"{col.name} ({col.unit})" if col.unit else col.name
+    """A plot's legend for a sample column: its name and unit, e.g. "u_h_PS (N·m)" (a name the
+    table does not have, as it is)."""
+    col = {c.name: c for c in samples_table(joints, params)}.get(name)
+    return f"{col.name} ({col.unit})" if col is not None and col.unit else name
 
 
 # --- the tables -----------------------------------------------------------------------------
