@@ -1,8 +1,13 @@
 """The questionnaire after a strategy block, as one participant's modal (Table 1's 7-point items).
 
-Each item is a slider 1..7 with its anchors (a slider shows the choice; a button group shows no
-selected state, docs/design.md §4). Every slider must be moved before the answers can be sent,
-so an untouched default is never recorded as an answer; the answers are sent once.
+Each item is a row of buttons, one per point of its scale, with its anchors. An item nobody has
+answered says so and has no button marked; one click on a number is the answer, and the chosen
+button is then marked (a viser button group shows no selected state of its own,
+docs/design.md §4, so the mark is in its label). The answers can be sent only once every item
+has one, so no default is ever recorded as an answer; they are sent once.
+
+Every protocol string (item text, anchors) is shown as text: escaped into HTML, never read as
+Markdown or HTML.
 """
 
 from __future__ import annotations
@@ -12,6 +17,21 @@ import threading
 from collections.abc import Callable
 
 from lqrl.errors import InputError
+
+CHOSEN = " ✓"  # appended to the label of the chosen point's button
+UNANSWERED = "not answered yet"
+
+
+def as_text(text: str) -> str:
+    """A protocol string as HTML that shows exactly its characters (no markup of its own)."""
+    return html.escape(str(text), quote=True)
+
+
+def _state_html(value: int | None) -> str:
+    if value is None:
+        return f"<div style='font-size:0.8em;color:#b45309;padding:0 0.5em'>{UNANSWERED}</div>"
+    return ("<div style='font-size:0.8em;color:#15803d;padding:0 0.5em'>"
+            f"your answer: <b>{value}</b></div>")
 
 
 class QuestionnaireModal:
@@ -30,58 +50,74 @@ class QuestionnaireModal:
         self._on_done = on_done
         self._lock = threading.Lock()
         self._sent = False
-        self._touched: set[str] = set()
+        self._answers: dict[str, int] = {}
         gui = client.gui
         self.modal = gui.add_modal(title)
-        self.sliders = {}
+        self.groups, self._states = {}, {}
         with self.modal:
             gui.add_markdown(
                 "Please rate how much you agree with each statement about the robot you just "
-                "worked with. Move every slider to your answer, then press **Send answers**."
+                "worked with. Click the number of your answer for every statement, then press "
+                "**Send answers**."
             )
             for k, item in enumerate(self.items, start=1):
                 lo, hi = item.scale
-                gui.add_markdown(f"**{k}. {item.text}**")
-                slider = gui.add_slider(f"Item {k}", min=lo, max=hi, step=1,
-                                        initial_value=(lo + hi) // 2,
-                                        marks=tuple((v, str(v)) for v in range(lo, hi + 1)))
+                gui.add_html(f"<div style='font-weight:600;padding:0.6em 0.5em 0.2em 0.5em'>"
+                             f"{k}. {as_text(item.text)}</div>")
+                group = gui.add_button_group(f"Item {k}", self._labels(item, None))
                 gui.add_html(
                     "<div style='display:flex;justify-content:space-between;font-size:0.8em;"
-                    f"color:#555;padding:0 0.5em 0.6em 0.5em'><span>{lo} = "
-                    f"{html.escape(item.anchors[0])}</span><span>{hi} = "
-                    f"{html.escape(item.anchors[1])}</span></div>"
+                    f"color:#555;padding:0 0.5em'><span>{lo} = "
+                    f"{as_text(item.anchors[0])}</span><span>{hi} = "
+                    f"{as_text(item.anchors[1])}</span></div>"
                 )
-                slider.on_update(lambda _e, item_id=item.id: self._touch(item_id))
-                self.sliders[item.id] = slider
+                self._states[item.id] = gui.add_html(_state_html(None))
+                group.on_click(lambda e, item=item: self._choose(item, e.target.value))
+                self.groups[item.id] = group
             self.note = gui.add_markdown("")
             self.button = gui.add_button("Send answers", color="green")
             self.button.on_click(lambda _e: self.send())
 
-    def _touch(self, item_id: str) -> None:
+    @staticmethod
+    def _labels(item, chosen: int | None) -> tuple[str, ...]:
+        lo, hi = item.scale
+        return tuple(str(v) + (CHOSEN if v == chosen else "") for v in range(lo, hi + 1))
+
+    def _choose(self, item, label: str) -> None:
+        """A click on one of ``item``'s numbers: that is its answer, marked as chosen."""
+        value = int(label.removesuffix(CHOSEN))
         with self._lock:
-            self._touched.add(item_id)
+            if self._sent:
+                return
+            self._answers[item.id] = value
+        group = self.groups[item.id]
+        group.options = self._labels(item, value)
+        self._states[item.id].content = _state_html(value)
 
     def values(self) -> dict[str, int]:
-        return {item_id: int(round(s.value)) for item_id, s in self.sliders.items()}
+        """The answers chosen so far, {item id: value}."""
+        with self._lock:
+            return dict(self._answers)
 
     def send(self) -> bool:
         """Send the answers once; False (with a note to the participant) if not all are given."""
         with self._lock:
             if self._sent:
                 return False
-            missing = [k for k, it in enumerate(self.items, 1) if it.id not in self._touched]
+            missing = [k for k, it in enumerate(self.items, 1) if it.id not in self._answers]
             if missing:
                 self.note.content = (
-                    "**Please move the slider of every statement** (still to answer: "
+                    "**Please choose an answer for every statement** (still to answer: "
                     + ", ".join(str(k) for k in missing) + ")."
                 )
                 return False
             self._sent = True
+            answers = dict(self._answers)
             self.button.disabled = True
         try:
-            self._submit(self.values())
+            self._submit(answers)
         except InputError as exc:
-            self.note.content = f"**Could not store the answers:** {exc}"
+            self.note.content = f"**Could not store the answers:** {as_text(exc)}"
             with self._lock:
                 self._sent = False
             self.button.disabled = False
