@@ -1,9 +1,16 @@
 """The experimenter console: one browser tab on 127.0.0.1 that runs the session.
 
-A large e-stop on top, always visible; under it the live status (loop rate, lateness, missed
+A large e-stop on top, always in view (pinned to the top of the panel however far it is
+scrolled, whatever is opened) and pressed by the Escape key too whenever the console's page has
+the focus (``ESTOP_KEY``); under it the live status (loop rate, lateness, the trial's missed
 ticks, the interaction indicator, faults in plain words) and tabs for the session (participant,
 plan and progress, start / abort / redo, questionnaire progress, end of session) and θ against
 θ*. The console's scene shows what the participant sees.
+
+The page never shows stale state silently: every status update carries a beat number, and a
+script on the page (``page_script``) puts a red bar over the page when no beat came for
+``STALE_PAGE_S`` (serve's terminal says so too: app.servers.SendWatch). Until the controls are
+built the page says that it is connecting (on a busy machine that takes a while).
 
 Only one console at a time (app.console_presence): a second tab is told so and gets no controls
 (it takes over when the first one closes); the presence sends the controller's heartbeat while a
@@ -17,11 +24,70 @@ import math
 import threading
 
 import numpy as np
+from viser import _messages
 
 from app.display import Frame
 from lqrl.errors import InputError
 
 THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
+#: the key that presses the e-stop while the console's page has the focus
+ESTOP_KEY = "Escape"
+#: the page shows that it is stale when no status update came for this long
+STALE_PAGE_S = 2.0
+CONNECTING = ("<div id='lqrl-connecting' style='padding:0.5em 0.3em;font-size:1.05em'><b>lqrl-study"
+              " experimenter console</b><br>Connecting… building the console's controls (on a "
+              "busy machine this can take a while).</div>")
+
+
+def page_script(estop_id: str) -> str:
+    """The console page's script (run once per page; the e-stop's element id is updated on
+    every build): ``ESTOP_KEY`` presses the e-stop; the e-stop's row is pinned to the top of
+    the panel's scrolling area; a red bar when the status's beat stopped for
+    ``STALE_PAGE_S``."""
+    return f"""(() => {{
+  window.lqrlEstop = {estop_id!r};
+  if (window.lqrlConsole) return;
+  window.lqrlConsole = true;
+  document.addEventListener("keydown", (e) => {{
+    if (e.key !== {ESTOP_KEY!r} || e.repeat) return;
+    const button = document.getElementById(window.lqrlEstop);
+    if (button) {{ e.preventDefault(); e.stopPropagation(); button.click(); }}
+  }}, true);
+  const pin = () => {{  // the e-stop's row sticks to the top of the panel's scrolling area
+    const button = document.getElementById(window.lqrlEstop);
+    const row = button && button.parentElement;
+    if (!row || row.style.position === "sticky") return;
+    for (let el = row.parentElement; el; el = el.parentElement) {{
+      const overflow = getComputedStyle(el).overflowY;
+      if (overflow === "auto" || overflow === "scroll") break;  // the scrolling area
+      if (overflow === "hidden") el.style.overflow = "clip";  // clips, but lets it stick
+    }}
+    Object.assign(row.style, {{position: "sticky", top: "0", zIndex: "20",
+                              background: "var(--mantine-color-body, #fff)"}});
+  }};
+  const bar = document.createElement("div");
+  bar.id = "lqrl-stale";
+  bar.setAttribute("role", "alert");
+  bar.style.cssText = "position:fixed;top:0;left:0;right:0;z-index:100000;display:none;" +
+    "background:#b91c1c;color:#fff;font:600 15px sans-serif;padding:8px 12px;text-align:center";
+  document.body.appendChild(bar);
+  let seen = null, at = performance.now();
+  setInterval(() => {{
+    pin();
+    const el = document.querySelector("[data-lqrl-beat]");
+    const beat = el ? el.getAttribute("data-lqrl-beat") : null;
+    const now = performance.now();
+    if (beat !== seen) {{ seen = beat; at = now; }}
+    const stale = (now - at) / 1000;
+    if (stale > {STALE_PAGE_S}) {{
+      bar.textContent = "No update from serve for " + Math.round(stale) + " s: what the " +
+        "console shows may be out of date. Reconnecting… (serve's terminal says why)";
+      bar.style.display = "block";
+    }} else {{
+      bar.style.display = "none";
+    }}
+  }}, 250);
+}})();"""
 
 
 def _deg(v: float) -> str:
@@ -126,12 +192,16 @@ class Console:
         self._lock = threading.RLock()
         self.h: dict = {}  # the active client's handles
         self._last_plan = None
+        self._beat = 0
         server.gui.set_panel_label("lqrl-study — experimenter console")
+        # first, for every page: what it shows until its own controls are built
+        server.gui.add_html(CONNECTING)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 
     # -- who has the console ----------------------------------------------------------------
     def _connect(self, client) -> None:
+        client.gui.add_html("<style>#lqrl-connecting{display:none !important}</style>")
         if self.presence.connect(client):  # built outside any lock: the heartbeat never waits
             self._build(client)
             return
@@ -168,6 +238,8 @@ class Console:
         # make the e-stop large: viser buttons have one size, so style this one by its id
         gui.add_html(f"<style>[id='{h['estop']._impl.uuid}']{{height:4.2em !important;"
                      "font-size:1.35em !important;font-weight:700 !important}</style>")
+        client._websock_connection.queue_message(_messages.RunJavascriptMessage(
+            source=page_script(h["estop"]._impl.uuid)))
         h["reenable"] = gui.add_button("Re-enable the robot", color="orange", disabled=True,
                                        hint="leave the safe state (when its cause is gone)")
         h["reenable"].on_click(lambda _e: self._act(self.desk.reenable))
@@ -176,7 +248,7 @@ class Console:
                 "Restart the simulated robot", disabled=True,
                 hint="when the twin cannot be re-enabled (it fell outside its soft limits)")
             h["restart"].on_click(lambda _e: self._act(self.desk.restart_robot))
-        h["status"] = gui.add_html(_box(["<b>Robot:</b> starting…"], 8.6))
+        h["status"] = gui.add_html(_box(["<b>Robot:</b> starting…"], 8.6) + self._beat_mark())
         h["message"] = gui.add_html(_box([], 4.3))
         tabs = gui.add_tab_group()
         with tabs.add_tab("Session"):
@@ -215,6 +287,11 @@ class Console:
         with self._lock:
             self.h = h
         self.refresh_session()
+
+    def _beat_mark(self) -> str:
+        """A new beat number for the page's staleness check (``page_script``)."""
+        self._beat += 1
+        return f"<span data-lqrl-beat='{self._beat}' hidden></span>"
 
     def _register(self) -> None:
         code = self.h["code"].value.strip()
@@ -272,7 +349,7 @@ class Console:
             return
         trial = self.model.trial_info()
         h["status"].content = status_text(status, frame, trial.get("duration"),
-                                          display_stats)
+                                          display_stats) + self._beat_mark()
         safe = status.get("state") in ("safe", "fault") and status.get("alive", True)
         h["reenable"].disabled = not (safe and not status.get("trial_running"))
         if "restart" in h:
