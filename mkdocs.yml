@@ -53,7 +53,7 @@ plugins:
 
 validation:
   nav:
-    omitted_files: warn
+    omitted_files: info  # a page not in the nav is still built (link it from a page)
     not_found: warn
     absolute_links: warn
   links:

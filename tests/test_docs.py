@@ -26,12 +26,13 @@ def _links(page: Path) -> set[str]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(600)  # ~30 s alone; minutes on a machine busy with other tests
 def test_the_docs_build_strictly(tmp_path):
     env = dict(os.environ, NO_MKDOCS_2_WARNING="1")
     result = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file",
          str(ROOT / "mkdocs.yml"), "--site-dir", str(tmp_path / "site")],
-        capture_output=True, text=True, cwd=ROOT, env=env, timeout=280,
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=580,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-6000:]
     index = (tmp_path / "site" / "index.html").read_text(encoding="utf-8")
