@@ -70,3 +70,34 @@ def test_the_spring_pulls_every_held_joint_and_refuses_infinite_angles():
     assert hand.handle is None and np.all(hand.torque(0.0, x, x, x) == 0.0)
     with pytest.raises(InputError, match="handle"):
         hand.set_handle([0.0, np.inf, 0.0])
+
+
+def _ps_push_on_the_twin(handle_fe_ru):
+    """A training trial of LQR+L on the OpenWrist twin (serve's robot) with the participant's
+    hand on a PS handle 0.4 rad past θ0's c and ``handle_fe_ru`` for FE and RU."""
+    import dataclasses
+
+    from hardware.controller import run_trial
+    from hardware.twin import OpenWristTwin
+    from study.protocol import load_protocol
+
+    protocol = load_protocol()
+    spec = dataclasses.replace(protocol.trial_spec("lqrl", "training"), duration=4.0, ramp=1.0)
+    hand = VirtualSpringParticipant()
+    hand.set_handle([spec.theta0[2] + 0.4, *handle_fe_ru])
+    samples = run_trial(OpenWristTwin(seed=1, dt=spec.dt), spec, participant=hand)
+    return samples, np.asarray(spec.theta0), spec.interaction_threshold
+
+
+def test_on_the_twin_a_ps_handle_pushes_ps_alone_and_lqrl_learns_only_c():
+    samples, theta0, threshold = _ps_push_on_the_twin([np.nan, np.nan])  # FE-RU not held
+    u_h = samples["u_h"]
+    assert u_h[:, 0].max() > threshold  # PS is pushed
+    assert np.abs(u_h[:, 1:]).max() < threshold  # FE and RU are not
+    change = samples["theta"][-1] - theta0
+    assert change[2] > 0.05 and np.all(np.delete(change, 2) == 0.0), change
+    # the FE-RU handle pinned where the drag began (the old display): FE and RU pushed back
+    start = samples["q"][0, 1:]
+    samples, theta0, threshold = _ps_push_on_the_twin(start)
+    assert np.abs(samples["u_h"][:, 1:]).max() > threshold
+    assert np.abs(np.delete(samples["theta"][-1] - theta0, 2)).max() > 0.01
