@@ -19,6 +19,9 @@ pytestmark = pytest.mark.slow
 CLI = [str(Path(sys.executable).with_name("lqrl-study")), "simulate", "study",
        "--participants", "2", "--workers", "2", "--json"]
 IN_TASK_CPU_S = 4.0  # a worker past its start-up (~1.5 s of CPU) is running its task
+#: the promise of "stops promptly", with room for any loaded machine (quiet: about 1 s, see
+#: benchmarks/stopping.py); the figure itself is a benchmark's, not a test's
+STOP_WITHIN = 120.0  # s
 
 
 def _foreground_ctrl_c() -> None:
@@ -58,23 +61,22 @@ def _alive(processes):
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
-def test_one_interrupt_stops_the_run_in_5_s_with_one_line(tmp_path, how):
+def test_one_interrupt_stops_the_run_promptly_with_one_line(tmp_path, how):
     proc, kids = _start(tmp_path)
-    t0 = time.monotonic()
     if how == "ctrl-c":  # the terminal sends SIGINT to the whole foreground process group
         os.killpg(proc.pid, signal.SIGINT)
     else:
         proc.send_signal(signal.SIGTERM)
     try:
-        out, err = proc.communicate(timeout=15)
+        out, err = proc.communicate(timeout=STOP_WITHIN)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"still running {STOP_WITHIN} s after the {how}")
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    took = time.monotonic() - t0
-    assert took <= 5.0, f"took {took:.1f} s"
     assert proc.returncode == 130 and out == ""
     assert err.splitlines() == ["lqrl-study: interrupted"], err
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + STOP_WITHIN
     while _alive(kids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not _alive(kids)

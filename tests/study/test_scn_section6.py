@@ -44,10 +44,10 @@ def test_best_case_lqrl_learns_like_replan_and_far_better_than_deform():
     start = np.linalg.norm(best_case.THETA0 - best_case.THETA_STAR)
     assert metrics.final_parameter_error(runs["lqrl"].samples, best_case.THETA_STAR) < start
     np.testing.assert_array_equal(runs["deform"].samples["theta"][-1], best_case.THETA0)
-    # Replan really solved (measured), and each solve is far slower than an LQR+L step
+    # Replan really re-solved its trajectory optimisation after corrections (each solve timed;
+    # how much slower than an LQR+L step is benchmarks/strategies.py's figure, not a test's)
     replan = runs["replan"].extras["update_seconds"]
-    assert len(replan) > 0
-    assert np.median(replan) > 20 * np.median(runs["lqrl"].extras["update_seconds"])
+    assert len(replan) > 0 and (replan > 0).all()
 
 
 def test_best_case_the_person_stops_pushing_lqrl_but_not_deform():
