@@ -54,8 +54,14 @@ def _python(c, steps, at=None, fault=None):
     return rows
 
 
+def _jit() -> bool:
+    """Whether ``Controller.run`` takes the compiled loop at all (not with LQRL_TICK=python or
+    NUMBA_DISABLE_JIT=1; the comparisons below run ``CompiledTrial`` either way)."""
+    return compiled_tick.TICK == "compiled" and not compiled_tick.numba.config.DISABLE_JIT
+
+
 def _compiled(c, steps, at=None, fault=None):
-    assert compiled_tick.compiled_for(c) or compiled_tick.TICK != "compiled"
+    assert compiled_tick.compiled_for(c) or not _jit()
     trial = compiled_tick.CompiledTrial(c, steps)
     if at is not None:
         trial.run(at)
@@ -89,7 +95,7 @@ def _assert_same(a, b, rows_a, rows_b):
 def test_every_strategy_and_task_gives_the_python_ticks_samples(strategy, task):
     a, steps = _controller(strategy, task)
     b, _ = _controller(strategy, task)
-    assert compiled_tick.compiled_for(b)
+    assert compiled_tick.compiled_for(b) or not _jit()
     rows_a, rows_b = _python(a, steps), _compiled(b, steps)
     assert np.any(rows_a[:, -2].astype(int) & INTERACTING), "the person must push"
     _assert_same(a, b, rows_a, rows_b)
@@ -166,8 +172,7 @@ def test_a_joint_at_its_limit_or_too_fast_trips_both_the_same_way(q0, qd0, cause
 
 def test_controller_run_takes_the_compiled_loop_only_where_it_is_the_same_tick():
     c, _ = _controller("lqrl", "global")
-    assert compiled_tick.compiled_for(c) == (compiled_tick.TICK == "compiled"
-                                             and not compiled_tick.numba.config.DISABLE_JIT)
+    assert compiled_tick.compiled_for(c) == _jit()
     c.robot.reading_fault = lambda r: r
     assert not compiled_tick.compiled_for(c)
 
