@@ -2,11 +2,28 @@
 
 ``playwright install`` cannot download browsers here, so Playwright launches /usr/bin/chromium.
 Without it the browser tests skip — unless LQRL_REQUIRE_BROWSER=1 (CI), where they fail.
-One browser per test module (a software-rendering browser takes most of 2 cores).
+
+The fixtures, for every test module in tests/browser/ (new ones included):
+
+- ``browser``: one headless Chromium context for the whole run (a software-rendering browser
+  takes most of 2 cores to start); every page a test opens with ``open_page`` is closed after
+  it (``_close_pages``), so each test starts with no console tab open.
+- ``served``: one ``lqrl-study serve`` for the whole run (a new one only if it stopped
+  serving), on the short protocol (LQR+L, 5 s trials; plan: training, recorded global,
+  questionnaire). Tests share it, so a test never relies on what an earlier one left: it
+  ``register``s a participant of its own (a fresh code each call), starts that participant's
+  trials with ``run_trial`` (which first takes the robot out of a safe state another test
+  left) and reads only its own trials (``trials(served, code)``). A test that needs another
+  protocol or command line starts its own ``Served`` in a module fixture.
+
+Every browser test is marked ``browser`` and ``slow`` and put in the xdist group "browser":
+with ``-n`` they all run on one worker, one after the other (they share the serve above, and
+two software-rendered browsers at once would starve the 1 kHz loop).
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import shutil
 import signal
@@ -26,6 +43,10 @@ FLAGS = [
     "--disable-component-update", "--disable-sync", "--no-first-run",
 ]
 ROOT = Path(__file__).resolve().parents[2]
+#: s, the longest any one wait of these tests may take: what the page or serve is waited for
+#: comes in well under a second on a quiet machine, but a GUI round trip took over 60 s with
+#: the 2 shared cores at a load of 25-30 (several engineers' tests, each 1 kHz loop spinning)
+PATIENCE = 180.0
 
 
 def pytest_collection_modifyitems(items):
@@ -33,6 +54,8 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if Path(str(item.fspath)).parent == here:
             item.add_marker(pytest.mark.browser)
+            item.add_marker(pytest.mark.slow)
+            item.add_marker(pytest.mark.xdist_group("browser"))
 
 
 def _need_browser() -> None:
@@ -43,9 +66,9 @@ def _need_browser() -> None:
     pytest.skip(f"{CHROMIUM} not installed")
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def browser():
-    """A fresh headless Chromium (its own profile directory) for one test module."""
+    """One headless Chromium (its own profile directory) for the whole run."""
     _need_browser()
     from playwright.sync_api import sync_playwright
 
@@ -56,7 +79,7 @@ def browser():
                 profile, executable_path=CHROMIUM, headless=True, args=FLAGS,
                 viewport={"width": 1280, "height": 800},
             )
-            context.set_default_timeout(60000)  # a shared 2-core machine can be very slow
+            context.set_default_timeout(PATIENCE * 1000)  # every Playwright wait
             try:
                 yield context
             finally:
@@ -116,9 +139,9 @@ class Served:
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
         try:
-            self.console = self._printed_console_url(60.0)
-            wait_http(self.console, 10.0, self.proc)
-            wait_http(self.participant, 10.0, self.proc)
+            self.console = self._printed_console_url(2 * PATIENCE)  # 60-100 s at load 25
+            wait_http(self.console, PATIENCE, self.proc)
+            wait_http(self.participant, PATIENCE, self.proc)
         except Exception:
             self.stop()
             raise
@@ -140,8 +163,14 @@ class Served:
         self.log.flush()
         return (self.data / "serve.log").read_text(errors="replace")
 
-    def stop(self, timeout: float = 15.0) -> int:
-        """Ctrl-C, then wait; kill only if it does not stop in time."""
+    def serving(self) -> bool:
+        """Still running, with a controller (serve says when it could not restart one)."""
+        return self.proc.poll() is None and "could not be started again" not in self.output()
+
+    def stop(self, timeout: float = PATIENCE) -> int:
+        """Ctrl-C, then wait; kill only if it does not stop in time. Once is enough."""
+        if self.log.closed:
+            return self.proc.returncode
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -153,17 +182,28 @@ class Served:
         return self.proc.returncode
 
 
-@pytest.fixture(scope="module")
-def served(tmp_path_factory):
-    """``lqrl-study serve`` on free ports, a fresh data folder and the short protocol (LQR+L,
-    5 s trials, plan: training, recorded global, questionnaire); stopped afterwards."""
-    data = tmp_path_factory.mktemp("serve")
-    protocol = short_protocol(data, duration=5.0, ramp=0.3, drop_tasks=("local", "timing"))
-    s = Served(data, ["--protocol", str(protocol)])
-    try:
-        yield s
-    finally:
+@pytest.fixture(scope="session")
+def _serves():
+    """The ``served`` fixture's serves (one, unless one stopped serving); stopped at the end."""
+    started: list[Served] = []
+    yield started
+    for s in started:
         s.stop()
+
+
+@pytest.fixture
+def served(_serves, tmp_path_factory):
+    """The run's shared ``lqrl-study serve``, on free ports, a fresh data folder and the short
+    protocol (LQR+L, 5 s trials, plan: training, recorded global, questionnaire); each test
+    registers its own participant (``register``). A fresh one is started if the last one no
+    longer serves (the test that saw it stop has failed for that; the rest need not)."""
+    if not _serves or not _serves[-1].serving():
+        if _serves:
+            _serves[-1].stop()  # what is left of it (its servers, a dead controller's files)
+        data = tmp_path_factory.mktemp("serve")
+        protocol = short_protocol(data, duration=5.0, ramp=0.3, drop_tasks=("local", "timing"))
+        _serves.append(Served(data, ["--protocol", str(protocol)]))
+    return _serves[-1]
 
 
 # -- driving the pages ------------------------------------------------------------------------
@@ -173,7 +213,7 @@ def field(page, label: str):
                         "[contains(@class,'mantine-Flex-root')][1]//input")
 
 
-def press(button, timeout: float = 60.0) -> None:
+def press(button, timeout: float = PATIENCE) -> None:
     """Click a GUI button once it is visible and enabled.
 
     Playwright's own wait for a "stable" element needs two animation frames with the same box,
@@ -199,7 +239,7 @@ def _close_pages():
             page.close()
 
 
-def open_page(browser, url: str, timeout: float = 30.0):
+def open_page(browser, url: str, timeout: float = PATIENCE):
     page = browser.new_page()
     _OPEN.append(page)
     page.goto(url)
@@ -207,11 +247,18 @@ def open_page(browser, url: str, timeout: float = 30.0):
     return page
 
 
-def register(console, code: str) -> None:
+_CODES = itertools.count(1)
+
+
+def register(console, code: str | None = None) -> str:
+    """Register a participant from the console and wait until it is theirs; returns the code.
+    Without ``code`` a fresh one (the shared ``served`` keeps every earlier test's
+    participants: a code is registered once)."""
+    code = code or f"B{os.getpid()}x{next(_CODES)}"
     field(console, "New code").fill(code)
     press(console.get_by_role("button", name="Register new participant"))
-    # generous: with ~6 test runs on 2 cores a GUI round trip took 30 s here
-    console.get_by_text(f"Participant: {code}").wait_for(timeout=60000)
+    console.get_by_text(f"Participant: {code}").wait_for()
+    return code
 
 
 def green_pixels(png: bytes) -> int:
@@ -262,45 +309,58 @@ def scene_point(page, x: float, y: float) -> tuple[float, float]:
             box["y"] + box["height"] / 2 - f * (y + 0.08) / 1.9)
 
 
-def trials(served):
+def trials(served, code: str | None = None):
+    """The stored trials in the order they started, of participant ``code`` only if given."""
     from study.store import Store
 
     with Store(served.data / "lqrl-study.sqlite") as store:
-        return store.trials()
+        rows = store.trials().sort_values("trial_id")
+    if code is not None:
+        rows = rows[rows["participant"] == code]
+    return rows.reset_index(drop=True)
+
+
+def trial_running(served) -> bool:
+    """Whether the newest stored trial is still running (stored "incomplete")."""
+    rows = trials(served)
+    return len(rows) > 0 and rows["status"].iloc[-1] == "incomplete"
 
 
 def make_ready(console) -> None:
-    """Leave the robot's safe state if it is in it (a loaded 2-core machine can stall the loop
-    past the supervisor's 10 ms): re-enable, or restart the twin if that is refused."""
+    """Leave the robot's safe state if it is in it (an earlier test's e-stop or closed console,
+    or a loaded 2-core machine stalling the loop past the supervisor's limit): re-enable, or
+    restart the twin if that is refused. The console's live status decides (the Re-enable
+    button is enabled exactly while the robot is safe)."""
     reenable = console.get_by_role("button", name="Re-enable the robot")
     restart = console.get_by_role("button", name="Restart the simulated robot")
     console.get_by_text("Loop:").first.wait_for()  # the live status has arrived
-    time.sleep(0.5)
+    time.sleep(0.5)  # the status line and the buttons come in the same refresh (8 Hz)
     if not reenable.is_enabled():
         return
     reenable.click(force=True)
-    if wait_until(lambda: not reenable.is_enabled(), 3):
+    if wait_until(lambda: not reenable.is_enabled(), PATIENCE / 6):
         return
     for _ in range(3):  # a fresh twin can stall again while the machine is this busy
         press(restart)
-        if wait_until(lambda: not reenable.is_enabled(), 10):
+        if wait_until(lambda: not reenable.is_enabled(), PATIENCE / 3):
             return
     raise AssertionError("the robot stays in its safe state")
 
 
 def run_trial(console, served, start_label: str, during=None, attempts: int = 4):
     """Start the next trial from the console and wait for it to end; a trial the supervisor
-    aborted (loop stall under load) is redone. ``during()`` runs once it has started.
-    Returns the stored trial row of the complete attempt."""
+    aborted (a loop stall under load) is redone. ``during()`` runs once the trial is stored as
+    started (``trial_running(served)`` says whether it still runs). Returns the stored trial
+    row of the complete attempt."""
     for _ in range(attempts):
         before = len(trials(served))
         make_ready(console)
         press(console.get_by_role("button", name=start_label))
-        assert wait_until(lambda n=before: len(trials(served)) > n, 60, 0.3), \
+        assert wait_until(lambda n=before: len(trials(served)) > n, PATIENCE, 0.3), \
             "the trial did not start"
         if during is not None:
             during()
-        assert wait_until(lambda: trials(served)["status"].iloc[-1] != "incomplete", 30, 0.5)
+        assert wait_until(lambda: not trial_running(served), PATIENCE, 0.3), "the trial did not end"
         last = trials(served).iloc[-1]
         if last["status"] == "complete":
             return last

@@ -2,9 +2,8 @@
 shows the trial (the correct trajectory appears), the θ and u_h plots appear, and the time
 scrubber moves the robot marker."""
 
-import time
-
 from br_helpers import (
+    PATIENCE,
     blue_centroid,
     green_pixels,
     open_page,
@@ -24,21 +23,21 @@ def _plane_shot(page) -> bytes:
 
 def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, served):
     console = open_page(browser, served.console)
-    register(console, "P01")
+    register(console)
     trial_id = int(run_trial(console, served, "Start familiarisation trial")["trial_id"])
     console.get_by_role("tab", name="Review").click()
     assert green_pixels(_plane_shot(console)) < 30, "the idle live view draws no trajectory"
-    trial = console.get_by_role("combobox", name="Stored trial")  # the newest is picked
-    assert wait_until(lambda: trial.input_value().endswith(f"complete (#{trial_id})"), 60), \
+    trial = console.get_by_role("combobox", name="Stored trial")  # the newest of this participant
+    assert wait_until(lambda: trial.input_value().endswith(f"complete (#{trial_id})"), PATIENCE), \
         trial.input_value()
     press(console.get_by_role("button", name="Review this trial"))
-    console.get_by_text("Reviewing").first.wait_for(timeout=60000)
+    console.get_by_text("Reviewing").first.wait_for()
     # the plots: uPlot's charts, one for θ against θ*, one for u_h
-    assert wait_until(lambda: console.locator(".uplot").count() >= 2, 60), "no plots"
-    console.get_by_text("θ(t) against θ* (dashed)").first.wait_for(timeout=30000)
-    console.get_by_text("smoothness (SPARC)").first.wait_for(timeout=30000)
+    assert wait_until(lambda: console.locator(".uplot").count() >= 2, PATIENCE), "no plots"
+    console.get_by_text("θ(t) against θ* (dashed)").first.wait_for()
+    console.get_by_text("smoothness (SPARC)").first.wait_for()
     # the scene: the trial's correct trajectory is drawn
-    assert wait_until(lambda: green_pixels(_plane_shot(console)) > 200, 60), \
+    assert wait_until(lambda: green_pixels(_plane_shot(console)) > 200, PATIENCE), \
         "the review's scene does not show the trial"
     start = blue_centroid(_plane_shot(console))
     assert start is not None, "no robot marker in the review's scene"
@@ -50,6 +49,4 @@ def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, se
         now = blue_centroid(_plane_shot(console))
         return now is not None and abs(now[0] - start[0]) + abs(now[1] - start[1]) > 10
 
-    assert wait_until(moved, 60, 0.5), "the scrubber did not move the robot marker"
-    time.sleep(0.2)
-    console.close()
+    assert wait_until(moved, PATIENCE, 0.5), "the scrubber did not move the robot marker"
