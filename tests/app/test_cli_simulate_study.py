@@ -39,7 +39,7 @@ def _start(data: Path) -> tuple[subprocess.Popen, list[psutil.Process]]:
     line = proc.stderr.readline()  # the engine's line: the cluster is up
     assert "simulating on Dask" in line, line + proc.stderr.read()
     parent = psutil.Process(proc.pid)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # a loaded 2-core machine takes minutes to get there
     while time.monotonic() < deadline:
         kids = parent.children(recursive=True)
         if sum(_cpu(k) >= IN_TASK_CPU_S for k in kids) >= 2:
