@@ -153,7 +153,7 @@ class _Writer:
         synthetic = bool(people["synthetic"].any())
         self._description(synthetic)
         self._participants(people)
-        n_files, self.measures = 0, []
+        n_files, self.measures, self.tasks_run = 0, [], set()
         for store, trials in zip(stores, attempts, strict=True):
             n_files += self._motion(store, trials)
             self._questionnaire(store)
@@ -213,7 +213,7 @@ class _Writer:
                   "trial_type": {"Description": "what happened", "Levels": EVENT_TYPES},
                   "detail": {"Description": "the event's detail in words, as stored"},
                   "StimulusPresentation": self.presentation}
-        for task in self.protocol.tasks:
+        for task in sorted(self.tasks_run):  # a sidecar without a data file is an error
             (self.root / f"task-{bids.label(task)}_events.json").write_text(_json(events))
 
     # -- the derivative dataset ----------------------------------------------------------
@@ -283,6 +283,7 @@ class _Writer:
             scans = []
             for row in mine.sort_values(["step", "attempt"]).itertuples():
                 key = (row.task, row.strategy)
+                self.tasks_run.add(row.task)
                 runs[key] = runs.get(key, 0) + 1
                 stem = bids.motion_stem(sub, row.task, row.strategy, runs[key])
                 samples = store.samples(int(row.trial_id))

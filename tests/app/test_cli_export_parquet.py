@@ -15,7 +15,7 @@ from app import lsl
 from app.cli import main
 from hardware.participants import ActualParticipant
 from hardware.sim import LinearJoints
-from study.codebook import codebook, plot_label, sample_columns
+from study.codebook import SAMPLE_FLAGS, codebook, plot_label, sample_columns
 from study.protocol import load_protocol
 from study.session import InProcessRunner, SessionManager
 from study.store import Store
@@ -55,9 +55,14 @@ def test_parquet_has_the_csvs_columns_and_dtypes(exported):
     trials = pd.read_parquet(parquet / "trials.parquet")
     assert len(trials) == 1 and trials["samples_file"].iloc[0].endswith(".parquet")
     (sample_csv,) = (csv / "samples").iterdir()
-    a = pd.read_csv(sample_csv)
     b = pd.read_parquet(parquet / "samples" / sample_csv.name.replace(".csv", ".parquet"))
-    assert list(a.columns) == list(b.columns) and list(a.dtypes) == list(b.dtypes)
+    flags = {name for name, _, _ in SAMPLE_FLAGS}
+    assert {c: str(t) for c, t in b.dtypes.items()} == {
+        c: "int64" if c in flags else "float64" for c in b.columns}
+    # the CSV's numbers, read as the codebook types them (a column of whole numbers, such as
+    # a velocity that stays 0, would otherwise be guessed int64 from its text)
+    a = pd.read_csv(sample_csv, dtype=dict(b.dtypes))
+    assert list(a.columns) == list(b.columns)
     pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-8)  # CSV: 9 digits
 
 
