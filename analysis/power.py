@@ -150,20 +150,19 @@ def _names(raw: dict, key: str, where: str) -> list[str]:
 
 
 def _short(value) -> str:
+    """``repr(value)`` cut to at most 80 characters."""
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _numbers(value, count: int, what: str) -> np.ndarray:
     ok = (isinstance(value, list) and len(value) == count
-          and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value))
+          and all(isinstance(x, int | float) and not isinstance(x, bool)
+                  and abs(x) <= MAX_MAGNITUDE for x in value))
     if not ok or not np.all(np.isfinite(np.asarray(value, dtype=float))):
-        raise InputError(f"{what}: expected {count} finite numbers, got {_short(value)}")
-    values = np.asarray(value, dtype=float)
-    if np.any(np.abs(values) > MAX_MAGNITUDE):
-        raise InputError(f"{what}: expected numbers within ±{MAX_MAGNITUDE:g}, got "
-                         f"{_short(value)}")
-    return values
+        raise InputError(f"{what}: expected {count} finite numbers within "
+                         f"±{MAX_MAGNITUDE:g}, got {_short(value)}")
+    return np.asarray(value, dtype=float)
 
 
 def _per_task(raw, tasks, strategies, what: str) -> np.ndarray:
@@ -366,16 +365,17 @@ def check_settings(participants, sims: int, alpha: float, target: float,
         raise InputError(f"--participants: every N must be >= {MIN_N} (the RM-ANOVA's "
                          f"sphericity test needs it), got {_short(list(participants))}")
     if ns[-1] > MAX_N:
-        raise InputError(f"--participants: every N must be <= {MAX_N}, got {ns[-1]} (a chunk "
-                         f"of {CHUNK} datasets of the paper's 3 × 3 design would need "
-                         f"{chunk_bytes(ns[-1], 9) / 2**30:,.1f} GiB)")
+        need = float(chunk_bytes(min(ns[-1], 10**100), 9) // 2**30)
+        raise InputError(f"--participants: every N must be <= {MAX_N}, got {_short(ns[-1])} "
+                         f"(a chunk of {CHUNK} datasets of the paper's 3 × 3 design would need "
+                         f"{need:,.0f} GiB)" if need < 1e6 else f"{need:.1e} GiB)")
     if len(ns) > 50:
         raise InputError(f"--participants: at most 50 values of N, got {len(ns)}")
     if sims < 1:
         raise InputError(f"--sims must be >= 1, got {sims}")
     if sims > MAX_SIMS:
         raise InputError(f"--sims must be <= {MAX_SIMS:,} datasets per N (Monte Carlo SE "
-                         f"< 0.0016 already), got {sims:,}")
+                         f"< 0.0016 already), got {_short(sims)}")
     if not 0 < alpha < 1:
         raise InputError(f"--alpha must be between 0 and 1, got {alpha}")
     if not 0 < target < 1:

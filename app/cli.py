@@ -8,6 +8,7 @@ from __future__ import annotations
 import _thread
 import argparse
 import importlib
+import math
 import signal
 import sys
 import threading
@@ -19,27 +20,41 @@ SCENARIOS = ("best-case", "observation-model", "hypothesis-space", "study")
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, no usage dump
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
-def _number(cast, minimum, what: str, strict: bool = False):
-    """An argparse type: ``cast`` of the text, at least (or, strict, above) ``minimum``."""
+def one_line(text: str, limit: int = 300) -> str:
+    """``text`` as one printable line (control characters escaped) of at most ``limit``
+    characters: what a person typed is echoed back, whatever it holds."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _number(cast, minimum, what: str, strict: bool = False, maximum=None):
+    """An argparse type: ``cast`` of the text, finite, at least (or, strict, above)
+    ``minimum`` and at most ``maximum``."""
     def parse(text: str):
+        shown = text if len(text) <= 40 else text[:37] + "..."
         try:
             value = cast(text)
         except ValueError:
             kind = "a whole number" if cast is int else "a number"
-            raise argparse.ArgumentTypeError(f"{what} must be {kind}, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"{what} must be {kind}, got {shown!r}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{what} must be a finite number, got {shown}")
         if not (value > minimum if strict else value >= minimum):
             sign = ">" if strict else ">="
-            raise argparse.ArgumentTypeError(f"{what} must be {sign} {minimum}, got {text}")
+            raise argparse.ArgumentTypeError(f"{what} must be {sign} {minimum}, got {shown}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"{what} must be <= {maximum}, got {shown}")
         return value
     return parse
 
 
-_seed = _number(int, 0, "seed")
+_seed = _number(int, 0, "seed", maximum=2**32 - 1)  # numpy's and SQLite's integers hold it
 _positive_int = _number(int, 1, "the value")
 _positive_float = _number(float, 0, "the value", strict=True)
+_port = _number(int, 1, "the port", maximum=65535)
 
 
 def _person_change(text: str) -> tuple[str, tuple[float, float]]:
@@ -126,8 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", choices=("twin", "openwrist"), default="twin")
     s.add_argument("--data", default="data", help="data folder (default: data/)")
     s.add_argument("--protocol", default=None, help="protocol TOML file (default: the paper's)")
-    s.add_argument("--console-port", type=int, default=8080)
-    s.add_argument("--participant-port", type=int, default=8081)
+    s.add_argument("--console-port", type=_port, default=8080)
+    s.add_argument("--participant-port", type=_port, default=8081)
     s.add_argument("--participant-host", default="127.0.0.1",
                    help="interface for the participant display (console is always 127.0.0.1)")
     s.add_argument("--console-token-file", default=None, metavar="PATH",
@@ -158,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="measure strategy steps, or the 1 kHz loop with --loop")
     b.add_argument("--loop", action="store_true", help="the controller loop at 1 kHz")
-    b.add_argument("--seconds", type=_positive_float, default=5.0, help="(loop) per condition")
+    b.add_argument("--seconds", type=_number(float, 0, "--seconds", strict=True, maximum=3600),
+                   default=5.0, help="(loop) per condition, at most 3600")
     b.add_argument("--json", action="store_true")
 
     e = sub.add_parser("export", help="write a study's records as tidy CSV")
@@ -283,10 +299,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(_load(_handler(args)).run(args) or 0)
     except InputError as exc:
-        print(f"lqrl-study: error: {exc}", file=sys.stderr)
+        print(f"lqrl-study: error: {one_line(str(exc), 2000)}", file=sys.stderr)
         return 2
     except Fault as exc:  # not the person's mistake: something the command relied on failed
-        print(f"lqrl-study: fault: {exc}", file=sys.stderr)
+        print(f"lqrl-study: fault: {one_line(str(exc), 2000)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("lqrl-study: interrupted", file=sys.stderr)

@@ -51,6 +51,10 @@ AXES = np.eye(3)[[0, 2, 1]]  # each joint's axis in its own link's frame: x, z, 
 
 #: the model as the compiled kernels take it (``hardware.layout``): each link's inertia about
 #: the wrist centre in its frame (xx, yy, zz, xy, xz, yz), m·p, the rotor inertias, g
+#: the ranges a wrist-sized device's parameters lie in, far beyond the OpenWrist's (checked in
+#: ``WristModel.__post_init__``, the one place): kg, m, kg·m², kg·m², m/s²
+BOUNDS = {"mass": 100.0, "com": 1.0, "inertia": 10.0, "rotor": 10.0, "gravity": 100.0}
+
 MODEL_PARAMS = np.dtype([("inertia", "f8", (3, 6)), ("mp", "f8", (3, 3)), ("rotor", "f8", (3,)),
                          ("gravity", "f8")])
 
@@ -90,8 +94,13 @@ class WristModel:
                                  f"got {value!r}")
         if min(self.mass) <= 0 or np.min(self.inertia) < 0 or min(self.rotor) < 0:
             raise InputError("wrist model: masses must be > 0 kg, inertias >= 0 kg·m²")
-        if not (math.isfinite(self.gravity) and self.gravity >= 0):
-            raise InputError(f"wrist model: gravity must be >= 0 m/s², got {self.gravity}")
+        if not (math.isfinite(self.gravity) and 0 <= self.gravity <= BOUNDS["gravity"]):
+            raise InputError(f"wrist model: gravity must be >= 0 m/s² and at most "
+                             f"{BOUNDS['gravity']:g}, got {self.gravity}")
+        for name, limit in BOUNDS.items():
+            if name != "gravity" and np.max(np.abs(getattr(self, name))) > limit:
+                raise InputError(f"wrist model: {name} must be within ±{limit:g} (SI units), "
+                                 f"got {getattr(self, name)!r}")
 
     @classmethod
     def of(cls, model: WristModel | str | Path | None) -> WristModel:
@@ -112,6 +121,10 @@ class WristModel:
             raise InputError(f"wrist model {path}: cannot read it ({exc.strerror})") from None
         except tomllib.TOMLDecodeError as exc:
             raise InputError(f"wrist model {path}: not valid TOML ({exc})") from None
+        except RecursionError:
+            raise InputError(f"wrist model {path}: not valid TOML (nested too deeply)") from None
+        except UnicodeDecodeError:
+            raise InputError(f"wrist model {path}: not UTF-8 text") from None
         unknown = set(raw) - {"gravity", *LINKS}
         if unknown:
             raise InputError(f"wrist model {path}: unknown key(s) {sorted(unknown)}; "
@@ -127,11 +140,12 @@ class WristModel:
             for key, value in table.items():
                 per_link[key][k] = value
         try:
-            return replace(base, gravity=float(raw.get("gravity", base.gravity)),
-                           mass=tuple(float(v) for v in per_link["mass"]),
-                           com=tuple(tuple(float(x) for x in c) for c in per_link["com"]),
-                           inertia=tuple(tuple(float(x) for x in i) for i in per_link["inertia"]),
-                           rotor=tuple(float(v) for v in per_link["rotor"]))
+            return replace(base, gravity=_number(raw.get("gravity", base.gravity)),
+                           mass=tuple(_number(v) for v in per_link["mass"]),
+                           com=tuple(tuple(_number(x) for x in c) for c in per_link["com"]),
+                           inertia=tuple(tuple(_number(x) for x in i)
+                                         for i in per_link["inertia"]),
+                           rotor=tuple(_number(v) for v in per_link["rotor"]))
         except InputError as exc:
             raise InputError(f"{path}: {exc}") from None
         except (TypeError, ValueError):
@@ -156,6 +170,16 @@ class WristModel:
         rec["rotor"] = self.rotor
         rec["gravity"] = self.gravity
         return np.frombuffer(rec.tobytes(), dtype=np.float64).copy()
+
+
+def _number(value) -> float:
+    """A TOML number as a float; TypeError for anything else (a string, a boolean, a table)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer too large for a float: refused as not finite
+        return math.inf
 
 
 # --- the equations of record ----------------------------------------------------------------

@@ -232,7 +232,9 @@ class _Reader:
         self.source = source
 
     def fail(self, key: str, what: str):
-        raise InputError(f"{self.source}: key '{key}': {what}")
+        if len(what) > MAX_TEXT // 2:  # a value echoed back stays a readable line
+            what = what[:MAX_TEXT // 2 - 3] + "..."
+        raise InputError(f"{self.source}: key '{key[:MAX_NAME * 2]}': {what}")
 
     def table(self, data: dict, key: str, allowed: set[str] | None = None,
               required: bool = True) -> dict:
@@ -256,7 +258,7 @@ class _Reader:
             self.fail(key, "missing")
         if isinstance(value, bool) or not isinstance(value, int | float):
             self.fail(key, f"expected a number, got {value!r}")
-        value = float(value)
+        value = _float(value)
         if not math.isfinite(value):
             self.fail(key, "must be finite")
         if positive and value <= 0:
@@ -302,7 +304,7 @@ class _Reader:
                 or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
             got = (f"{len(value)}" if isinstance(value, list) else repr(value)[:40])
             self.fail(key, f"expected a list of {length} numbers, got {got}")
-        arr = np.asarray(value, dtype=float)
+        arr = np.array([_float(v) for v in value])
         if not np.all(np.isfinite(arr)):
             self.fail(key, "values must be finite")
         if positive and np.any(arr <= 0):
@@ -317,7 +319,7 @@ class _Reader:
         if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
             try:
                 arr = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 self.fail(key, "rows must be lists of numbers")
             if arr.shape != (size, size):
                 self.fail(key, f"expected a {size}x{size} matrix, got shape {arr.shape}")
@@ -331,6 +333,14 @@ class _Reader:
 
 
 _MISSING = object()
+
+
+def _float(value: int | float) -> float:
+    """A TOML number as a float: an integer too large for one becomes inf (refused as such)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
 
 
 def _get(data: dict, key: str, default=None):
@@ -392,6 +402,9 @@ def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int,
 def parse_protocol(raw: dict, source: str) -> Protocol:
     """A Protocol from parsed TOML (or a stored ``to_dict()``); errors name ``source`` and key."""
     r = _Reader(source)
+    if not isinstance(raw, dict):
+        raise InputError(f"{source}: expected the tables of a protocol (study, cost, plant, "
+                         f"tasks, ...), got {type(raw).__name__}")
     top = set(raw) - {"study", "cost", "plant", "tasks", "strategies", "questionnaire"}
     if top:
         r.fail(sorted(top)[0], "unknown section; allowed: study, cost, plant, tasks, "
