@@ -10,9 +10,9 @@ from analysis import figures
 def test_a_dollar_in_a_label_is_drawn_as_text():
     fig, ax = plt.subplots()
     ax.bar(["$x", "a $5 task"], [1.0, 2.0])
-    ax.set_title("Task 1 ($x")  # an unbalanced $: mathtext's ParseSyntaxException
-    ax.legend(["It cost me $5 of $effort"])
+    ax.set_title("Task $\\foo$")  # mathtext: a parse error (ValueError)
+    ax.legend(["It cost me $5 of $effort"])  # mathtext: drawn as math, the $ gone
     rendered = figures.render(fig)
     svg = rendered["svg"].decode()
-    assert "Task 1 ($x" in svg and "It cost me $5 of $effort" in svg
+    assert "Task $\\foo$" in svg and "It cost me $5 of $effort" in svg
     assert rendered["png"].startswith(b"\x89PNG")
