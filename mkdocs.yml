@@ -69,6 +69,7 @@ nav:
       - Analysing a study: guide/analyst.md
       - Planning a study: guide/planning.md
       - The lab (LSL): guide/lab.md
+      - Sharing the data (BIDS, Parquet): sharing.md
   - Reference:
       - The method, equation by equation: method.md
       - The protocol file: reference/protocol.md
