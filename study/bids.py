@@ -4,7 +4,7 @@
 which answers the same read calls as ``study.store.Store`` (protocol, participants, trials,
 samples, answers), so the analysis of an exported dataset is the analysis of its study file.
 
-The layout (docs/guide/sharing.md says why each concept sits where it does):
+The layout (docs/sharing.md says why each concept sits where it does):
 
 - ``sub-<label>/motion/sub-<label>_task-<task>_tracksys-<robot>_acq-<strategy>_run-<n>_motion.tsv``
   one file per trial attempt (familiarisation and recorded, every status), its columns the
@@ -20,7 +20,6 @@ The layout (docs/guide/sharing.md says why each concept sits where it does):
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -157,7 +156,3 @@ class BidsStudy:
                          for i in items if i in r and not pd.isna(r[i])]
         return pd.DataFrame(rows, columns=["participant", "strategy", "item", "reverse", "value",
                                            "synthetic", "topic"])
-
-
-def read_description(folder: Path) -> dict:
-    return json.loads((Path(folder) / DESCRIPTION).read_text())
