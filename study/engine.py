@@ -24,9 +24,12 @@ starts, and the worker processes inherit that mask (it survives fork and exec): 
 process sees Ctrl-C. A Ctrl-C or SIGTERM that came during the start is delivered as soon as
 the cluster is up. Ctrl-C inside ``map`` cancels the futures, closes the cluster (its nannies
 end the worker processes) and raises ``EngineStopped``. If this process is killed outright
-(SIGKILL), each local worker sees the pipe from its parent close and exits at once
-(distributed's ``AsyncProcess``), so nothing is left behind. On a cluster started elsewhere
-a task already running finishes on its worker and its result is dropped.
+(SIGKILL), each local worker is killed with it: on Linux every worker process asks the kernel
+for SIGKILL when its parent dies (``die_with_parent``, ``prctl(PR_SET_PDEATHSIG)``), since a
+worker inside a compiled trial holds the GIL for seconds and distributed's own watch of the
+parent's pipe (``AsyncProcess``) cannot run then; so nothing is left behind (no worker, and
+their semaphores in /dev/shm are then released by their resource trackers). On a cluster
+started elsewhere a task already running finishes on its worker and its result is dropped.
 """
 
 from __future__ import annotations
@@ -50,6 +53,34 @@ WORKER_TIMEOUT = 30.0  # s to wait for that scheduler's first worker, or for one
 WATCH = 1.0  # s between checks that the cluster still has workers while tasks run
 STOP_GRACE = 0.5  # s a stopped local worker has to end its task before it is terminated
 SCHEMES = ("tcp", "tls")  # the transports lqrl-study connects by
+
+
+def die_with_parent() -> None:
+    """Linux: have the kernel SIGKILL this process when the thread that started it ends
+    (``prctl(PR_SET_PDEATHSIG, SIGKILL)``); elsewhere nothing. Called from a worker's main
+    thread; a parent already gone by then (re-parented to init) ends it at once."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    parent = os.getppid()
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _die_with_parent_plugin():
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class DieWithParent(WorkerPlugin):
+        """Runs ``die_with_parent`` in each local worker process as it joins."""
+
+        name = "lqrl-study-die-with-parent"
+
+        def setup(self, worker) -> None:
+            die_with_parent()
+
+    return DieWithParent()
 
 
 def usable_cores() -> int:
@@ -154,6 +185,7 @@ class Engine:
                 # on 8787 by default: keep it on loopback, on a free port
                 scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             self.client = Client(self.cluster)
+            self.client.register_plugin(_die_with_parent_plugin())  # also on workers started later
         finally:
             if main:  # a Ctrl-C pressed meanwhile is delivered here, as KeyboardInterrupt
                 signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
