@@ -13,6 +13,10 @@ from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store
 
+#: s, the bound of every wait for a condition here (met in milliseconds on a quiet machine; a
+#: 2-core machine at a load of 25 took over 3 s)
+PATIENCE = 120.0
+
 
 @pytest.fixture
 def app(tmp_path, protocol_file):
@@ -31,7 +35,7 @@ def app(tmp_path, protocol_file):
     store.close()
 
 
-def _finish(app, timeout=5.0):
+def _finish(app, timeout=PATIENCE):
     assert wait_for(lambda: app.desk.session.state != "running", timeout)
 
 
@@ -57,7 +61,7 @@ def test_a_trial_is_stored_whole_and_the_session_moves_on(app):
 def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
     app.desk.register("P02")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
     app.desk.abort()
     view = app.model.session_view()
     assert "attempt 2" in view["start_label"]
@@ -72,9 +76,9 @@ def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
 def test_controller_dying_mid_trial_marks_it_and_the_study_goes_on(app):
     app.desk.register("P03")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
     app.made[-1].die()
-    assert wait_for(lambda: len(app.made) == 2, 3)
+    assert wait_for(lambda: len(app.made) == 2, PATIENCE)
     assert list(app.store.trials()["status"]) == ["aborted"]
     assert "stopped unexpectedly" in app.model.session_view()["next"]
     app.desk.start_next()  # the new controller runs the redo
@@ -98,7 +102,7 @@ def test_closing_the_console_mid_trial_makes_the_robot_safe(app):
 def test_stopping_serve_mid_trial_stores_it_marked(app):
     app.desk.register("P05")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
     app.shutdown("serve stopped (Ctrl-C)")
     trials = app.store.trials()
     assert list(trials["status"]) == ["aborted"]
@@ -140,7 +144,7 @@ def test_the_twin_can_be_restarted_between_trials_but_not_during_one(app):
 def test_a_controller_gone_while_serve_stops_is_not_restarted(app):
     app.desk.register("P08")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
     app.made[-1].die()  # the controller goes as serve stops
     app.shutdown("stopped by the experimenter")
     app.recorder.round()  # a recorder round that comes late
@@ -164,8 +168,9 @@ def test_a_controller_that_cannot_be_started_again_is_reported_once(tmp_path, pr
     a.start()
     try:
         made[0].die()
-        assert wait_for(lambda: len(made) == 2, 3)
-        assert wait_for(lambda: "could not be started again" in a.model.session_view()["next"], 3)
+        assert wait_for(lambda: len(made) == 2, PATIENCE)
+        assert wait_for(lambda: "could not be started again" in a.model.session_view()["next"],
+                        PATIENCE)
         time.sleep(0.5)  # ten recorder rounds: no retry loop
         assert len(made) == 2 and len(logged) == 1 and "the card is gone" in logged[0]
     finally:
