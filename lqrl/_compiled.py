@@ -212,7 +212,7 @@ def share_tick(K, xi, x, u_h, t, share, u_r):
     else:
         since = t - s["last"] - s["quiet"]
         ramp = s["ramp"]
-        s["scale"] = 1.0 if since >= ramp else max(0.0, since / ramp)
+        s["scale"] = 1.0 if since >= ramp else (0.0 if since <= 0.0 else since / ramp)
     eq12(K, xi, x, s["scale"], u_r)
     return True
 

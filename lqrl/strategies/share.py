@@ -28,7 +28,8 @@ def share_tick(K, xi, x, u_h, t, share, u_r) -> bool:
         s["last"], s["scale"] = t, 0.0
     else:
         since = t - s["last"] - s["quiet"]
-        s["scale"] = 1.0 if since >= s["ramp"] else max(0.0, since / s["ramp"])
+        # ramp = 0: back to full at once (never a division by it)
+        s["scale"] = 1.0 if since >= s["ramp"] else (0.0 if since <= 0.0 else since / s["ramp"])
     eq12(K, xi, x, s["scale"], u_r)
     return True
 
@@ -48,11 +49,10 @@ class Share(Strategy):
 
     def __init__(self, family, theta0, gain, threshold=0.01, quiet=1.0, ramp=2.5):
         self.threshold, self.quiet, self.ramp = float(threshold), float(quiet), float(ramp)
-        if not (self.ramp > 0 and self.quiet >= 0 and self.threshold >= 0) or not all(
+        if not (self.ramp >= 0 and self.quiet >= 0 and self.threshold >= 0) or not all(
                 map(math.isfinite, (self.threshold, self.quiet, self.ramp))):
-            raise InputError(f"share: ramp must be > 0 s (share_tick divides by it), quiet and "
-                             f"threshold finite and >= 0; got ramp={ramp}, quiet={quiet}, "
-                             f"threshold={threshold}")
+            raise InputError(f"share: ramp, quiet and threshold must be finite and >= 0; "
+                             f"got ramp={ramp}, quiet={quiet}, threshold={threshold}")
         super().__init__(family, theta0, gain)
 
     def reset(self, t0: float = 0.0) -> None:

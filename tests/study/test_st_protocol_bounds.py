@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lqrl.errors import InputError
-from lqrl.strategies.share import Share
+from lqrl.strategies.share import Share, share_tick
 from lqrl.trajectories import WristFamily
 from study.protocol import load_protocol, parse_protocol
 
@@ -67,9 +67,17 @@ def test_text_with_dollars_and_comparisons_is_plain_text_and_kept():
     assert p.questionnaire[0].text.startswith("It cost me $5") and "$x" in p.tasks
 
 
-def test_share_refuses_a_ramp_it_would_divide_by():
+def test_share_with_no_ramp_returns_to_full_gains_at_once_and_refuses_nan():
+    """ramp = 0 (Section 6.2's Share) never divides by it: zero gains while held and for the
+    quiet time, full gains right after (the Python kernel; the compiled one is checked equal
+    in tests/lqrl)."""
     gain = np.zeros((3, 6))
-    with pytest.raises(InputError, match="ramp must be > 0"):
-        Share(WristFamily(), np.zeros(7), gain, ramp=0.0)
-    with pytest.raises(InputError, match="ramp must be > 0"):
+    share = Share(WristFamily(), np.zeros(7), gain, quiet=0.5, ramp=0.0)
+    s = share._share[0]
+    s["last"] = 1.0
+    for t, scale in [(1.2, 0.0), (1.5, 1.0), (2.0, 1.0)]:
+        assert share_tick(gain, np.zeros(6), np.zeros(6), np.zeros(3), t, share._share,
+                          np.zeros(3))
+        assert s["scale"] == scale
+    with pytest.raises(InputError, match="finite and >= 0"):
         Share(WristFamily(), np.zeros(7), gain, quiet=float("nan"))
