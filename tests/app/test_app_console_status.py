@@ -142,8 +142,14 @@ def test_serve_says_it_is_starting_before_its_modules_load(monkeypatch, capsys, 
         raise InputError("stopped here by the test")
 
     monkeypatch.setattr(cli, "_load", load)
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # a person at a terminal
     assert cli.main(["serve", "--data", str(tmp_path)]) == 2
     assert said_before and said_before[0].startswith("lqrl-study serve: starting"), said_before
+    capsys.readouterr()
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False)  # piped: only the error's line
+    assert cli.main(["serve", "--data", str(tmp_path)]) == 2
+    assert said_before[1] == ""
+    assert capsys.readouterr().err.count("\n") == 1
 
 
 def test_simulate_study_shows_participants_done_and_time_left(capsys):

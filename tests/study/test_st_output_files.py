@@ -26,10 +26,11 @@ DESIGNS = Path(__file__).resolve().parents[2] / "analysis" / "designs"
 
 @pytest.fixture(scope="module")
 def simulated_folder(tmp_path_factory):
-    """A folder with a study of two simulated participants of the tiny protocol."""
+    """A folder with a study of three simulated participants of the tiny protocol (the fewest
+    analyze accepts)."""
     root = tmp_path_factory.mktemp("sim")
     (root / "tiny.toml").write_text(to_toml(tiny_dict()))
-    assert main(["simulate", "study", "--participants", "2", "--seed", "3", "--workers", "1",
+    assert main(["simulate", "study", "--participants", "3", "--seed", "3", "--workers", "1",
                  "--recorded-only", "--protocol", str(root / "tiny.toml"),
                  "--data", str(root / "data")]) == 0
     return root / "data"
