@@ -23,10 +23,13 @@ def _plane_shot(page) -> bytes:
 
 def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, served):
     console = open_page(browser, served.console)
-    register(console)
+    code = register(console)
     trial_id = int(run_trial(console, served, "Start familiarisation trial")["trial_id"])
     console.get_by_role("tab", name="Review").click()
     assert green_pixels(_plane_shot(console)) < 30, "the idle live view draws no trajectory"
+    # the shared serve holds earlier tests' participants too: pick this test's own
+    console.get_by_role("combobox", name="Review participant").click()
+    console.get_by_role("option", name=code, exact=True).click()
     trial = console.get_by_role("combobox", name="Stored trial")  # the newest of this participant
     assert wait_until(lambda: trial.input_value().endswith(f"complete (#{trial_id})"), PATIENCE), \
         trial.input_value()
@@ -34,7 +37,7 @@ def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, se
     console.get_by_text("Reviewing").first.wait_for()
     # the plots: uPlot's charts, one for θ against θ*, one for u_h
     assert wait_until(lambda: console.locator(".uplot").count() >= 2, PATIENCE), "no plots"
-    console.get_by_text("θ(t) against θ* (dashed)").first.wait_for()
+    console.get_by_text("θ(t) against θ*").first.wait_for()
     console.get_by_text("smoothness (SPARC)").first.wait_for()
     # the scene: the trial's correct trajectory is drawn
     assert wait_until(lambda: green_pixels(_plane_shot(console)) > 200, PATIENCE), \
