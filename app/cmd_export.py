@@ -146,14 +146,7 @@ def _check_out(out: Path, names: list[str], force: bool) -> None:
         if final.is_symlink() or not final.is_dir():
             raise InputError(f"--out {out}: {name} is already there and is not an export "
                              "folder; move it away or choose another --out")
-        previous = OutputFolder(final)
-        if previous.contains_study_file():
-            raise InputError(f"--out {out}: {name}/ holds a study file; it is never replaced: "
-                             "move it away or choose another --out")
-        if not (force or previous.owns_everything()):
-            raise InputError(f"--out {out}: {name}/ is already there and holds files this "
-                             "export did not write (or that changed since); move it away or "
-                             "pass --force to replace it")
+        OutputFolder(final, force=force).check_replaceable()
 
 
 def _move_into(staged: Path, out: Path) -> None:

@@ -404,14 +404,7 @@ def _check_out(out: Path, force: bool) -> None:
     OutputFolder(out, "--bids", "the BIDS dataset").check()
     if not out.exists() or not any(out.iterdir()):
         return
-    previous = OutputFolder(out, "--bids")
-    if previous.contains_study_file():
-        raise InputError(f"--bids {out}: holds a study file; it is never replaced: choose "
-                         "another --bids")
-    if not (force or previous.owns_everything()):
-        raise InputError(f"--bids {out}: is not empty and holds files this export did not "
-                         "write (or that changed since); choose an empty folder or pass --force "
-                         "to replace it")
+    OutputFolder(out, "--bids", force=force).check_replaceable()
 
 
 def _replace(staged: Path, out: Path) -> None:

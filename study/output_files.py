@@ -195,6 +195,18 @@ class OutputFolder:
                 return False
         return True
 
+    def check_replaceable(self, label: str = "") -> None:
+        """InputError (one line) unless this existing folder may be replaced whole by a new
+        run: it holds no study file, and every file in it is lqrl-study's, unchanged (or
+        ``force``). ``label`` names the folder inside ``path`` in the message."""
+        if self.contains_study_file():
+            raise self._refuse(f"{label}holds a study file; it is never replaced: move it away "
+                               f"or choose another {self.option}")
+        if not (self.force or self.owns_everything()):
+            raise self._refuse(f"{label}is already there and holds files lqrl-study did not "
+                               "write (or that changed since); move it away or pass --force "
+                               "to replace it")
+
     def contains_study_file(self) -> bool:
         return any(is_study_file(p) for p in self.path.rglob("*"))
 
