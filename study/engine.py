@@ -328,6 +328,27 @@ def _quiet_distributed() -> None:
             logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
+def _run_apart(make_coroutine: Callable[[], Any]) -> Any:
+    """Run a coroutine to its end on an event loop of its own thread and return its result.
+
+    The caller's thread may already have a running loop (a Jupyter kernel's, Playwright's sync
+    API, which leaves its loop set as running between calls), where ``asyncio.run`` refuses."""
+    outcome: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            outcome["value"] = asyncio.run(make_coroutine())
+        except BaseException as exc:  # handed to the caller's thread, raised there
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run, name="lqrl-dask-probe", daemon=True)
+    thread.start()
+    thread.join()
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
 def _probe(address: str) -> None:
     """A Fault unless a Dask scheduler answers at ``address`` within ``CONNECT_TIMEOUT``: one
     connection, one ``identity`` request, its reply, all under one deadline."""
@@ -344,7 +365,7 @@ def _probe(address: str) -> None:
             comm.abort()
 
     try:
-        reply = asyncio.run(asyncio.wait_for(identity(), CONNECT_TIMEOUT))
+        reply = _run_apart(lambda: asyncio.wait_for(identity(), CONNECT_TIMEOUT))
     except (OSError, TimeoutError) as exc:
         raise Fault(f"cannot reach the Dask scheduler at {address} within "
                     f"{CONNECT_TIMEOUT:.0f} s (is `dask scheduler` running there?)"

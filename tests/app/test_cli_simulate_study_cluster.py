@@ -93,3 +93,19 @@ def test_workers_with_a_scheduler_is_a_one_line_error(cluster, tiny_toml, tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "local cluster" in err[0]
     assert not list(tmp_path.glob("*.sqlite*"))
+
+
+def test_a_caller_with_a_running_event_loop_reaches_the_cluster(cluster, tiny_toml, tmp_path,
+                                                                capsys):
+    """From a thread whose event loop is running (a Jupyter cell; Playwright's sync API leaves
+    its loop set so between calls, as in this suite's browser tests), the engine still probes
+    and connects: asyncio.run would refuse there."""
+    import asyncio
+
+    async def cell() -> int:
+        return main(["simulate", "study", "--participants", "1", "--seed", "5", "--json",
+                     "--protocol", str(tiny_toml), "--data", str(tmp_path),
+                     "--scheduler", cluster])
+
+    assert asyncio.run(cell()) == 0
+    assert json.loads(capsys.readouterr().out)["engine"] == {"scheduler": cluster, "workers": 2}
