@@ -169,7 +169,8 @@ def _per_task(raw, tasks, strategies, what: str) -> np.ndarray:
     """A table with one row per task (values in the order of strategies): shape (T, S)."""
     if not isinstance(raw, dict) or set(raw) != set(tasks):
         have = sorted(raw) if isinstance(raw, dict) else raw
-        raise InputError(f"{what}: needs one row per task ({', '.join(tasks)}), got {have!r}")
+        raise InputError(f"{what}: needs one row per task ({', '.join(tasks)}), "
+                         f"got {_short(have)}")
     return np.stack([_numbers(raw[t], len(strategies),
                               f"{what}.{t} (one per strategy: {', '.join(strategies)})")
                      for t in tasks])
@@ -209,7 +210,7 @@ def design_source(path: str | Path) -> Normal:
     else:
         sd = np.full(cells, _numbers([sd_raw], 1, f"{path}: sd (a number or a [sd] table)")[0])
     if not np.all(sd > 0):
-        raise InputError(f"{path}: sd must be > 0, got {sd_raw!r}")
+        raise InputError(f"{path}: sd must be > 0, got {_short(sd_raw)}")
     r_raw = raw.get("r")
     if isinstance(r_raw, list):
         if len(r_raw) != cells:

@@ -70,3 +70,15 @@ def test_a_covariance_that_is_not_positive_semi_definite_is_an_input_error():
     np.fill_diagonal(cov, 1.0)
     with pytest.raises(InputError, match="not positive semi-definite"):
         power.Normal(["a", "b", "c"], ["x", "y", "z"], {"y": np.zeros((3, 3))}, {"y": cov})
+
+
+def test_a_design_error_shows_a_huge_value_cut_short(tmp_path):
+    """A [means] that is a list of 300-digit numbers (found by the junk test) is named in a
+    message of one short line, not echoed whole."""
+    path = tmp_path / "design.toml"
+    path.write_text('strategies = ["a", "b"]\ntasks = ["t", "u"]\nsd = 1\nr = 0.5\n'
+                    f"means = [{'7' * 300}, -{'1' * 80}]\n")
+    with pytest.raises(InputError) as err:
+        power.design_source(path)
+    message = str(err.value)
+    assert "needs one row per task" in message and len(message) < 200 and "\n" not in message
