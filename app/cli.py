@@ -120,7 +120,7 @@ def _engine_flags(parser: argparse.ArgumentParser, scope: str, more: str) -> Non
     """--workers and --scheduler: where simulations run (study.engine, Dask)."""
     parser.add_argument("--workers", type=_positive_int, default=None,
                         help=f"{scope}local Dask worker processes (default and at most: the "
-                             "core count)")
+                             "core count; a local cluster even with $DASK_SCHEDULER_ADDRESS set)")
     parser.add_argument("--scheduler", type=_scheduler, default=None,
                         metavar="tcp://HOST:PORT",
                         help=f"an existing Dask scheduler (default: $DASK_SCHEDULER_ADDRESS, "

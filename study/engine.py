@@ -134,7 +134,7 @@ class Engine:
         self.workers = workers
         if scheduler:
             self.scheduler = check_address(scheduler)
-        elif os.environ.get(ADDRESS_VARIABLE):
+        elif workers is None and os.environ.get(ADDRESS_VARIABLE):  # --workers: local
             self.scheduler = check_address(os.environ[ADDRESS_VARIABLE], ADDRESS_VARIABLE)
         else:
             self.scheduler = None

@@ -56,6 +56,14 @@ def test_people_get_one_line_errors_for_a_bad_scheduler(monkeypatch):
             pass
 
 
+def test_workers_asked_for_beat_a_scheduler_in_the_environment(monkeypatch):
+    """``--workers N`` is a local cluster of N even with DASK_SCHEDULER_ADDRESS set (the
+    explicit flag wins; without it the environment's scheduler is used)."""
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:1")  # nothing listens there
+    assert Engine(workers=1).scheduler is None
+    assert Engine().scheduler == "tcp://127.0.0.1:1"
+
+
 def test_pool_jobs_hold_the_recorded_trials_with_the_seeds_of_the_full_plan(tiny_protocol):
     recorded = pool_jobs(tiny_protocol, 2, seed=7)
     every = pool_jobs(tiny_protocol, 2, seed=7, every_trial=True)
