@@ -8,13 +8,14 @@ The fixtures, for every test module in tests/browser/ (new ones included):
 - ``browser``: one headless Chromium context for the whole run (a software-rendering browser
   takes most of 2 cores to start); every page a test opens with ``open_page`` is closed after
   it (``_close_pages``), so each test starts with no console tab open.
-- ``served``: one ``lqrl-study serve`` for the whole run (a new one only if it stopped
-  serving), on the short protocol (LQR+L, 5 s trials; plan: training, recorded global,
-  questionnaire). Tests share it, so a test never relies on what an earlier one left: it
+- ``served``: one ``lqrl-study serve`` on the "short" protocol (LQR+L, 2 s trials; plan:
+  training, recorded global, questionnaire), and ``served_live``: one on the "live" protocol
+  (trials that run until the test ends them, ``live_trial``), one of the two running at a time
+  (``SERVE_KINDS``). Tests share them, so a test never relies on what an earlier one left: it
   ``register``s a participant of its own (a fresh code each call), starts that participant's
-  trials with ``run_trial`` (which first takes the robot out of a safe state another test
-  left) and reads only its own trials (``trials(served, code)``). A test that needs another
-  protocol or command line starts its own ``Served`` in a module fixture.
+  trials with ``run_trial`` or ``live_trial`` (which first take the robot out of a safe state
+  another test left) and reads only its own trials (``trials(served, code)``). A test that
+  needs another protocol or command line starts its own ``Served`` in a module fixture.
 
 Every browser test is marked ``browser`` and ``slow`` and put in the xdist group "browser":
 with ``-n`` they all run on one worker, one after the other (they share the serve above, and
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 import shutil
 import signal
 import socket
@@ -182,28 +184,52 @@ class Served:
         return self.proc.returncode
 
 
+#: the two protocols the shared serves run (both LQR+L, plan: training, recorded global,
+#: questionnaire). "short": 2 s trials, for tests that need trials run to their end and look
+#: at them afterwards. "live": trials longer than any test waits, for tests that watch or act
+#: during a trial and then end it themselves (``live_trial``): on a loaded machine with
+#: software WebGL one screenshot or drag can take seconds, so a trial of fixed length would
+#: race the test's observation (issue 22's two failures were that race)
+SERVE_KINDS = {"short": {"duration": 2.0, "ramp": 0.3}, "live": {"duration": 900.0, "ramp": 0.3}}
+
+
 @pytest.fixture(scope="session")
 def _serves():
-    """The ``served`` fixture's serves (one, unless one stopped serving); stopped at the end."""
-    started: list[Served] = []
-    yield started
-    for s in started:
+    """The run's serves: at most one runs at a time (each 1 kHz twin loop takes half a core
+    even idle); asking for the other kind stops the one running. Stopped at the end."""
+    current: dict[str, Served] = {}
+    yield current
+    for s in current.values():
         s.stop()
+
+
+def _serve_of(kind: str, serves: dict, tmp_path_factory) -> Served:
+    """The running serve of ``kind``, started anew if there is none, it is of the other kind,
+    or it no longer serves (the test that saw it stop has failed for that; the rest need not)."""
+    running = serves.get(kind)
+    if running is not None and running.serving():
+        return running
+    for old in list(serves):
+        serves.pop(old).stop()  # the other kind, or what is left of a stopped one
+    data = tmp_path_factory.mktemp(f"serve-{kind}")
+    protocol = short_protocol(data, drop_tasks=("local", "timing"), **SERVE_KINDS[kind])
+    serves[kind] = Served(data, ["--protocol", str(protocol)])
+    return serves[kind]
 
 
 @pytest.fixture
 def served(_serves, tmp_path_factory):
-    """The run's shared ``lqrl-study serve``, on free ports, a fresh data folder and the short
-    protocol (LQR+L, 5 s trials, plan: training, recorded global, questionnaire); each test
-    registers its own participant (``register``). A fresh one is started if the last one no
-    longer serves (the test that saw it stop has failed for that; the rest need not)."""
-    if not _serves or not _serves[-1].serving():
-        if _serves:
-            _serves[-1].stop()  # what is left of it (its servers, a dead controller's files)
-        data = tmp_path_factory.mktemp("serve")
-        protocol = short_protocol(data, duration=5.0, ramp=0.3, drop_tasks=("local", "timing"))
-        _serves.append(Served(data, ["--protocol", str(protocol)]))
-    return _serves[-1]
+    """The run's shared ``lqrl-study serve`` on the "short" protocol (2 s trials that run to
+    their end, ``run_trial``); each test registers its own participant (``register``)."""
+    return _serve_of("short", _serves, tmp_path_factory)
+
+
+@pytest.fixture
+def served_live(_serves, tmp_path_factory):
+    """The run's shared serve on the "live" protocol: a trial runs until the test ends it
+    (``live_trial``). Tests that take it are kept in one module, so the run switches serves
+    at most twice."""
+    return _serve_of("live", _serves, tmp_path_factory)
 
 
 # -- driving the pages ------------------------------------------------------------------------
@@ -259,6 +285,28 @@ def register(console, code: str | None = None) -> str:
     press(console.get_by_role("button", name="Register new participant"))
     console.get_by_text(f"Participant: {code}").wait_for()
     return code
+
+
+def shot(page, clip: dict | None = None, of=None) -> bytes:
+    """A PNG of what ``page`` shows now (only ``clip``, a box in page pixels, or the box of the
+    locator ``of``), by Chromium's own capture (DevTools ``Page.captureScreenshot``).
+
+    Playwright's ``screenshot()`` gives the same pixels, but its first call on a page waits
+    8-11 s on a software-rendered WebGL page (measured here: 0.4 s for this capture), longer
+    than a short trial; a test could miss what it looks for."""
+    import base64
+
+    if of is not None:
+        clip = of.bounding_box()
+    params = {"format": "png"}
+    if clip is not None:
+        params["clip"] = {"x": clip["x"], "y": clip["y"], "width": clip["width"],
+                          "height": clip["height"], "scale": 1}
+    session = page.context.new_cdp_session(page)
+    try:
+        return base64.b64decode(session.send("Page.captureScreenshot", params)["data"])
+    finally:
+        session.detach()
 
 
 def green_pixels(png: bytes) -> int:
@@ -334,7 +382,10 @@ def make_ready(console) -> None:
     reenable = console.get_by_role("button", name="Re-enable the robot")
     restart = console.get_by_role("button", name="Restart the simulated robot")
     console.get_by_text("Loop:").first.wait_for()  # the live status has arrived
-    time.sleep(0.5)  # the status line and the buttons come in the same refresh (8 Hz)
+    # the status line and the buttons come in the same refresh: wait until they agree
+    safe = console.get_by_text(re.compile("ROBOT IN SAFE STATE|FAULT — robot stopped"))
+    assert wait_until(lambda: reenable.is_enabled() == (safe.count() > 0), PATIENCE), \
+        "the console's buttons disagree with its status line"
     if not reenable.is_enabled():
         return
     reenable.click(force=True)
@@ -347,19 +398,39 @@ def make_ready(console) -> None:
     raise AssertionError("the robot stays in its safe state")
 
 
-def run_trial(console, served, start_label: str, during=None, attempts: int = 4):
-    """Start the next trial from the console and wait for it to end; a trial the supervisor
-    aborted (a loop stall under load) is redone. ``during()`` runs once the trial is stored as
-    started (``trial_running(served)`` says whether it still runs). Returns the stored trial
-    row of the complete attempt."""
+def start_trial(console, served, start_label) -> None:
+    """Take the robot out of a safe state, start the next trial and wait until it is stored."""
+    before = len(trials(served))
+    make_ready(console)
+    press(console.get_by_role("button", name=start_label))
+    assert wait_until(lambda: len(trials(served)) > before, PATIENCE, 0.3), \
+        "the trial did not start"
+
+
+def live_trial(console, served, start_label: str, watch, attempts: int = 4):
+    """On the "live" serve: start the next trial, call ``watch()`` while it runs — it returns
+    True once it has seen what the test is about, False if the trial stopped first — then end
+    the trial from the console ("Abort trial"), as the experimenter would. A trial the
+    supervisor ended first (a loop stall under load) is run again. Returns the stored row."""
+    abort = console.get_by_role("button", name="Abort trial")
     for _ in range(attempts):
-        before = len(trials(served))
-        make_ready(console)
-        press(console.get_by_role("button", name=start_label))
-        assert wait_until(lambda n=before: len(trials(served)) > n, PATIENCE, 0.3), \
-            "the trial did not start"
-        if during is not None:
-            during()
+        start_trial(console, served, start_label)
+        seen = watch()
+        if seen and trial_running(served):
+            press(abort)
+        assert wait_until(lambda: not trial_running(served), PATIENCE, 0.3), \
+            "the trial did not end"
+        if seen:
+            return trials(served).iloc[-1]
+    raise AssertionError(f"nothing seen in {attempts} trials")
+
+
+def run_trial(console, served, start_label: str, attempts: int = 4):
+    """On the "short" serve: start the next trial and wait for it to end; a trial the
+    supervisor aborted (a loop stall under load) is redone. Returns the stored trial row of
+    the complete attempt."""
+    for _ in range(attempts):
+        start_trial(console, served, start_label)
         assert wait_until(lambda: not trial_running(served), PATIENCE, 0.3), "the trial did not end"
         last = trials(served).iloc[-1]
         if last["status"] == "complete":

@@ -2,9 +2,11 @@
 import helpers from there: a conftest is not importable by name).
 
 For a new browser test file: take ``browser`` (one Chromium for the run) and ``served`` (the
-run's shared serve on the short protocol; register a participant of your own with
-``register(console)``, run its trials with ``run_trial``, read its rows with
-``trials(served, code)``); a test that needs its own protocol or flags starts a ``Served`` in a
+run's shared serve on 2 s trials: register a participant of your own with
+``register(console)``, run its trials to their end with ``run_trial``, read its rows with
+``trials(served, code)``) — or, for a test that watches or acts during a trial, ``served_live``
+(trials that run until the test ends them with ``live_trial``; keep such tests in
+test_br_live_trial.py); a test that needs its own protocol or flags starts a ``Served`` in a
 module fixture. Wait with ``wait_until``/Playwright's waits up to ``PATIENCE`` for the
 condition the test is about, never a fixed sleep. br_helpers.py's docstring says more.
 """
@@ -15,4 +17,5 @@ from br_helpers import (  # noqa: F401 - pytest finds fixtures and hooks by name
     browser,
     pytest_collection_modifyitems,
     served,
+    served_live,
 )

@@ -11,6 +11,7 @@ from br_helpers import (
     register,
     run_trial,
     scene_point,
+    shot,
     wait_until,
 )
 
@@ -18,7 +19,7 @@ from br_helpers import (
 def _plane_shot(page) -> bytes:
     """The FE-RU plane around the neutral posture (not the panel, not the PS gauge)."""
     x, y = scene_point(page, 0.0, 0.0)
-    return page.screenshot(clip={"x": x - 180, "y": y - 180, "width": 360, "height": 360})
+    return shot(page, {"x": x - 180, "y": y - 180, "width": 360, "height": 360})
 
 
 def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, served):
