@@ -1,4 +1,5 @@
-"""Suite-wide collection: the tests left out of the quick loop (``python -m pytest -m "not slow"``).
+"""Suite-wide collection: the tests left out of the quick loop (``python -m pytest -m "not slow"``);
+and one Dask cluster per test process for the tests whose subject is not the engine itself.
 
 A test is ``slow`` when it starts processes — ``serve`` and its controller, a real-time
 controller, a Dask cluster, the CLI as a subprocess — or runs a whole simulation: seconds to
@@ -7,6 +8,13 @@ listed here, one place for the quick loop's scope; a test module may also mark i
 (``pytest.mark.slow``), and every browser test is slow (tests/browser/br_helpers.py).
 """
 
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -36,3 +44,63 @@ def pytest_collection_modifyitems(items):
         module = path.relative_to(HERE).as_posix()
         if module in SLOW_MODULES or f"{module}::{item.originalname}" in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+
+
+# -- one Dask cluster for the run --------------------------------------------------------------
+DASK = str(Path(sys.executable).with_name("dask"))
+#: modules imported on the shared cluster's workers once, before the first test uses them (what
+#: the first task on a fresh worker would otherwise import: ~7 s of every local cluster's start)
+WARM = ("study.simulated", "analysis.power", "hardware.compiled_tick")
+
+
+@pytest.fixture(scope="session")
+def dask_cluster(tmp_path_factory):
+    """The address of a Dask scheduler with two one-thread workers on 127.0.0.1, started as
+    ``dask scheduler`` / ``dask worker`` (each in its own session) once per test process and
+    warmed. A test that uses it pays neither a local cluster's start nor its imports."""
+    from distributed import Client
+
+    root = tmp_path_factory.mktemp("dask")
+    info = root / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL,
+             "start_new_session": True, "cwd": root}
+    # a test process killed -9 leaves no cluster behind for long: the scheduler ends after
+    # 30 min without a client, the workers soon after their scheduler
+    env = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__IDLE_TIMEOUT": "30 minutes"}
+    env.pop("DASK_SCHEDULER_ADDRESS", None)
+    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(info)],
+                              env=env, **quiet)]
+    try:
+        deadline = time.monotonic() + 120
+        while not (info.exists() and info.read_text().strip()):
+            assert time.monotonic() < deadline, "dask scheduler did not start"
+            assert procs[0].poll() is None, "dask scheduler exited"
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [DASK, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
+                 "--no-dashboard", "--death-timeout", "60"], env=env, **quiet))
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+            for module in WARM:
+                client.run(__import__, module)
+        yield address
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def shared_dask(dask_cluster, monkeypatch):
+    """Runs without ``--workers`` or ``--scheduler`` go to the run's cluster (as a user's would
+    with DASK_SCHEDULER_ADDRESS set; CLI subprocesses inherit it)."""
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", dask_cluster)
+    return dask_cluster

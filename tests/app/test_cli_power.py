@@ -123,16 +123,16 @@ def test_from_a_folder_without_a_study_is_one_line_exit_2(tmp_path, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1
 
 
-def test_simulate_runs_its_pool_on_the_engine_and_reports_it(tmp_path, capsys):
+def test_simulate_runs_its_pool_on_the_engine_and_reports_it(tmp_path, capsys, shared_dask):
     proto = short_protocol(tmp_path, strategies=("lqrl", "share", "deform"), duration=1.0,
                            ramp=0.2)
     code, stdout, err = _run(capsys, "--simulate", "--protocol", str(proto), "--pool", "4",
-                             "--workers", "1", "--sims", "40", "--participants", "3,4",
+                             "--sims", "40", "--participants", "3,4",
                              "--out", str(tmp_path / "out"), "--json")
     assert code == 0
     res = json.loads(stdout)
-    assert res["engine"]["workers"] == 1 and res["engine"]["scheduler"].startswith("tcp://")
-    assert "on Dask, scheduler tcp://" in err
+    assert res["engine"] == {"scheduler": shared_dask, "workers": 2}
+    assert f"on Dask, scheduler {shared_dask}, 2 workers" in err
     assert res["source"]["kind"] == "simulate" and res["source"]["pool"] == 4
     assert set(res["measures"]) == {"cost", "interaction_time", "smoothness"}
     assert all(len(v) == 2 for v in res["measures"]["cost"]["anova"].values())

@@ -2,11 +2,6 @@
 on loopback: the same study file as on a local cluster, and the engine it used reported."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -17,40 +12,11 @@ from study.store import Store, find_studies
 
 pytestmark = pytest.mark.slow
 
-DASK = str(Path(sys.executable).with_name("dask"))
-
-
-@pytest.fixture(scope="module")
-def cluster(tmp_path_factory):
-    """A scheduler and two one-thread workers, each in its own session, on 127.0.0.1."""
-    from distributed import Client
-
-    root = tmp_path_factory.mktemp("cluster")
-    info = root / "scheduler.json"
-    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL,
-             "start_new_session": True, "cwd": root}
-    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(info)], **quiet)]
-    try:
-        deadline = time.monotonic() + 60
-        while not (info.exists() and info.read_text().strip()):
-            assert time.monotonic() < deadline, "dask scheduler did not start"
-            time.sleep(0.2)
-        address = json.loads(info.read_text())["address"]
-        for _ in range(2):
-            procs.append(subprocess.Popen([DASK, "worker", address, "--host", "127.0.0.1",
-                                           "--nthreads", "1", "--no-dashboard"], **quiet))
-        with Client(address, timeout=30) as client:
-            client.wait_for_workers(2, timeout=120)
-        yield address
-    finally:
-        for p in procs:
-            os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+@pytest.fixture
+def cluster(dask_cluster):
+    """The run's Dask cluster (tests/conftest.py): a scheduler and two one-thread workers,
+    started as `dask scheduler` / `dask worker`, each in its own session, on 127.0.0.1."""
+    return dask_cluster
 
 
 @pytest.fixture

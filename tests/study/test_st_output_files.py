@@ -21,6 +21,9 @@ from lqrl.errors import InputError
 from study.folder_lock import FolderLock
 from study.output_files import RECORD_NAME, CreatedFile, OutputFolder, is_study_file
 
+# the simulated studies run on the run's shared Dask cluster (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("shared_dask")
+
 DESIGNS = Path(__file__).resolve().parents[2] / "analysis" / "designs"
 
 
@@ -30,7 +33,7 @@ def simulated_folder(tmp_path_factory):
     analyze accepts)."""
     root = tmp_path_factory.mktemp("sim")
     (root / "tiny.toml").write_text(to_toml(tiny_dict()))
-    assert main(["simulate", "study", "--participants", "3", "--seed", "3", "--workers", "1",
+    assert main(["simulate", "study", "--participants", "3", "--seed", "3",
                  "--recorded-only", "--protocol", str(root / "tiny.toml"),
                  "--data", str(root / "data")]) == 0
     return root / "data"
@@ -252,7 +255,7 @@ def test_a_simulated_study_is_not_replaced_without_force_and_never_a_non_study(t
                                                                               tiny_toml):
     target = tmp_path / "simulated-study-seed1.sqlite"
     target.write_text("the user's own file")
-    common = ["simulate", "study", "--participants", "1", "--seed", "1", "--workers", "1",
+    common = ["simulate", "study", "--participants", "1", "--seed", "1",
               "--recorded-only", "--protocol", str(tiny_toml), "--data", str(tmp_path)]
     for extra in ([], ["--force"]):
         assert main(common + extra) == 2

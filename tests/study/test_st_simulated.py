@@ -21,13 +21,15 @@ def test_the_toml_helper_round_trips_the_tiny_protocol(tiny_toml, tiny_protocol)
 
 
 @pytest.fixture(scope="module")
-def simulated(tmp_path_factory):
-    """Two participants of the tiny protocol, simulated through the CLI on two workers."""
+def simulated(tmp_path_factory, dask_cluster):
+    """Two participants of the tiny protocol, simulated through the CLI on the run's Dask
+    cluster (two workers)."""
     root = tmp_path_factory.mktemp("sim")
     proto = root / "tiny.toml"
     proto.write_text(to_toml(tiny_dict()))
-    code = main(["simulate", "study", "--participants", "2", "--seed", "7", "--workers", "2",
-                 "--data", str(root / "data"), "--protocol", str(proto)])
+    code = main(["simulate", "study", "--participants", "2", "--seed", "7",
+                 "--scheduler", dask_cluster, "--data", str(root / "data"),
+                 "--protocol", str(proto)])
     assert code == 0
     return root, proto
 
@@ -56,9 +58,9 @@ def test_simulated_study_is_a_complete_synthetic_study(simulated):
     con.close()
 
 
-def test_the_same_seed_gives_the_same_study(simulated, tmp_path):
+def test_the_same_seed_gives_the_same_study(simulated, tmp_path, shared_dask):
     root, proto = simulated
-    assert main(["simulate", "study", "--participants", "2", "--seed", "7", "--workers", "1",
+    assert main(["simulate", "study", "--participants", "2", "--seed", "7",
                  "--data", str(tmp_path), "--protocol", str(proto)]) == 0
     with Store(find_studies(root / "data")[0]) as a, Store(find_studies(tmp_path)[0]) as b:
         assert a.answers()["value"].tolist() == b.answers()["value"].tolist()
@@ -97,10 +99,14 @@ def test_bad_folders_are_one_line_errors_and_nothing_is_written(tmp_path, capsys
 
 
 
-def test_a_study_from_a_changed_population_records_the_change_and_differs(tmp_path, capsys):
-    """``--person``: the same people with one trait moved; the study file says so."""
-    args = ["simulate", "study", "--participants", "1", "--seed", "3", "--workers", "1",
-            "--robot", "linear", "--recorded-only", "--json"]
+def test_a_study_from_a_changed_population_records_the_change_and_differs(tmp_path, capsys,
+                                                                          shared_dask):
+    """``--person``: the same people with one trait moved; the study file says so. (Trials of
+    4 s: long enough after the ramp for the person's pushes, where the traits show.)"""
+    proto = tmp_path / "short.toml"
+    proto.write_text(to_toml(tiny_dict(duration=4.0, ramp=0.5)))
+    args = ["simulate", "study", "--participants", "1", "--seed", "3",
+            "--robot", "linear", "--recorded-only", "--json", "--protocol", str(proto)]
     assert main([*args, "--data", str(tmp_path / "a")]) == 0
     assert main([*args, "--data", str(tmp_path / "b"), "--person", "pause=1.2,0.25",
                  "--person", "hold=0.5,0.3"]) == 0
