@@ -27,6 +27,12 @@ SLOW_MODULES = {
     "hardware/test_hw_controller_life.py", "hardware/test_hw_realtime.py",
     "study/test_scn_section6.py", "study/test_st_crash.py", "study/test_st_engine.py",
     "study/test_st_simulated.py", "test_layering.py",
+    # whole commands on a simulated study (a Dask cluster, analyze's statistics and figures,
+    # serve or the CLI as a subprocess, the BIDS validator): 5-45 s a module
+    "study/test_st_output_files.py", "study/test_st_engine_faults.py",
+    "app/test_cli_export_bids.py", "app/test_cli_data_folder.py",
+    "analysis/test_an_report.py", "analysis/test_an_report_polish.py",
+    "analysis/test_an_damaged.py", "analysis/test_an_paper_findings.py",
 }
 SLOW_TESTS = {
     "app/test_app_access.py::test_a_foreign_page_cannot_register_a_participant_or_press_the_estop_of_serve",

@@ -6,10 +6,15 @@ the exact instant the page's sender goes to sleep — today's viser then never s
 second is the stress test: threads updating a console's handles at the console's and the
 display's rates while real websocket clients read everything, on a server bound as serve binds
 it, for up to ``STRESS_S`` seconds. Both go through ``app.servers.bind``.
+
+The suite stresses for 10 s (the first test catches the lost wake-up on every run, by
+construction); for the long stress, minutes on a loaded machine, set ``LQRL_STRESS_S``:
+``LQRL_STRESS_S=300 python -m pytest tests/app/test_app_viser_stress.py``.
 """
 
 from __future__ import annotations
 
+import os
 import random
 import sys
 import threading
@@ -23,7 +28,7 @@ from app_helpers import become_client, free_port, raw_page
 from app.access import console_access
 from app.servers import STALE_S, bind
 
-STRESS_S = 40.0
+STRESS_S = float(os.environ.get("LQRL_STRESS_S", "10"))
 #: an update not on the page this long after it was queued is lost (the lost wake-up is
 #: forever); the app's own watchdog notices at STALE_S, which the stress test also checks
 LOST_S = 8.0
