@@ -70,6 +70,7 @@ nav:
       - Planning a study: guide/planning.md
       - The lab (LSL): guide/lab.md
       - Sharing the data (BIDS, Parquet): sharing.md
+      - Working on lqrl-study (tests): guide/contributing.md
   - Reference:
       - The method, equation by equation: method.md
       - The protocol file: reference/protocol.md
