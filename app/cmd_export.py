@@ -35,8 +35,6 @@ from study.codebook import SAMPLE_FLAGS, codebook, family_names, protocol_names,
 from study.output_files import OutputFolder
 from study.store import Store, find_studies
 
-FORMATS = ("csv", "parquet")
-
 
 def samples_frame(samples: np.ndarray) -> pd.DataFrame:
     """One row per tick, the columns of ``study.codebook.samples_table``: vector fields split

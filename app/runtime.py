@@ -17,8 +17,6 @@ stops them together; listeners (app.listeners) hear what is stored.
 
 from __future__ import annotations
 
-import time
-
 from app.console_model import ConsoleModel, Notices
 from app.console_presence import ConsolePresence
 from app.listeners import Listeners, StoreTap
@@ -72,11 +70,3 @@ class StudyApp:
             self.desk.abort_running(reason)
             self.keeper.stop()
 
-
-def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(interval)
-    return predicate()

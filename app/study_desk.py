@@ -70,7 +70,7 @@ class StudyDesk:
     def end_session(self) -> None:
         with self.lock:
             if self.session.state not in ("done", "idle"):
-                raise InputError(f"the session is not finished (it is at {self.session.state!r})")
+                raise InputError(f"the session is not finished (it is at '{self.session.state}')")
             who = self._who()
             self.session = self.session_cls(self.store, self.keeper.tee)
             self.notices.post("Session ended. Register or open the next participant.")

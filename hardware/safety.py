@@ -116,9 +116,6 @@ class Supervisor:
         """The app is alive (call >= 10 Hz). The first call arms the lost-heartbeat check."""
         self._last_heartbeat = self._now(now)
 
-    def disarm_heartbeat(self) -> None:
-        self._last_heartbeat = None
-
     def reenable(self, reading: Reading | None = None) -> None:
         """Leave the safe state. Refused (InputError) while a cause persists: a bad reading, a
         joint outside its soft limits or too fast, or the heartbeat still missing."""

@@ -133,16 +133,6 @@ class Protocol:
         K, _, _ = lqr(A, B, self.Q, self.R)
         return K
 
-    def gain_report(self) -> str:
-        """The LQR gains next to the authors' effective PD gains (docs/design.md §4)."""
-        K = self.gain()
-        n = K.shape[0]
-        kp, kd = np.diag(K[:, :n]), np.diag(K[:, n:])
-        return (
-            f"Kp = {np.round(kp, 3).tolist()} N·m/rad (authors 6.25, 5, 5); "
-            f"Kd = {np.round(kd, 4).tolist()} N·m·s/rad (authors 0.29, 0.25, 0.0625)"
-        )
-
     def trial_spec(self, strategy: str, task: str) -> TrialSpec:
         if strategy not in self.strategies:
             raise InputError(

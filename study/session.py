@@ -26,6 +26,7 @@ Without a runner the caller runs the spec and calls ``feed`` / ``finish_trial`` 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import json
 import threading
 
@@ -38,7 +39,17 @@ from study.counterbalance import Step, format_plan, make_plan, orders
 from study.protocol import Protocol
 from study.store import Store
 
-STATES = ("idle", "familiarisation", "recorded", "running", "questionnaire", "break", "done")
+
+class SessionState(enum.StrEnum):
+    """Where a participant's session is (``SessionManager.state``); equal to its word."""
+
+    IDLE = "idle"  # no participant
+    FAMILIARISATION = "familiarisation"  # next: a familiarisation trial
+    RECORDED = "recorded"  # next: a recorded trial
+    RUNNING = "running"  # a trial is running
+    QUESTIONNAIRE = "questionnaire"  # the strategy's questionnaire is due
+    BREAK = "break"  # a break between strategy blocks
+    DONE = "done"  # every step done
 
 
 _EDGES = ((INTERACTING, "interacting", "interaction_start", "interaction_end"),
@@ -218,23 +229,20 @@ class SessionManager:
     def current_step(self) -> Step | None:
         return self.steps[self.cursor] if self.code and self.cursor < len(self.steps) else None
 
-    def next_step(self) -> Step | None:
-        """The step the participant is at (the trial running, if one is)."""
-        return self.current_step
-
     @property
-    def state(self) -> str:
+    def state(self) -> SessionState:
         with self._lock:
             if self.code is None:
-                return "idle"
+                return SessionState.IDLE
             if self._active is not None:
-                return "running"
+                return SessionState.RUNNING
             step = self.current_step
             if step is None:
-                return "done"
+                return SessionState.DONE
             if step.kind == "trial":
-                return "recorded" if step.trial_kind == "recorded" else "familiarisation"
-            return step.kind
+                return (SessionState.RECORDED if step.trial_kind == "recorded"
+                        else SessionState.FAMILIARISATION)
+            return SessionState(step.kind)
 
     def plan(self) -> list[Step]:
         self._need_participant()
@@ -269,7 +277,7 @@ class SessionManager:
                     f"{self._active.attempt}); finish or abort it first")
             step = self.current_step
             if step is None or step.kind != "trial":
-                raise InputError(f"no trial to start: the session is at {self.state!r}")
+                raise InputError(f"no trial to start: the session is at '{self.state}'")
             spec = dataclasses.replace(
                 self.protocol.trial_spec(step.strategy, step.task),
                 label=f"{self.code} step {step.index + 1}: {step.trial_kind} "
@@ -392,7 +400,7 @@ class SessionManager:
             self._need_participant()
             step = self.current_step
             if self._active is not None or step is None or step.kind != "questionnaire":
-                raise InputError(f"no questionnaire is due: the session is at {self.state!r}")
+                raise InputError(f"no questionnaire is due: the session is at '{self.state}'")
             if not isinstance(answers, dict):
                 raise InputError("answers must map item ids to values")
             clean = {}
@@ -416,7 +424,7 @@ class SessionManager:
         with self._lock:
             step = self.current_step
             if self._active is not None or step is None or step.kind != "break":
-                raise InputError(f"no break to end: the session is at {self.state!r}")
+                raise InputError(f"no break to end: the session is at '{self.state}'")
             self.store.add_event("break_end", str(step.index), participant_id=self.participant_id)
             self._advance()
 

@@ -1,4 +1,5 @@
-"""docs/design.md §2: app → study → hardware → lqrl, and analysis → study → lqrl, never back."""
+"""docs/design.md §2: one chain, app → benchmarks → analysis → study → hardware → lqrl, each
+package importing only those to its right; lint clean; no dead code."""
 
 import ast
 from pathlib import Path
@@ -45,4 +46,15 @@ def test_lint_is_clean():
         [sys.executable, "-m", "ruff", "check", "--no-cache", str(ROOT)],
         capture_output=True, text=True,
     )
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_no_dead_code():
+    """vulture finds nothing it is 80 % sure is unused, in the product and the tests."""
+    import subprocess
+    import sys
+
+    folders = [str(ROOT / name) for name in (*PACKAGES, "tests")]
+    result = subprocess.run([sys.executable, "-m", "vulture", "--min-confidence", "80",
+                             *folders], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr

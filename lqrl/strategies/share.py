@@ -67,10 +67,6 @@ class Share(Strategy):
         return float(self._share[0]["scale"])
 
     @property
-    def last_interaction(self) -> float:
-        return float(self._share[0]["last"])
-
-    @property
     def interacting(self) -> bool:
         return self.scale == 0.0
 

@@ -41,6 +41,16 @@ def short_protocol(folder: Path, *, strategies=("lqrl",), duration=1.0, ramp=0.2
     return path
 
 
+def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:
+    """Whether ``predicate()`` became true within ``timeout`` s (checked every ``interval``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return predicate()
+
+
 class _Spring(Participant):
     def __init__(self, owner):
         self.owner = owner

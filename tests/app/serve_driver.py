@@ -10,6 +10,8 @@ from __future__ import annotations
 import sys
 import threading
 
+from app_helpers import wait_for
+
 from app import runtime
 from app.cli import main
 
@@ -17,7 +19,7 @@ from app.cli import main
 def _start_a_trial(app) -> None:
     app.desk.register("P01")
     app.desk.start_next()
-    if runtime.wait_for(lambda: app.desk.session.progress()["samples"] > 200, 60):
+    if wait_for(lambda: app.desk.session.progress()["samples"] > 200, 60):
         print("trial running", flush=True)
 
 

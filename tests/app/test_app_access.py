@@ -22,12 +22,19 @@ from pathlib import Path
 import msgspec
 import msgspec.inspect
 import pytest
-from app_helpers import ThreadProcess, become_client, free_port, raw_page, send, short_protocol
+from app_helpers import (
+    ThreadProcess,
+    become_client,
+    free_port,
+    raw_page,
+    send,
+    short_protocol,
+    wait_for,
+)
 from websockets.exceptions import InvalidStatus
 
 from app.access import CLIENT_MESSAGES, _fields, console_access, participant_access
 from app.cmd_serve import Served
-from app.runtime import wait_for
 from app.servers import bind
 
 ROOT = Path(__file__).resolve().parents[2]

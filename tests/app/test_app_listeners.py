@@ -3,10 +3,10 @@ never stops the recording."""
 
 import numpy as np
 import pytest
-from app_helpers import ThreadProcess
+from app_helpers import ThreadProcess, wait_for
 
 from app.controller_keeper import ControllerKeeper
-from app.runtime import StudyApp, wait_for
+from app.runtime import StudyApp
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store

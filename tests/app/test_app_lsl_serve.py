@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 import pylsl
 import pytest
-from app_helpers import free_port, short_protocol
+from app_helpers import free_port, short_protocol, wait_for
 
 from app.cmd_serve import Served, _process_factory
 from app.lsl import MARKERS_STREAM, SAMPLES_STREAM, rows, use_loopback_only
-from app.runtime import wait_for
 from study.store import Store
 
 use_loopback_only(f"lqrl-test-{os.getpid()}")  # before this process's first LSL call

@@ -5,7 +5,7 @@ while a trial runs."""
 
 import numpy as np
 import pytest
-from app_helpers import ThreadProcess, free_port
+from app_helpers import ThreadProcess, free_port, wait_for
 
 from analysis import metrics
 from app.access import console_access
@@ -13,7 +13,7 @@ from app.controller_keeper import ControllerKeeper
 from app.display import ParticipantDisplay, plane
 from app.review import load_review, trial_choices
 from app.review_view import ReviewView
-from app.runtime import StudyApp, wait_for
+from app.runtime import StudyApp
 from app.servers import bind
 from lqrl.errors import InputError
 from study.protocol import load_protocol

@@ -4,10 +4,10 @@ import time
 
 import numpy as np
 import pytest
-from app_helpers import ThreadProcess
+from app_helpers import ThreadProcess, wait_for
 
 from app.controller_keeper import ControllerKeeper
-from app.runtime import StudyApp, wait_for
+from app.runtime import StudyApp
 from lqrl.errors import InputError
 from study.protocol import load_protocol
 from study.session import SessionManager

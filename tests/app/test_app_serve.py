@@ -10,10 +10,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from app_helpers import free_port, short_protocol
+from app_helpers import free_port, short_protocol, wait_for
 
 from app.cmd_serve import Served, _process_factory
-from app.runtime import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 

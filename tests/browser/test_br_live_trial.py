@@ -236,8 +236,16 @@ def test_a_drag_on_the_handle_changes_theta_under_lqrl(browser, served_live):
     first_push = np.argmax(pushed)
     assert np.allclose(samples["theta"][:first_push], theta0), "θ moved before any push"
     assert samples["u_h"][pushed, 0].mean() > 0, "dragging right should pull PS positive"
+    # the PS arrow alone pushes PS alone (issue 23, item 3): FE and RU get no push
+    with Store(served_live.data / "lqrl-study.sqlite") as store:
+        threshold = store.protocol().interaction_threshold  # ‖u_h‖ that counts, N·m
+    other = np.abs(samples["u_h"][:, 1:]).max()
+    assert other < threshold, f"a PS-only drag pushed FE/RU with {other:.4f} N·m"
     change = samples["theta"][-1] - theta0
     assert change[2] > 1e-3, f"LQR+L did not learn the PS offset c from the drag: {change}"
+    # and only the PS offset c is learned: the FE-RU ellipse (a, b, d, e, f) and the rate g
+    # stay (the defect learned -0.11 to -0.18 rad of them)
+    assert np.abs(np.delete(change, 2)).max() < 1e-6, f"θ changed beyond c: {change}"
 
 
 def test_closing_the_console_mid_trial_stops_the_trial_and_makes_the_robot_safe(browser,
