@@ -1,4 +1,5 @@
-"""The ``lqrl-study`` command line: one parser, each command's work in its own ``cmd_*`` module.
+"""The ``lqrl-study`` command line: the parser (``build_parser``) and ``main``, which runs one
+command (each command's work is in its own ``cmd_*`` module) and turns its errors into exit codes.
 
 Errors a person can cause end in one line on stderr and exit code 2 (docs/design.md §5).
 """
@@ -16,6 +17,33 @@ import threading
 from lqrl.errors import Fault, InputError
 
 SCENARIOS = ("best-case", "observation-model", "hypothesis-space", "study")
+
+
+DESCRIPTION = """\
+Run and analyse the LQR+L user study (Losey & O'Malley, ACM THRI 2019) on an OpenWrist wrist
+robot or its simulated twin: the experimenter console and the participant display (serve), the
+paper's Section 6 simulations and simulated studies (simulate), the statistics and figures
+(analyze), the data for sharing (export), how many participants (power), and speed (bench)."""
+EPILOG = """\
+examples:
+  lqrl-study serve                      the study on the simulated twin; open the console URL
+  lqrl-study analyze data/              statistics, figures and report in data/report/
+  lqrl-study simulate study --participants 12 --data data/sim
+  lqrl-study <command> --help           each command's options
+
+A mistake in a command line, a protocol or a data folder ends with one line and exit status 2;
+a failure of something a command relies on (a Dask scheduler, say) with one line and status 1;
+Ctrl-C with 130."""
+
+
+def _version() -> str:
+    """The installed package's version (PEP 566 metadata)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("lqrl-study")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -134,7 +162,9 @@ def _force_flag(parser: argparse.ArgumentParser, text: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="lqrl-study", description=__doc__.splitlines()[0])
+    p = _Parser(prog="lqrl-study", description=DESCRIPTION, epilog=EPILOG,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"lqrl-study {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("serve", help="run the study: experimenter console + participant display")
