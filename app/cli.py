@@ -214,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the tidy tables as CSV (default) or Parquet, with codebook.json")
     e.add_argument("--bids", default=None, metavar="OUT",
                    help="write the study as one BIDS dataset at OUT instead (docs/sharing.md)")
+    e.add_argument("--authors", default=None, metavar='"A. ONE; B. TWO"',
+                   help="(--bids) the dataset's authors, separated by ';' "
+                        "(default: a placeholder to fill in before sharing)")
+    e.add_argument("--license", default=None, metavar="SPDX",
+                   help="(--bids) the dataset's license, e.g. CC0-1.0 "
+                        "(default: a placeholder to fill in before sharing)")
     _force_flag(e, "replace a study's export folder (or --bids OUT) that holds files an "
                    "earlier export did not write (never one holding a study file)")
 

@@ -220,9 +220,15 @@ def run(args) -> int:
 
         if args.out:
             raise InputError("--bids and --out: give one (--bids writes the BIDS dataset only)")
-        summary = export_bids(data, Path(args.bids), force=force)
+        summary = export_bids(data, Path(args.bids), force=force,
+                              authors=getattr(args, "authors", None),
+                              license_=getattr(args, "license", None))
         print(summary)
         return 0
+    for flag in ("authors", "license"):
+        if getattr(args, flag, None) is not None:
+            raise InputError(f"--{flag} is for --bids (dataset_description.json); the CSV "
+                             "and Parquet exports have no such field")
     fmt = getattr(args, "format", None) or "csv"
     out = Path(args.out) if args.out else data / "export"
     for folder in export(data, out, force=force, fmt=fmt):

@@ -115,11 +115,39 @@ def trial_events(frame: pd.DataFrame, stored: pd.DataFrame, estops: list[float])
     return df.sort_values(["onset", "trial_type"], kind="stable").reset_index(drop=True)
 
 
+MAX_AUTHORS = 100
+MAX_CREDIT = 200  # characters of one author, or of the license
+
+
+def credits(authors: str | None, license_: str | None) -> tuple[list[str] | None, str | None]:
+    """``--authors "A. One; B. Two"`` and ``--license ID`` → dataset_description's Authors and
+    License (None: not given, the placeholders stay). InputError for an empty or unprintable
+    name, or more than ``MAX_AUTHORS``."""
+    names = None
+    if authors is not None:
+        names = [n.strip() for n in authors.split(";")]
+        if not names or any(not n for n in names):
+            raise InputError("--authors: names separated by ';', none empty "
+                             '(e.g. --authors "A. Author; B. Author")')
+        if len(names) > MAX_AUTHORS:
+            raise InputError(f"--authors: at most {MAX_AUTHORS} names, got {len(names)}")
+    for what, text in [("--license", license_), *(("--authors", n) for n in names or [])]:
+        if text is None:
+            continue
+        if not text.strip() or not text.isprintable() or len(text) > MAX_CREDIT:
+            raise InputError(f"{what}: plain text of 1 to {MAX_CREDIT} characters (a license "
+                             "as its SPDX identifier, e.g. CC0-1.0), got "
+                             f"{text[:40]!r}{'…' if len(text) > 40 else ''}")
+    return names, (license_.strip() if license_ is not None else None)
+
+
 class _Writer:
     """Fills one staged BIDS folder from the study files."""
 
-    def __init__(self, root: Path, studies: list[Path]):
+    def __init__(self, root: Path, studies: list[Path], authors: list[str] | None = None,
+                 license_: str | None = None):
         self.root, self.studies = root, studies
+        self.authors, self.license = authors, license_
         self.presentation = {"SoftwareName": "lqrl-study participant display",
                              "SoftwareVersion": _version()}
 
@@ -172,8 +200,8 @@ class _Writer:
                                                           if synthetic else ""),
             "BIDSVersion": BIDS_VERSION,
             "DatasetType": "raw",
-            "License": "n/a (to be chosen by the study's authors before sharing)",
-            "Authors": ["n/a (the study's authors)"],
+            "License": self.license or "n/a (to be chosen by the study's authors before sharing)",
+            "Authors": self.authors or ["n/a (the study's authors)"],
             "Keywords": ["physical human-robot interaction", "LQR+L", "OpenWrist"]
             + (["simulated participants"] if synthetic else []),
             "GeneratedBy": [{"Name": "lqrl-study", "Version": _version(),
@@ -186,8 +214,11 @@ class _Writer:
             f"'{self.protocol.name}', with {what}.\nEach trial's 1 kHz samples of the robot are "
             "in sub-*/motion (Motion-BIDS), each participant's questionnaire in sub-*/beh, "
             "the per-trial measures and the analysis in derivatives/lqrl-study, the protocol "
-            "in code/lqrl-study/protocol.json. Authors and license: to be filled in by the "
-            "study's authors before sharing.\n")
+            "in code/lqrl-study/protocol.json. "
+            + (f"Authors: {'; '.join(self.authors)}. " if self.authors else
+               "Authors: to be filled in by the study's authors before sharing. ")
+            + (f"License: {self.license}.\n" if self.license else
+               "License: to be chosen by the study's authors before sharing.\n"))
 
     def _participants(self, people: pd.DataFrame) -> None:
         df = pd.DataFrame({"participant_id": [f"sub-{self.subs[c]}" for c in people["participant"]],
@@ -418,15 +449,19 @@ def _replace(staged: Path, out: Path) -> None:
         staged.replace(out)
 
 
-def export_bids(data: Path, out: Path, force: bool = False) -> str:
-    """Every study of ``data`` as one BIDS dataset at ``out``; a one-line summary."""
+def export_bids(data: Path, out: Path, force: bool = False, authors: str | None = None,
+                license_: str | None = None) -> str:
+    """Every study of ``data`` as one BIDS dataset at ``out``; a one-line summary.
+    ``authors`` ("A. One; B. Two") and ``license_`` (an SPDX identifier) fill
+    dataset_description.json and the README; without them placeholders say they are due."""
+    names, license_ = credits(authors, license_)
     studies = find_studies(data)
     _check_out(out, force)
     staged = staging(out.absolute().parent, "--bids", out)
     info: dict = {}
 
     def fill(root: Path) -> None:
-        info.update(_Writer(root, studies).write())
+        info.update(_Writer(root, studies, names, license_).write())
         OutputFolder(root).record_all()
 
     write_staged(staged, "--bids", out, fill, _replace)

@@ -62,6 +62,9 @@ def errors_and_unexplained(issues: list[dict]) -> tuple[list[dict], set[str]]:
     return errors, {w for w in warned if f"`{w}`" not in docs}
 
 
+AUTHORS = "A. Researcher; B. Researcher"
+
+
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     """A simulated study of 3 participants (familiarisation and recorded trials of 1 s on the
@@ -73,7 +76,8 @@ def simulated(tmp_path_factory):
     (root / "short.toml").write_text(text)
     simulate_study(root / "data", participants=3, seed=4, protocol=load_protocol(
         root / "short.toml"), progress=False, robot="linear", engine=SerialEngine())
-    assert main(["export", str(root / "data"), "--bids", str(root / "bids")]) == 0
+    assert main(["export", str(root / "data"), "--bids", str(root / "bids"),
+                 "--authors", AUTHORS, "--license", "CC0-1.0"]) == 0
     return root
 
 
@@ -106,6 +110,10 @@ def test_the_dataset_says_what_it_is_and_carries_the_codebook(simulated):
     assert desc["DatasetType"] == "raw" and desc["BIDSVersion"]
     assert desc["GeneratedBy"][0]["Name"] == "lqrl-study"
     assert "simulated participants" in desc["GeneratedBy"][0]["Description"]
+    assert desc["Authors"] == ["A. Researcher", "B. Researcher"]  # --authors, --license
+    assert desc["License"] == "CC0-1.0"
+    readme = (bids / "README.md").read_text()
+    assert "Authors: A. Researcher; B. Researcher." in readme and "License: CC0-1.0." in readme
     people = pd.read_csv(bids / "participants.tsv", sep="\t")
     assert list(people["participant_id"]) == ["sub-S01", "sub-S02", "sub-S03"]
 
@@ -217,3 +225,26 @@ def test_a_session_run_with_serve_exported_as_bids_has_0_errors(tmp_path):
     assert "abort" in set(events["trial_type"])
     assert "No analysis" in (tmp_path / "bids" / "derivatives" / "lqrl-study" /
                              "README.md").read_text()
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--authors", "A. One; ; B. Two"], "--authors: names separated by ';'"),
+    (["--authors", "A. One\tTab"], "--authors: plain text"),
+    (["--license", "x" * 300], "--license: plain text"),
+])
+def test_bad_credits_are_one_line_exit_2_before_anything_is_written(simulated, tmp_path,
+                                                                   capsys, flags, words):
+    out = tmp_path / "bids"
+    assert main(["export", str(simulated / "data"), "--bids", str(out), *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_credits_without_bids_are_one_line_exit_2(simulated, tmp_path, capsys):
+    out = tmp_path / "csv"
+    assert main(["export", str(simulated / "data"), "--out", str(out),
+                 "--license", "CC0-1.0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--license is for --bids" in err[0], err
+    assert not out.exists()
