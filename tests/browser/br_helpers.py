@@ -24,6 +24,7 @@ two software-rendered browsers at once would starve the 1 kHz loop).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import re
@@ -112,15 +113,21 @@ def wait_http(url: str, timeout: float, proc: subprocess.Popen | None = None) ->
         time.sleep(0.1)
 
 
-def short_protocol(folder: Path, **kw) -> Path:
-    """tests/app/app_helpers.py's short protocol (short trials, LQR+L only)."""
+@functools.cache
+def _app_helpers():
+    """tests/app/app_helpers.py, loaded once (not importable by name from here)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("app_test_helpers",
                                                   ROOT / "tests" / "app" / "app_helpers.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return module.short_protocol(folder, **kw)
+    return module
+
+
+def short_protocol(folder: Path, **kw) -> Path:
+    """tests/app/app_helpers.py's short protocol (short trials, LQR+L only)."""
+    return _app_helpers().short_protocol(folder, **kw)
 
 
 class Served:
@@ -338,12 +345,8 @@ def blue_centroid(png: bytes):
 
 
 def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(interval)
-    return bool(predicate())
+    """Whether ``predicate()`` became true within ``timeout`` s (app_helpers.wait_for)."""
+    return _app_helpers().wait_for(predicate, timeout, interval)
 
 
 def scene_point(page, x: float, y: float) -> tuple[float, float]:
