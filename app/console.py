@@ -62,8 +62,11 @@ def page_script(estop_id: str) -> str:
       if (overflow === "auto" || overflow === "scroll") break;  // the scrolling area
       if (overflow === "hidden") el.style.overflow = "clip";  // clips, but lets it stick
     }}
+    // its background, spread 10 px past the row by a shadow, hides the status lines and
+    // controls that scroll under it (the panel's content is wider than the button's row)
     Object.assign(row.style, {{position: "sticky", top: "0", zIndex: "20",
-                              background: "var(--mantine-color-body, #fff)"}});
+                              background: "var(--mantine-color-body, #fff)",
+                              boxShadow: "0 0 0 10px var(--mantine-color-body, #fff)"}});
   }};
   const bar = document.createElement("div");
   bar.id = "lqrl-stale";

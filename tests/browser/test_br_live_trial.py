@@ -85,6 +85,27 @@ def _fully_in_view_and_on_top(console) -> bool:
     }""")
 
 
+def _text_beside_the_estop(console) -> int:
+    """Dark pixels in the 8 px strips left and right of the e-stop: what scrolled under its
+    pinned row shows there unless the row's background hides it (0 when it does)."""
+    import io
+
+    from PIL import Image
+
+    r = console.evaluate("""() => {
+        const b = [...document.querySelectorAll('button')]
+            .find(b => b.textContent.includes('EMERGENCY STOP'));
+        const r = b.getBoundingClientRect();
+        return {left: r.left, right: r.right, top: r.top, height: r.height};
+    }""")
+    dark = 0
+    for x in (r["left"] - 8, r["right"] + 1):
+        png = shot(console, {"x": x, "y": r["top"], "width": 7, "height": r["height"]})
+        img = np.asarray(Image.open(io.BytesIO(png)).convert("L"))
+        dark += int((img < 128).sum())
+    return dark
+
+
 def _safe(console) -> bool:
     return console.get_by_text("ROBOT IN SAFE STATE").count() > 0
 
@@ -114,6 +135,8 @@ def test_the_estop_stays_in_view_scrolled_and_stops_the_robot_by_click_and_by_ke
         _scroll_to_the_end(console)
         assert wait_until(lambda: _fully_in_view_and_on_top(console), WAIT), \
             "the e-stop is out of view with the panel scrolled to its end"
+        assert _text_beside_the_estop(console) == 0, \
+            "the status lines scrolled under the pinned e-stop show beside it"
         if how == "click":
             # at its place on screen, which nothing covers (checked above); forced: Playwright's
             # wait for two equal animation frames can take minutes with software WebGL
