@@ -42,8 +42,8 @@ CONNECTING = ("<div id='lqrl-connecting' style='padding:0.5em 0.3em;font-size:1.
 def page_script(estop_id: str) -> str:
     """The console page's script (run once per page; the e-stop's element id is updated on
     every build): ``ESTOP_KEY`` presses the e-stop; the e-stop's row is pinned to the top of
-    the panel's scrolling area; a red bar when the status's beat stopped for
-    ``STALE_PAGE_S``."""
+    the panel's scrolling area; the review's charts cannot widen the panel; a red bar when
+    the status's beat stopped for ``STALE_PAGE_S``."""
     return f"""(() => {{
   window.lqrlEstop = {estop_id!r};
   if (window.lqrlConsole) return;
@@ -68,6 +68,12 @@ def page_script(estop_id: str) -> str:
                               background: "var(--mantine-color-body, #fff)",
                               boxShadow: "0 0 0 10px var(--mantine-color-body, #fff)"}});
   }};
+  // viser's uPlot charts size themselves to their container, which in the panel's scroll
+  // area grew with them: the Review tab's plots widened the panel ~50 px a second, without
+  // end. Their container's width no longer depends on what is inside it.
+  const style = document.createElement("style");
+  style.textContent = ".uplot-container {{ contain: inline-size; overflow: hidden; }}";
+  document.head.appendChild(style);
   const bar = document.createElement("div");
   bar.id = "lqrl-stale";
   bar.setAttribute("role", "alert");

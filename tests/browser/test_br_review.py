@@ -15,6 +15,9 @@ from br_helpers import (
     wait_until,
 )
 
+WIDER_THAN_THE_PANEL = """() => [...document.querySelectorAll('.mantine-ScrollArea-viewport')]
+    .some(v => v.clientWidth > 0 && v.scrollWidth > v.clientWidth + 2)"""
+
 
 def _plane_shot(page) -> bytes:
     """The FE-RU plane around the neutral posture (not the panel, not the PS gauge)."""
@@ -38,6 +41,10 @@ def test_the_review_of_a_recorded_trial_shows_scene_plots_and_scrubs(browser, se
     console.get_by_text("Reviewing").first.wait_for()
     # the plots: uPlot's charts, one for θ against θ*, one for u_h
     assert wait_until(lambda: console.locator(".uplot").count() >= 2, PATIENCE), "no plots"
+    # the plots fit the panel: its content does not grow wider than its scroll area (they used
+    # to widen it by ~50 px a second, for as long as the review was open)
+    assert not wait_until(lambda: console.evaluate(WIDER_THAN_THE_PANEL), 5, 0.5), \
+        "the review's plots widen the console's panel"
     console.get_by_text("θ(t) against θ*").first.wait_for()
     console.get_by_text("smoothness (SPARC)").first.wait_for()
     # the scene: the trial's correct trajectory is drawn
