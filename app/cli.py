@@ -32,8 +32,8 @@ examples:
   lqrl-study <command> --help           each command's options
 
 A mistake in a command line, a protocol or a data folder ends with one line and exit status 2;
-a failure of something a command relies on (a Dask scheduler, say) with one line and status 1;
-Ctrl-C with 130."""
+a failure of something a command relies on (a Dask scheduler, say) with one line and status 1.
+Ctrl-C stops serve cleanly (status 0; 130 during its start-up) and any other command (130)."""
 
 
 def _version() -> str:
