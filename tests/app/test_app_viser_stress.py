@@ -148,9 +148,14 @@ def test_an_update_from_a_thread_as_the_pages_sender_goes_to_sleep_is_sent(conso
             return original()
 
         loop.create_future = create_future
+        # wake the sender (it may have gone to sleep before the patch, with nothing more to
+        # send): it sends this, then goes to sleep again — through the patched path
+        html.content = "poke"
         assert fired.wait(30), "the page's sender never went to sleep"
         assert page.wait_for(html._impl.uuid, "after", 10), \
             "an update queued as the sender went to sleep was never sent"
+        assert server.send_watch.late == 0, \
+            f"the update was sent only once the watchdog woke the sender: {server.test_lines}"
     finally:
         page.close()
 
