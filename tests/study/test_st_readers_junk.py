@@ -4,7 +4,6 @@ another exception; a protocol it returns can make every trial it names."""
 
 import copy
 import json
-import tomllib
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -118,16 +117,19 @@ def _toml(value) -> str:
     return "\n".join(f"{json.dumps(k)} = {scalar(v)}" for k, v in value.items()) + "\n"
 
 
+def _junk_file(tmp_path_factory, data, base: dict, name: str):
+    """``base`` edited by hypothesis, written as TOML (what TOML cannot hold, the reader gets
+    as it is rendered: junk too) to a fresh folder's ``name``."""
+    raw = _edited(data, base)
+    path = tmp_path_factory.mktemp(name.split(".")[0]) / name
+    path.write_text(_toml(raw) if isinstance(raw, dict) else f"x = {json.dumps(str(raw))}\n")
+    return path
+
+
 @SETTINGS
 @given(st.data())
 def test_the_wrist_model_reader_takes_any_junk(tmp_path_factory, data):
-    raw = _edited(data, WRIST)
-    path = tmp_path_factory.mktemp("w") / "wrist.toml"
-    path.write_text(_toml(raw) if isinstance(raw, dict) else f"x = {json.dumps(str(raw))}\n")
-    try:
-        tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, RecursionError):
-        pass  # the rendering made something TOML cannot hold: the reader gets it just the same
+    path = _junk_file(tmp_path_factory, data, WRIST, "wrist.toml")
     try:
         model = WristModel.from_toml(path)
     except InputError as exc:
@@ -145,9 +147,7 @@ DESIGN = {"measure": "cost", "strategies": ["share", "deform", "lqrl"],
 @SETTINGS
 @given(st.data())
 def test_the_design_reader_takes_any_junk(tmp_path_factory, data):
-    raw = _edited(data, DESIGN)
-    path = tmp_path_factory.mktemp("d") / "design.toml"
-    path.write_text(_toml(raw) if isinstance(raw, dict) else f"x = {json.dumps(str(raw))}\n")
+    path = _junk_file(tmp_path_factory, data, DESIGN, "design.toml")
     try:
         source = design_source(path)
     except InputError as exc:
