@@ -14,7 +14,7 @@ import signal
 import sys
 import threading
 
-from lqrl.errors import Fault, InputError
+from lqrl.errors import Fault, InputError, one_line
 
 SCENARIOS = ("best-case", "observation-model", "hypothesis-space", "study")
 
@@ -49,13 +49,6 @@ def _version() -> str:
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, no usage dump
         self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
-
-
-def one_line(text: str, limit: int = 300) -> str:
-    """``text`` as one printable line (control characters escaped) of at most ``limit``
-    characters: what a person typed is echoed back, whatever it holds."""
-    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _number(cast, minimum, what: str, strict: bool = False, maximum=None):

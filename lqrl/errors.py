@@ -1,4 +1,12 @@
-"""The one error type for bad input from a person or a caller."""
+"""The error types: bad input from a person or a caller (InputError, exit 2), and a failure of
+something a command relies on (Fault, exit 1); ``one_line`` for echoing what a person wrote."""
+
+
+def one_line(text: str, limit: int = 300) -> str:
+    """``text`` as one printable line (control characters escaped) of at most ``limit``
+    characters: what a person typed is echoed back, whatever it holds."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class InputError(ValueError):

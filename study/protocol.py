@@ -27,7 +27,7 @@ import numpy as np
 
 from hardware.samples import sample_dtype
 from hardware.trial import FAMILIES, TrialSpec
-from lqrl.errors import InputError
+from lqrl.errors import InputError, one_line
 from lqrl.learning import LearningRule, TimingRule
 from lqrl.lqr import joint_space_model, lqr
 from lqrl.strategies import STRATEGIES
@@ -224,7 +224,7 @@ class _Reader:
     def fail(self, key: str, what: str):
         if len(what) > MAX_TEXT // 2:  # a value echoed back stays a readable line
             what = what[:MAX_TEXT // 2 - 3] + "..."
-        raise InputError(f"{self.source}: key '{key[:MAX_NAME * 2]}': {what}")
+        raise InputError(f"{self.source}: key '{one_line(key, MAX_NAME * 2)}': {what}")
 
     def table(self, data: dict, key: str, allowed: set[str] | None = None,
               required: bool = True) -> dict:

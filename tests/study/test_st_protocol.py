@@ -93,6 +93,7 @@ GOOD = (load_protocol().to_dict())
      "true or false"),
     (lambda r: r["study"].update(ramp=40.0), "study.ramp", "shorter"),
     (lambda r: r.update(extra={}), "extra", "unknown section"),
+    (lambda r: r.update({"\n": None}), "\\n", "unknown section"),  # found by the junk test
     (lambda r: r["strategies"]["share"].update(kp=[1.0, 1.0, 1.0]), "strategies.share.kd",
      "give both"),
 ])
