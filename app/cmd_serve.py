@@ -253,12 +253,17 @@ def _serve(args) -> int:
 
 def _on_signals(stop: threading.Event) -> dict:
     """Ctrl-C (SIGINT) and SIGTERM only set ``stop`` — never an exception in the middle of
-    something — and the returned dict keeps the first one's number under "signal"."""
+    something — and the returned dict keeps the first one's number under "signal".
+
+    The handler runs on the main thread between two of its bytecodes, and ``Event.set`` takes
+    the event's lock, which the main thread itself may hold at that instant (it spends its
+    time in ``stop.wait``): set there, it would wait for itself forever (seen once: serve
+    deaf to Ctrl-C for good). So a new thread sets it, as soon as the handler has returned."""
     got: dict = {}
 
     def handler(signum, frame):
         got.setdefault("signal", signum)
-        stop.set()
+        threading.Thread(target=stop.set, name="lqrl-stop", daemon=True).start()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
