@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.samples import sample_dtype
-from hardware.trial import FAMILIES, TrialSpec
+from hardware.control.samples import sample_dtype
+from hardware.control.trial import FAMILIES, TrialSpec
 from lqrl.errors import InputError, one_line
 from lqrl.learning import LearningRule, TimingRule
 from lqrl.lqr import joint_space_model, lqr
@@ -42,10 +42,10 @@ GAIN_KEYS = {"kp", "kd"}  # [strategies.<name>] kp, kd: a PD gain instead of the
 LEARN_MODES = ("both", "shape", "timing")
 
 # --- the bounds of a protocol that can run ---------------------------------------------------
-#: study.dt: the controller's period (``hardware.realtime.RealtimeLoop``'s 1 kHz loop)
+#: study.dt: the controller's period (``hardware.realtime.process.RealtimeLoop``'s 1 kHz loop)
 LOOP_PERIOD = 1e-3
 #: a trial's samples in memory (the controller's rows and the stored samples: two records of
-#: ``hardware.samples.sample_dtype`` a tick): 1 GiB is ~34 min of 1 kHz samples
+#: ``hardware.control.samples.sample_dtype`` a tick): 1 GiB is ~34 min of 1 kHz samples
 MAX_TRIAL_BYTES = 2**30
 MAX_PRACTICE = 10  # study.practice_trials: familiarisation trials per condition
 MAX_TASKS = 12
@@ -61,6 +61,21 @@ MAX_DEFORM_WINDOW = 10.0  # s: strategies.deform.window (the authors' is 1 s)
 RESERVED_TASKS = ("all",)
 #: strategy options that are divided by or sized from, so must be > 0 (the rest: >= 0)
 POSITIVE_OPTIONS = {"share": {"ramp"}, "deform": {"window"}}
+MAX_DEMOGRAPHICS = 12  # fields asked at registration
+MAX_CHOICES = 20  # choices of one field (a row of options in the console)
+#: a demographic field's name: a BIDS participants.tsv column (lowercase letters, digits, _)
+DEMOGRAPHIC_NAME = re.compile(r"[a-z][a-z0-9_]*")
+#: the participants table's own columns (``study.codebook``'s participants table, the BIDS
+#: participants.tsv): a demographic field may not take their names
+RESERVED_COLUMNS = ("participant", "participant_id", "code", "number", "synthetic", "seed",
+                    "created_at")
+#: columns BIDS defines for participants.tsv: their values must be BIDS's (the validator checks
+#: them); ``age`` is a number of years there, so a protocol asks ``age_range`` instead
+BIDS_COLUMNS = {"sex": ("female", "male", "other"),
+                "handedness": ("left", "right", "ambidextrous")}
+BIDS_NUMERIC = ("age",)
+#: the answer always offered beside a field's choices; stored as missing (n/a), never as text
+PREFER_NOT = "prefer not to say"
 _MARKUP = re.compile(r"<\s*[A-Za-z!/?]|&#?\w+;")  # an HTML tag, comment or entity
 
 
@@ -86,6 +101,17 @@ class Item:
 
 
 @dataclass(frozen=True)
+class Demographic:
+    """One field asked at registration (``[[demographics]]``): a fixed set of choices, never
+    free text, so nothing stored can name a person; "prefer not to say" (``PREFER_NOT``) is
+    always offered too and stored as missing."""
+
+    name: str  # the column in the participants table and BIDS participants.tsv
+    label: str  # what the console shows
+    choices: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Protocol:
     name: str
     strategies: list[str]
@@ -102,6 +128,7 @@ class Protocol:
     inertia: tuple[float, ...] = ()
     damping: tuple[float, ...] = ()
     strategy_options: dict[str, dict] = field(default_factory=dict)
+    demographics: tuple[Demographic, ...] = ()
     source: str = "paper"
 
     # --- derived -------------------------------------------------------------------------
@@ -122,6 +149,14 @@ class Protocol:
             f"unknown questionnaire item {item_id!r}; the protocol's items are: "
             + ", ".join(it.id for it in self.questionnaire)
         )
+
+    def demographic(self, name: str) -> Demographic:
+        for d in self.demographics:
+            if d.name == name:
+                return d
+        raise InputError(
+            f"unknown demographic field {name!r}; the protocol's fields are: "
+            + (", ".join(d.name for d in self.demographics) or "none"))
 
     def gain(self) -> np.ndarray:
         """The LQR gain K (n × 2n) of Eq. 12 on the linearised plant, from this protocol's Q, R."""
@@ -176,8 +211,10 @@ class Protocol:
 
     # --- storage -------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        """The protocol as plain data (the TOML's shape), as stored with a study."""
-        return {
+        """The protocol as plain data (the TOML's shape), as stored with a study; without
+        demographics the key is left out (such a protocol is stored, and fingerprinted, as it
+        was before protocols had them)."""
+        out = {
             "study": {
                 "name": self.name,
                 "family": self.family,
@@ -202,6 +239,10 @@ class Protocol:
                 for i in self.questionnaire
             ],
         }
+        if self.demographics:
+            out["demographics"] = [{"name": d.name, "label": d.label, "choices": list(d.choices)}
+                                   for d in self.demographics]
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
@@ -389,16 +430,66 @@ def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int,
     return out
 
 
+def _read_demographics(r: _Reader, raw) -> tuple[Demographic, ...]:
+    """The ``[[demographics]]`` fields: each a column name, a label and its fixed choices."""
+    if not isinstance(raw, list):
+        r.fail("demographics", "expected a list of [[demographics]] tables")
+    if len(raw) > MAX_DEMOGRAPHICS:
+        r.fail("demographics", f"at most {MAX_DEMOGRAPHICS} fields, got {len(raw)}")
+    fields: list[Demographic] = []
+    for i, d in enumerate(raw):
+        key = f"demographics[{i}]"
+        if not isinstance(d, dict):
+            r.fail(key, "expected a table")
+        unknown = sorted(set(d) - {"name", "label", "choices"})
+        if unknown:
+            r.fail(f"{key}.{unknown[0]}", "unknown key; allowed here: choices, label, name "
+                   "(a field has fixed choices: no free text, nothing that names a person)")
+        name = r.string(d, f"{key}.name")
+        if not DEMOGRAPHIC_NAME.fullmatch(name):
+            r.fail(f"{key}.name", f"a column name: lowercase letters, digits and _, starting "
+                   f"with a letter, got {name!r}")
+        if name in RESERVED_COLUMNS:
+            r.fail(f"{key}.name", f"{name!r} is a column of the participants table already")
+        if name in BIDS_NUMERIC:
+            r.fail(f"{key}.name", f"BIDS's {name!r} column is a number; ask ranges as "
+                   f"{name}_range")
+        if any(f.name == name for f in fields):
+            r.fail(f"{key}.name", f"field {name!r} is listed twice")
+        choices = _get(d, "choices")
+        if not isinstance(choices, list) or not choices:
+            r.fail(f"{key}.choices", f"expected a non-empty list of choices, got {choices!r}")
+        if len(choices) > MAX_CHOICES:
+            r.fail(f"{key}.choices", f"at most {MAX_CHOICES} choices, got {len(choices)}")
+        for c in choices:
+            if not isinstance(c, str) or not c.strip() or c != c.strip():
+                r.fail(f"{key}.choices", f"a choice is text without surrounding spaces, "
+                       f"got {c!r}")
+            r.text(c, f"{key}.choices")
+            if c.lower() in ("n/a", PREFER_NOT):
+                r.fail(f"{key}.choices", f"{c!r} is offered (and stored as n/a) for every "
+                       "field; leave it out")
+        if len(set(choices)) != len(choices):
+            r.fail(f"{key}.choices", "a choice is listed twice")
+        if name in BIDS_COLUMNS and not set(choices) <= set(BIDS_COLUMNS[name]):
+            r.fail(f"{key}.choices", f"BIDS's {name!r} column takes only "
+                   f"{', '.join(BIDS_COLUMNS[name])}, got {choices!r}")
+        fields.append(Demographic(name=name, label=r.string(d, f"{key}.label"),
+                                  choices=tuple(choices)))
+    return tuple(fields)
+
+
 def parse_protocol(raw: dict, source: str) -> Protocol:
     """A Protocol from parsed TOML (or a stored ``to_dict()``); errors name ``source`` and key."""
     r = _Reader(source)
     if not isinstance(raw, dict):
         raise InputError(f"{source}: expected the tables of a protocol (study, cost, plant, "
                          f"tasks, ...), got {type(raw).__name__}")
-    top = set(raw) - {"study", "cost", "plant", "tasks", "strategies", "questionnaire"}
+    top = set(raw) - {"study", "cost", "plant", "tasks", "strategies", "questionnaire",
+                      "demographics"}
     if top:
         r.fail(sorted(top)[0], "unknown section; allowed: study, cost, plant, tasks, "
-               "strategies, questionnaire")
+               "strategies, questionnaire, demographics")
     st = r.table(raw, "study", allowed={"name", "family", "strategies", "duration", "ramp",
                                         "practice_trials", "interaction_threshold", "dt"})
     name = r.string(st, "study.name")
@@ -530,11 +621,13 @@ def parse_protocol(raw: dict, source: str) -> Protocol:
                           reverse=r.boolean(it, f"{key}.reverse", False),
                           anchors=tuple(anchors), topic=topic))
 
+    demographics = _read_demographics(r, _get(raw, "demographics", []))
+
     protocol = Protocol(
         name=name, strategies=list(strategies), tasks=tasks, Q=Q, R=R,
         interaction_threshold=threshold, duration=duration, ramp=ramp, questionnaire=items,
         family=family_name, dt=dt, practice_trials=practice, inertia=inertia, damping=damping,
-        strategy_options=options, source=source,
+        strategy_options=options, demographics=demographics, source=source,
     )
     try:  # the gains must exist for this Q, R and plant
         protocol.gain()
