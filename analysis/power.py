@@ -35,16 +35,19 @@ from __future__ import annotations
 import functools
 import math
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
+from pydantic import AfterValidator, Field, ValidationInfo, model_validator
 
 from analysis import metrics, stats
 from analysis.pipeline import ANOVA_MEASURES
 from analysis.power_anova import MeasureTests, measure_tests
+from lqrl import config
+from lqrl.config import Refused, Table, either, shown
 from lqrl.errors import InputError
 
 #: datasets per chunk of work (one progress step; one engine task when run on the engine)
@@ -135,100 +138,105 @@ class Bootstrap:
         return {m: cells[idx] for m, cells in self.pool.items()}
 
 
-def _names(raw: dict, key: str, where: str) -> list[str]:
-    names = raw.get(key)
-    if (not isinstance(names, list) or not 2 <= len(names) <= MAX_LEVELS
-            or not all(isinstance(x, str) and x.strip() and x.isprintable()
-                       and len(x) <= 64 for x in names) or len(set(names)) != len(names)):
-        raise InputError(f"{where}: {key} must be a list of at least 2 distinct names (at "
-                         f"most {MAX_LEVELS}, plain text of at most 64 characters), got "
-                         f"{_short(names)}")
-    if key == "tasks" and ALL_TASKS in names:
-        raise InputError(f"{where}: tasks: {ALL_TASKS!r} names the rows over all tasks; call "
-                         "the task something else")
+def _names(names: list[str], info: ValidationInfo) -> list[str]:
+    """A design's strategies or tasks: 2 to MAX_LEVELS distinct names of plain text."""
+    if (not 2 <= len(names) <= MAX_LEVELS or len(set(names)) != len(names)
+            or not all(x.strip() and x.isprintable() and len(x) <= 64 for x in names)):
+        raise Refused(f"expected a list of at least 2 distinct names (at most {MAX_LEVELS}, "
+                      f"plain text of at most 64 characters), got {shown(names)}")
+    if info.field_name == "tasks" and ALL_TASKS in names:
+        raise Refused(f"{ALL_TASKS!r} names the rows over all tasks; call the task something "
+                      "else")
     return names
 
 
-def _short(value) -> str:
-    """``repr(value)`` cut to at most 80 characters."""
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+def _magnitude(x: float) -> float:
+    if abs(x) > MAX_MAGNITUDE:
+        raise Refused(f"expected a number within ±{MAX_MAGNITUDE:g}, got {x:g}")
+    return x
 
 
-def _numbers(value, count: int, what: str) -> np.ndarray:
-    ok = (isinstance(value, list) and len(value) == count
-          and all(isinstance(x, int | float) and not isinstance(x, bool)
-                  and abs(x) <= MAX_MAGNITUDE for x in value))
-    if not ok or not np.all(np.isfinite(np.asarray(value, dtype=float))):
-        raise InputError(f"{what}: expected {count} finite numbers within "
-                         f"±{MAX_MAGNITUDE:g}, got {_short(value)}")
-    return np.asarray(value, dtype=float)
+def _correlation(r: float) -> float:
+    if abs(r) > 1:
+        raise Refused(f"correlations must be within [-1, 1], got {r:g}")
+    return r
 
 
-def _per_task(raw, tasks, strategies, what: str) -> np.ndarray:
-    """A table with one row per task (values in the order of strategies): shape (T, S)."""
-    if not isinstance(raw, dict) or set(raw) != set(tasks):
-        have = sorted(raw) if isinstance(raw, dict) else raw
-        raise InputError(f"{what}: needs one row per task ({', '.join(tasks)}), "
-                         f"got {_short(have)}")
-    return np.stack([_numbers(raw[t], len(strategies),
-                              f"{what}.{t} (one per strategy: {', '.join(strategies)})")
-                     for t in tasks])
+Names = Annotated[list[str], AfterValidator(_names)]
+Number = Annotated[float, AfterValidator(_magnitude)]
+Row = list[Number]
+PerTask = dict[str, Row]  # one row per task, values in the order of the strategies
+
+
+class Design(Table):
+    """A design file (TOML, as Superpower's ``ANOVA_design``), see ``design_source``."""
+
+    measure: Annotated[str, Field(min_length=1, max_length=64)] = "measure"
+    strategies: Names
+    tasks: Names
+    sd: either(lambda v: "table" if isinstance(v, dict) else "number",
+               number=Annotated[Number, Field(gt=0)], table=PerTask)
+    r: either(lambda v: "matrix" if isinstance(v, list) else "number",
+              number=Annotated[Number, AfterValidator(_correlation)], matrix=list[Row])
+    means: PerTask
+
+    @model_validator(mode="after")
+    def _shapes(self):
+        if not (self.measure.strip() and self.measure.isprintable()):
+            raise Refused(f"must be a name (plain text, at most 64 characters), got "
+                          f"{shown(self.measure)}", "measure")
+        self._per_task(self.means, "means")
+        if isinstance(self.sd, dict):
+            self._per_task(self.sd, "sd")
+            for task, row in self.sd.items():
+                if min(row) <= 0:
+                    raise Refused(f"must be > 0, got {shown(row)}", "sd", task)
+        cells = len(self.tasks) * len(self.strategies)
+        if isinstance(self.r, list):
+            if len(self.r) != cells or any(len(row) != cells for row in self.r):
+                raise Refused(f"as a matrix needs {cells} rows of {cells} numbers (cells "
+                              f"task-major), got {len(self.r)} rows", "r")
+            r = np.asarray(self.r)
+            if not (np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0)):
+                raise Refused("must be symmetric with ones on the diagonal", "r")
+            if np.any(np.abs(r) > 1):
+                raise Refused("correlations must be within [-1, 1]", "r")
+        return self
+
+    def _per_task(self, table: dict, key: str) -> None:
+        if set(table) != set(self.tasks):
+            raise Refused(f"needs one row per task ({', '.join(self.tasks)}), got "
+                          f"{shown(sorted(table))}", key)
+        for task, row in table.items():
+            if len(row) != len(self.strategies):
+                raise Refused(f"expected {len(self.strategies)} finite numbers within "
+                              f"±{MAX_MAGNITUDE:g} (one per strategy: "
+                              f"{', '.join(self.strategies)}), got {shown(row)}", key, task)
+
+    def source(self, file: str) -> Normal:
+        """The design's multivariate normal cells (task-major): cov = r ⊙ sd sdᵀ."""
+        cells = len(self.tasks) * len(self.strategies)
+
+        def per_task(table: dict) -> np.ndarray:  # (T, S) in the order of tasks, strategies
+            return np.array([table[t] for t in self.tasks], dtype=float)
+
+        sd = (per_task(self.sd).ravel() if isinstance(self.sd, dict)
+              else np.full(cells, self.sd))
+        if isinstance(self.r, list):
+            r = np.array(self.r, dtype=float)
+        else:
+            r = np.full((cells, cells), self.r)
+            np.fill_diagonal(r, 1.0)
+        return Normal(list(self.strategies), list(self.tasks),
+                      {self.measure: per_task(self.means)}, {self.measure: r * np.outer(sd, sd)},
+                      about={"kind": "design", "file": file, "model": "multivariate normal"})
 
 
 def design_source(path: str | Path) -> Normal:
     """A design file (TOML, as Superpower's ``ANOVA_design``): measure, strategies, tasks,
     ``sd`` (a number, or a [sd] table like [means]), ``r`` (a number, or a T·S × T·S matrix
     in task-major cell order) and [means] (one row per task, in the order of strategies)."""
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: design file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the design file ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
-    except RecursionError:
-        raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
-    extra = set(raw) - {"measure", "strategies", "tasks", "sd", "r", "means"}
-    if extra:
-        raise InputError(f"{path}: unknown key(s) {', '.join(sorted(extra))}; a design has "
-                         "measure, strategies, tasks, sd, r and [means]")
-    measure = raw.get("measure", "measure")
-    if (not isinstance(measure, str) or not measure.strip() or not measure.isprintable()
-            or len(measure) > 64):
-        raise InputError(f"{path}: measure must be a name (plain text, at most 64 "
-                         f"characters), got {_short(measure)}")
-    strategies = _names(raw, "strategies", str(path))
-    tasks = _names(raw, "tasks", str(path))
-    cells = len(tasks) * len(strategies)
-    means = _per_task(raw.get("means"), tasks, strategies, f"{path}: means")
-    sd_raw = raw.get("sd")
-    if isinstance(sd_raw, dict):
-        sd = _per_task(sd_raw, tasks, strategies, f"{path}: sd").ravel()
-    else:
-        sd = np.full(cells, _numbers([sd_raw], 1, f"{path}: sd (a number or a [sd] table)")[0])
-    if not np.all(sd > 0):
-        raise InputError(f"{path}: sd must be > 0, got {_short(sd_raw)}")
-    r_raw = raw.get("r")
-    if isinstance(r_raw, list):
-        if len(r_raw) != cells:
-            raise InputError(f"{path}: r as a matrix needs {cells} rows of {cells} (cells "
-                             f"task-major), got {len(r_raw)} rows")
-        r = np.stack([_numbers(row, cells, f"{path}: r row {i + 1}")
-                      for i, row in enumerate(r_raw)])
-        if not (np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0)):
-            raise InputError(f"{path}: r must be symmetric with ones on the diagonal")
-    else:
-        rho = _numbers([r_raw], 1, f"{path}: r (a number or a {cells}x{cells} matrix)")[0]
-        r = np.full((cells, cells), rho)
-        np.fill_diagonal(r, 1.0)
-    if np.any(np.abs(r) > 1):
-        raise InputError(f"{path}: correlations must be within [-1, 1]")
-    cov = r * np.outer(sd, sd)
-    return Normal(strategies, tasks, {measure: means}, {measure: cov},
-                  about={"kind": "design", "file": str(path), "model": "multivariate normal"})
+    return config.load(Design, path, "design").source(str(path))
 
 
 def _cells(trials, measure: str, strategies, tasks) -> np.ndarray:
@@ -364,10 +372,10 @@ def check_settings(participants, sims: int, alpha: float, target: float,
     ns = sorted(set(int(n) for n in participants))
     if not ns or ns[0] < MIN_N:
         raise InputError(f"--participants: every N must be >= {MIN_N} (the RM-ANOVA's "
-                         f"sphericity test needs it), got {_short(list(participants))}")
+                         f"sphericity test needs it), got {shown(list(participants))}")
     if ns[-1] > MAX_N:
         need = float(chunk_bytes(min(ns[-1], 10**100), 9) // 2**30)
-        raise InputError(f"--participants: every N must be <= {MAX_N}, got {_short(ns[-1])} "
+        raise InputError(f"--participants: every N must be <= {MAX_N}, got {shown(ns[-1])} "
                          f"(a chunk of {CHUNK} datasets of the paper's 3 × 3 design would need "
                          f"{need:,.0f} GiB)" if need < 1e6 else f"{need:.1e} GiB)")
     if len(ns) > 50:
@@ -376,7 +384,7 @@ def check_settings(participants, sims: int, alpha: float, target: float,
         raise InputError(f"--sims must be >= 1, got {sims}")
     if sims > MAX_SIMS:
         raise InputError(f"--sims must be <= {MAX_SIMS:,} datasets per N (Monte Carlo SE "
-                         f"< 0.0016 already), got {_short(sims)}")
+                         f"< 0.0016 already), got {shown(sims)}")
     if not 0 < alpha < 1:
         raise InputError(f"--alpha must be between 0 and 1, got {alpha}")
     if not 0 < target < 1:

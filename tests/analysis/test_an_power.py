@@ -81,5 +81,5 @@ def test_a_design_error_shows_a_huge_value_cut_short(tmp_path):
     with pytest.raises(InputError) as err:
         power.design_source(path)
     message = str(err.value)
-    assert "needs one row per task" in message and "\n" not in message
+    assert "design.toml: means: expected a table" in message and "\n" not in message
     assert len(message) < len(str(path)) + 160  # the path, the words and 80 characters of value
