@@ -82,6 +82,7 @@ nav:
       - Benchmarks: results/benchmarks.md
   - API:
       - lqrl: api/lqrl.md
+      - person: api/person.md
       - hardware: api/hardware.md
       - study: api/study.md
       - analysis: api/analysis.md

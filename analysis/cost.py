@@ -4,7 +4,8 @@
     J(θ*) = ∫ L(t) dt, from the first sample to the last        (Eq. 2)
 
 with x = [q; q̇] the robot's state, ξ(θ*, t) the correct trajectory's state and u_r the robot's
-torque, all as recorded (``hardware.samples.sample_dtype``: fields q, qd, xi_star, u_r, t). The
+torque, all as recorded (``hardware.control.samples.sample_dtype``: fields q, qd, xi_star, u_r, t).
+The
 integral is trapezoidal in the recorded sample times, so a late tick counts for its real length.
 """
 
@@ -54,6 +55,7 @@ def cumulative_cost(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.nda
 def require_samples(samples: np.ndarray, need: int = 2) -> None:
     """Refuse what is not a recorded run of at least ``need`` samples (ValueError)."""
     if samples.dtype.names is None or "t" not in samples.dtype.names:
-        raise ValueError("expected a structured sample array (hardware.samples.sample_dtype)")
+        raise ValueError("expected a structured sample array "
+                         "(hardware.control.samples.sample_dtype)")
     if samples.shape[0] < need:
         raise ValueError(f"a trial needs at least {need} samples, got {samples.shape[0]}")

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import metrics
-from hardware.trial import build_family
+from hardware.control.trial import build_family
 from lqrl.errors import InputError
 from lqrl.trajectories import Trajectory
 from study.bids import BidsStudy, is_bids

@@ -1,6 +1,6 @@
 """The paper's objective measures of one trial (Section 7.2), from its recorded samples.
 
-Every function takes the structured sample array of ``hardware.samples.sample_dtype(n, m)``
+Every function takes the structured sample array of ``hardware.control.samples.sample_dtype(n, m)``
 (fields t, q, qd, u_h, u_r, xi, xi_star, theta, flags, late) as the store returns it. The cost
 (Eqs. 2-3) has its own module, ``analysis.cost``.
 """
@@ -13,7 +13,7 @@ import numpy as np
 
 from analysis.cost import require_samples, total_cost
 from analysis.smoothness import sparc
-from hardware.samples import CEDED
+from hardware.control.samples import CEDED
 from lqrl.trajectories import Trajectory
 
 #: the per-trial measures, in the order of trials.csv

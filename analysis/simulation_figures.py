@@ -2,7 +2,7 @@
 (``analysis.simulations``): the paper's style, one panel per quantity, strategies by colour.
 
 Angles are the 2-DoF arm's joint angles (rad); hand positions come from its forward kinematics
-(``hardware.arm.PlanarArm``, the arm the scenarios simulate).
+(``hardware.robots.arm.PlanarArm``, the arm the scenarios simulate).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pandas as pd
 from analysis import labels
 from analysis.cost import cumulative_cost
 from analysis.figures import plt
-from hardware.arm import PlanarArm
+from hardware.robots.arm import PlanarArm
 from study.scenarios.common import Q_ARM, R_ARM
 from study.scenarios.kitchen import PICK, PLACE, STOVE_RADIUS, USER
 

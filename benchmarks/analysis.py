@@ -56,7 +56,7 @@ def _cpu() -> float:
 def end_to_end(data_dir: Path, out: Path) -> tuple[float, float]:
     """(wall s, CPU s of the whole process tree) of one `lqrl-study analyze --json`."""
     exe = ROOT / ".venv" / "bin" / "lqrl-study"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli.main"]
     cpu0, start = _children_cpu(), time.perf_counter()
     subprocess.run([*cmd, "analyze", str(data_dir), "--out", str(out), "--json"], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)

@@ -1,4 +1,5 @@
-"""Issue 25's A/B: the compiled trial loop (``hardware.compiled_tick``) against a checkout of the
+"""Issue 25's A/B: the compiled trial loop (``hardware.control.compiled_tick``) against a checkout
+of the
 code before it (the Python tick), in one run, alternating, on the same machine.
 
     git -C . worktree add ../ab-base <commit before the compiled loop>
@@ -64,7 +65,7 @@ def study(tree: Path, data: Path) -> dict:
     shutil.rmtree(data, ignore_errors=True)
     data.mkdir(parents=True)
     start = time.perf_counter()
-    report = _python(tree, "-m", "app.cli", *STUDY, "--data", str(data))
+    report = _python(tree, "-m", "app.cli.main", *STUDY, "--data", str(data))
     return report | {"end_to_end_s": time.perf_counter() - start}
 
 

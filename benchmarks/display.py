@@ -113,7 +113,7 @@ def measure(seconds: float) -> dict:
     cport, pport = _port(), _port()
     log = open(data / "serve.log", "w+")  # noqa: SIM115 - read after the process ends
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "serve", "--data", str(data), "--console-port",
+        [sys.executable, "-m", "app.cli.main", "serve", "--data", str(data), "--console-port",
          str(cport), "--participant-port", str(pport)], cwd=ROOT, stdout=log,
         stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     frames: list[float] = []
@@ -197,7 +197,8 @@ def write(result: dict) -> None:
         f"| missed ticks | {result['loop_missed']} | |",
         "",
         "tick → sent: the controller's clock at the publisher's pull minus the newest sample's",
-        "tick time, plus the time until the update was flushed to the websocket (app/live.py).",
+        "tick time, plus the time until the update was flushed to the websocket",
+        "(app/runtime/publisher.py).",
         "One display update costs about 0.8 ms of CPU (measured on its own, no client); the rest",
         "of the delay is the publisher thread waiting for a core while Chromium's software",
         "WebGL (and, on this shared machine, other people's jobs) use both. The trial is the",

@@ -21,13 +21,13 @@ import time
 
 import numpy as np
 
-from hardware.controller import run_trial
-from hardware.motion import HOLD_GAIN
-from hardware.participants import RealisticParticipant
-from hardware.realtime import ControllerProcess
-from hardware.samples import LATE
-from hardware.trial import TrialSpec
-from hardware.twin import OpenWristTwin
+from hardware.control.controller import run_trial
+from hardware.control.motion import HOLD_GAIN
+from hardware.control.samples import LATE
+from hardware.control.trial import TrialSpec
+from hardware.realtime.process import ControllerProcess
+from hardware.robots.twin import OpenWristTwin
+from person.models import RealisticParticipant
 
 TRAINING = ((0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0), (0.4, 0.3, 0.1, 0.0, 0.0, 0.0, 1.0))
 

@@ -44,7 +44,7 @@ def _children_cpu() -> float:
 def end_to_end(design: Path, out: Path) -> tuple[float, float]:
     """(wall s, CPU s) of one `lqrl-study power --design ... --json` in a fresh process."""
     exe = ROOT / ".venv" / "bin" / "lqrl-study"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "app.cli.main"]
     cmd += ["power", "--design", str(design), "--sims", str(SIMS), "--participants",
             ",".join(map(str, NS)), "--out", str(out), "--json"]
     cpu0, start = _children_cpu(), time.perf_counter()

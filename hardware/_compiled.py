@@ -1,10 +1,10 @@
 """The compiled kernels of hardware/, apart from the equations they implement.
 
 Each kernel is registered (``REFERENCES``) against its equations of record, plain NumPy
-functions named ``"module:function"`` (``hardware.wrist_model``, ``hardware.twin``,
-``hardware.safety_checks``), and tests/hardware/test_hw_compiled.py runs both on random inputs
+functions named ``"module:function"`` (``hardware.robots.wrist_model``, ``hardware.robots.twin``,
+``hardware.safety.checks``), and tests/hardware/test_hw_compiled.py runs both on random inputs
 and asserts they agree. Kernels take flat float64 arrays whose fields are named by structured
-dtypes (``hardware.layout``): the wrist model's ``MODEL_PARAMS``, and the twin's
+dtypes (``lqrl.layouts``): the wrist model's ``MODEL_PARAMS``, and the twin's
 ``TWIN_PARAMS`` (the model first, then the rest), ``TWIN_VARS`` and ``TWIN_READING``; the
 supervisor's checks return a ``safety_checks.Problem``. Compiled by numba, ahead, with bounds
 checks: the same IEEE operations as the Python they are written in, without the interpreter.
@@ -12,15 +12,14 @@ checks: the same IEEE operations as the Python they are written in, without the 
 
 from __future__ import annotations
 
-import enum
 import math
 
 import numpy as np
 from numba import njit, types
 
-from hardware.layout import flat_layout, indices
-from hardware.safety_checks import Problem
-from hardware.wrist_model import MODEL_PARAMS
+from hardware.robots.wrist_model import MODEL_PARAMS
+from hardware.safety.checks import Problem
+from lqrl.layouts import flat_layout, indices
 
 #: kernel name → the equations of record it computes ("module:function")
 REFERENCES: dict[str, tuple[str, ...]] = {}
@@ -86,7 +85,7 @@ def _euler(i, mp, om, al, g):
             xz * al[0] + yz * al[1] + zz * al[2] + om[0] * h1 - om[1] * h0 - (a * g[1] - b * g[0]))
 
 
-@_of("hardware.wrist_model:mass_matrix", "hardware.wrist_model:bias")
+@_of("hardware.robots.wrist_model:mass_matrix", "hardware.robots.wrist_model:bias")
 @njit(types.Tuple((types.UniTuple(_F, 6), _V3))(types.float64[::1], _F, _F, _F, _F, _F, _F),
       cache=True, boundscheck=True)
 def dynamics(p, q0, q1, q2, v0, v1, v2):
@@ -131,7 +130,7 @@ def dynamics(p, q0, q1, q2, v0, v1, v2):
     return (m11, m22, m33, m12, m13, m23), (-f1x, -f2[2], -n3[1])
 
 
-@_of("hardware.wrist_model:gravity_torque")
+@_of("hardware.robots.wrist_model:gravity_torque")
 @njit(_V3(types.float64[::1], _F, _F, _F), cache=True, boundscheck=True)
 def gravity_torque(p, q0, q1, q2):
     """τ_g(q) (N·m) of the model in ``p`` (``MODEL_PARAMS``, or a twin's constants)."""
@@ -141,7 +140,7 @@ def gravity_torque(p, q0, q1, q2):
 # --- the twin -------------------------------------------------------------------------------
 
 
-@_of("hardware.twin:encoder_reading")
+@_of("hardware.robots.twin:encoder_reading")
 @njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1]), cache=True,
       boundscheck=True)
 def read(w, p, out):
@@ -157,11 +156,11 @@ def read(w, p, out):
         out[_R.tau_h + j] = w[_W.acted + j]
 
 
-@_of("hardware.twin:control_period")
+@_of("hardware.robots.twin:control_period")
 @njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1], _F, _F, types.int64,
                  _F), cache=True, boundscheck=True)
 def advance(w, p, reading, dt, nominal_dt, substeps, i2t_tc):
-    """One control period of the twin (``hardware.twin.control_period``), in place on its
+    """One control period of the twin (``hardware.robots.twin.control_period``), in place on its
     variables w (``TWIN_VARS``), then its new reading into ``reading`` (``read``)."""
     k = dt / i2t_tc
     for j in range(3):
@@ -239,7 +238,7 @@ BOUND_ROWS = ("lo", "hi", "qd_max", "jump_rate")
 BOUND = indices("BoundRows", BOUND_ROWS)
 
 
-@_of("hardware.safety_checks:reading_fault")
+@_of("hardware.safety.checks:reading_fault")
 @njit(types.int64(_A, _A, _A, _F, types.float64[:, ::1], _F, types.int64[::1]), cache=True,
       boundscheck=True)
 def reading_fault(x, tau_h, prev_q, elapsed, bounds, jump_floor, joint):
@@ -275,7 +274,7 @@ def reading_fault(x, tau_h, prev_q, elapsed, bounds, jump_floor, joint):
     return Problem.NONE
 
 
-@_of("hardware.safety_checks:clamp")
+@_of("hardware.safety.checks:clamp")
 @njit(types.int64(_A, _A, types.float64[::1]), cache=True, boundscheck=True)
 def clamp(tau, tau_max, out):
     """``safety_checks.clamp``: returns the problem; the clamped torque into ``out``."""
@@ -292,106 +291,9 @@ def clamp(tau, tau_max, out):
     return Problem.CLAMPED if clamped else Problem.NONE
 
 
-# --- the realistic participant -----------------------------------------------------------
-
-# ``realistic_torque``'s packed arguments, each named where it is built: the scalar traits
-# (``PERSON``), the per-joint rows of the gains and of the lag, the columns of a seen row, the
-# ring and holding counters (int64) and the clock of the last decision (float64)
-PERSON = np.dtype([("delay", "f8"), ("release", "f8"), ("engage", "f8"), ("hold", "f8"),
-                   ("pause", "f8"), ("lag", "f8"), ("gain", "f8"), ("noise", "f8"),
-                   ("noise_rel", "f8"), ("predict", "f8")])
-GAIN_ROWS = ("kp", "kv", "strength")
-LAG_ROWS = ("u", "noise")
-SEEN_COLUMNS = ("t", "dist")
-COUNTERS = ("head", "count", "holding", "draw")
-CLOCKS = ("since",)
-#: the same, as the indices (offsets) the kernel and ``participants.realistic_push`` use
-TRAIT, GAIN, LAG = flat_layout(PERSON), indices("GainRows", GAIN_ROWS), indices("LagRows", LAG_ROWS)
-SEEN, COUNTER = indices("SeenColumns", SEEN_COLUMNS), indices("Counters", COUNTERS)
-CLOCK = indices("Clocks", CLOCKS)
-
-
-class Need(enum.IntEnum):
-    """What ``realistic_torque`` returns: done, or what it needs before it can run."""
-
-    DONE = 0
-    DRAWS = 1  # the standard normals are used up: refill and call again
-    ROOM = 2  # the ring of what the person saw is full: grow it and call again
-
-
-_V, _M2 = types.float64[:], types.float64[:, ::1]
-
-
-@_of("hardware.participants:realistic_push")
-@njit(types.int64(types.float64, _V, _V, _M2, types.int64[::1], types.float64[::1], _V, _M2,
-                  _M2, _M2, types.float64[::1]), cache=True, boundscheck=True)
-def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, out):
-    """One tick of ``RealisticParticipant`` into ``out`` (``participants.realistic_push``).
-
-    seen: a ring of what the person saw, one row per tick (``SEEN_COLUMNS``: time, the error
-    they expect, ‖e_p + predict·e_v‖ with e = ξ* − x),
-    its head and count in ``state`` (``COUNTERS``); clock: when they last took hold or let go
-    (``CLOCKS``). p: the traits (``PERSON``). gains: rows ``GAIN_ROWS``. lag: rows ``LAG_ROWS``
-    (the lagged push and noise). draws: standard normals, one row per holding tick
-    (``state[draw]`` is the next). Returns ``Need.DONE``; or, having changed nothing,
-    ``Need.ROOM`` or ``Need.DRAWS`` (the caller grows or refills and calls again).
-    """
-    n = gains.shape[1]
-    cap = seen.shape[0]
-    head, count = state[COUNTER.head], state[COUNTER.count]
-    if count == cap:
-        return Need.ROOM
-    if state[COUNTER.draw] >= draws.shape[0]:
-        return Need.DRAWS
-    k = (head + count) % cap
-    ahead = p[TRAIT.predict]
-    dist_now = 0.0
-    for j in range(n):  # the error they expect ``predict`` s ahead, e_p + predict·e_v, kept in
-        d = xi_star[j] - x[j] + ahead * (xi_star[n + j] - x[n + j])  # ``out`` for the push
-        out[j] = d
-        dist_now += d * d
-    seen[k, SEEN.t] = t
-    seen[k, SEEN.dist] = math.sqrt(dist_now)
-    count += 1
-    # what they saw ``delay`` ago: the newest observation at least that old
-    then = t - p[TRAIT.delay] + 1e-9
-    while count > 1 and seen[(head + 1) % cap, SEEN.t] <= then:
-        head, count = (head + 1) % cap, count - 1
-    state[COUNTER.head], state[COUNTER.count] = head, count
-    if seen[head, SEEN.t] <= then:
-        held = t - clock[CLOCK.since]
-        if state[COUNTER.holding]:
-            if seen[head, SEEN.dist] < p[TRAIT.release] or held >= p[TRAIT.hold]:
-                state[COUNTER.holding] = 0
-                clock[CLOCK.since] = t
-        elif seen[head, SEEN.dist] > p[TRAIT.engage] and held >= p[TRAIT.pause]:
-            state[COUNTER.holding] = 1
-            clock[CLOCK.since] = t
-    u, noise = lag[LAG.u], lag[LAG.noise]
-    if state[COUNTER.holding] == 0:  # the hand is off the handle: no torque at all
-        for j in range(n):
-            u[j] = 0.0
-            noise[j] = 0.0
-            out[j] = 0.0
-        return Need.DONE
-    a = p[TRAIT.lag]
-    w = draws[state[COUNTER.draw]]
-    state[COUNTER.draw] += 1
-    gain, noise0, noise_rel = p[TRAIT.gain], p[TRAIT.noise], p[TRAIT.noise_rel]
-    for j in range(n):
-        kv, strength = gains[GAIN.kv, j], gains[GAIN.strength, j]
-        f = gains[GAIN.kp, j] * out[j] + kv * xi_star[n + j]  # out[j]: the expected error
-        f = strength if f > strength else (-strength if f < -strength else f)
-        u[j] = u[j] + a * (f - u[j])
-        sigma = noise0 + noise_rel * abs(u[j])
-        noise[j] = noise[j] + a * (w[j] * sigma * gain - noise[j])
-        out[j] = u[j] - kv * x[n + j] + noise[j]  # push, the hand's viscosity, noise
-    return Need.DONE
-
-
 # --- the human-torque estimator -------------------------------------------------------------
 
-@_of("hardware.estimator:estimate")
+@_of("hardware.control.estimator:estimate")
 @njit(types.void(types.float64[::1], types.float64[::1], types.float64[:, ::1], _A,
                  types.float64[::1], types.float64[::1], types.float64[::1]), cache=True,
       boundscheck=True)

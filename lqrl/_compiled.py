@@ -260,7 +260,7 @@ def strategy_step(kind, t, x, u_h, dt, K, theta, clocks, params, rule, share, bu
                   step_dt, theta0, work, xi, u_r):
     """One ``Strategy.step`` of the strategy whose kernel and state are ``kind`` (a
     ``StepKind``) and the arrays of its ``kernel_state``, for compiled loops
-    (``hardware.compiled_tick``): the same kernels, in the same order, as the strategy's own
+    (``hardware.control.compiled_tick``): the same kernels, in the same order, as the strategy's own
     ``step``. θ moves in place, ``clocks`` (``STEP_CLOCKS``) on by dt (Deform's next point by
     its own ``step_dt``). ``work``: scratch of θ's size. Returns ``CEDES`` or 0; −1, having
     changed nothing, if x or u_h is refused."""

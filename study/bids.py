@@ -1,6 +1,6 @@
 """A study as a BIDS dataset (Motion-BIDS, BIDS >= 1.9): its layout, and reading it back.
 
-``export --bids`` (``app.export_bids``) writes it; ``analyze`` reads it through ``BidsStudy``,
+``export --bids`` (``app.cli.export_bids``) writes it; ``analyze`` reads it through ``BidsStudy``,
 which answers the same read calls as ``study.store.Store`` (protocol, participants, trials,
 samples, answers), so the analysis of an exported dataset is the analysis of its study file.
 
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hardware.samples import sample_dtype
+from hardware.control.samples import sample_dtype
 from lqrl.errors import InputError
 from study.codebook import SAMPLE_FLAGS, family_names, samples_table
 from study.protocol import Protocol, protocol_from_json
@@ -63,7 +63,8 @@ def motion_stem(sub: str, task: str, strategy: str, run: int) -> str:
 
 def samples_from_frame(frame: pd.DataFrame, n_joints: int, n_params: int) -> np.ndarray:
     """A samples table (``study.codebook.samples_table``'s columns) back to the stored record
-    (``hardware.samples.sample_dtype``); of the flags, the bits the table has a column for."""
+    (``hardware.control.samples.sample_dtype``); of the flags, the bits the table has a column
+    for."""
     out = np.zeros(len(frame), sample_dtype(n_joints, n_params))
     joints, params = family_names(n_joints, n_params)
     out["t"] = frame["t"].to_numpy(float)

@@ -3,7 +3,7 @@ levels — the one definition behind ``export``'s CSV and Parquet (``codebook.js
 sidecars (``export --bids``), the LSL samples stream's channels (``serve --lsl``) and the labels
 of the console's review plots.
 
-A sample (one 1 kHz tick, ``hardware.samples.sample_dtype``) holds the time, the state
+A sample (one 1 kHz tick, ``hardware.control.samples.sample_dtype``) holds the time, the state
 x = [q; q̇] and the torques u_h (the participant's, estimated) and u_r (the robot's) of Eq. 1,
 the trajectory ξ(θ) and the correct one ξ(θ*) (Eq. 4) as positions then velocities per joint,
 the parameters θ (the wrist family's a … g, §4.3) and the flags. ``sample_channels`` names each
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hardware.samples import CEDED, INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
+from hardware.control.samples import CEDED, INTERACTING, LATE, RAMP, SAFE, SATURATED, STALLED
 
 WRIST_JOINTS = ("PS", "FE", "RU")
 WRIST_PARAMS = ("a", "b", "c", "d", "e", "f", "g")
@@ -96,7 +96,7 @@ def family_names(n_joints: int, n_params: int) -> tuple[tuple[str, ...], tuple[s
 
 def protocol_names(protocol) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``family_names`` of a protocol's trajectory family."""
-    from hardware.trial import build_family
+    from hardware.control.trial import build_family
 
     family = build_family(protocol.trial_spec(protocol.strategies[0], next(iter(protocol.tasks))))
     return family_names(family.n_joints, family.n_params)

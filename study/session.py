@@ -16,8 +16,10 @@ resumes at the first step not yet done, with the same plan. An aborted attempt i
 marked; the redo is a new attempt of the same step.
 
 A *runner* runs the trials: anything with ``start_trial(spec)``, ``abort_trial()``, ``drain()``
-and ``status()`` — ``hardware.realtime.ControllerProcess`` for ``serve``, or ``InProcessRunner``
-(the unpaced ``hardware.controller.run_trial``) for simulated studies and tests. With a runner
+and ``status()`` — ``hardware.realtime.process.ControllerProcess`` for ``serve``, or
+``InProcessRunner``
+(the unpaced ``hardware.control.controller.run_trial``) for simulated studies and tests. With a
+runner
 attached, ``start_trial`` starts it and ``poll()`` (call it every ≤ 100 ms, never from the
 tick) drains the new samples into the store and finishes the trial when the runner is done.
 Without a runner the caller runs the spec and calls ``feed`` / ``finish_trial`` itself.
@@ -32,8 +34,8 @@ import threading
 
 import numpy as np
 
-from hardware.samples import INTERACTING, LATE, SAFE, STALLED
-from hardware.trial import TrialSpec, build_family
+from hardware.control.samples import INTERACTING, LATE, SAFE, STALLED
+from hardware.control.trial import TrialSpec, build_family
 from lqrl.errors import InputError
 from study.counterbalance import Step, format_plan, make_plan, orders
 from study.protocol import Protocol
@@ -109,7 +111,8 @@ class _Active:
 
 
 class InProcessRunner:
-    """Runs a trial with the unpaced in-process controller (``hardware.controller.run_trial``).
+    """Runs a trial with the unpaced in-process controller
+    (``hardware.control.controller.run_trial``).
 
     ``robot_factory()`` makes a fresh robot per trial; ``participant`` is the simulated person
     (reset with ``seed_for(spec)`` if given). ``start_trial`` runs the whole trial at once.
@@ -126,7 +129,7 @@ class InProcessRunner:
         self._state = "idle"
 
     def start_trial(self, spec: TrialSpec) -> None:
-        from hardware.controller import run_trial
+        from hardware.control.controller import run_trial
 
         if self.participant is not None:
             self.participant.reset(self.seed_for(spec) if self.seed_for else None)

@@ -2,47 +2,17 @@
 
 Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin, measured as in a
 real session: u_h from the twin's current sense through the Butterworth filter and deadband of
-``hardware.estimator`` (``make_robot``); every trial of their plan (familiarisation and
+``hardware.control.estimator`` (``make_robot``); every trial of their plan (familiarisation and
 recorded, at the protocol's 1 kHz) runs through the one controller tick
-(``hardware.controller.run_trial``, via ``study.session.InProcessRunner``);
+(``hardware.control.controller.run_trial``, via ``study.session.InProcessRunner``);
 each participant is one Dask task (``run_pool_participant``, on ``study.engine.Engine``), seeded
 from a ``SeedSequence``; the parent alone writes the study file, through the same
 ``SessionManager`` as a real session, so the file is a study like any other — with every
 participant, trial and answer marked synthetic. The file is written under a temporary name
 and appears whole at the end.
 
-Simulated questionnaire answers (``synthetic_answers``) come from a stated model of what the
-participant experienced in the block's recorded trials:
-
-- learning  z_L = clip(1 − ē / ē0, 0, 1) over the last 5 s: ē the mean distance ‖ξ(θ*) − ξ(θ)‖
-  of the desired positions, ē0 the same for the initial trajectory ξ(θ0) (had nothing changed);
-- speed     z_S = ½ (1 − clip(r / (½ s), 0, 1)) + ½ z_L: how readily the robot gave way to
-  their corrections, r the mean ‖u_r‖ the robot exerted while they interacted (measured, or
-  with the robot ceded to them: ``CEDED``), s the person's correction strength (mean of
-  ``Traits.strength``; a robot pushing back with half of what they put into a correction
-  responds slowly), and whether the trajectory then changed (z_L: the reverse item asks
-  whether "it took a while for the robot to change its trajectory after each correction").
-  A robot that gives way at once but keeps its trajectory (Share) is half quick;
-- predictability  z_P = ½ z_L + ½ (1 − f), f the fraction of post-ramp time spent interacting
-  (measured, or ``CEDED``; a robot that keeps what it was shown needs fewer corrections);
-- effort    z_E = 1 − clip(½ ū / (0.3 s) + ½ h, 0, 1): the force and the time of their
-  corrections, weighed alike (perceived exertion grows with both the force and how long it
-  is kept up: Borg 1982). ū is the person's own mean ‖u_h‖ over the trial (the torque they
-  applied, ``RealisticParticipant.effort``: what they feel, whether or not the robot's
-  sensors see it; averaging 30 % of their correction strength over a trial is "a lot of
-  force"), h the fraction of the trial they had hold of the handle
-  (``RealisticParticipant.contact``), pushing hard or not.
-
-The two reference fractions (½ and 0.3 of the person's strength) were set once from the meaning
-of the items, not fitted to Table 1. The equal weights of the two parts of speed and of effort
-are an assumption (each item pair asks about both); they were added after the first model
-(yielding alone, force alone) had rated Share above LQR+L on both scales, where Table 1 has no
-difference: a change made knowing the paper's result, and said so. All at 20 Hz (every 50th
-sample), averaged over the block's recorded trials.
-A positive item is answered round(1 + 6 z + b + ε), a reverse-worded one round(7 − 6 z + b + ε),
-clipped to the scale; b ~ N(0, 0.4²) is the participant's acquiescence bias and ε ~ N(0, 0.6²)
-is per answer, both from the participant's seed. Items whose topic is not one of the four
-(learning, predictability, speed, effort) get z = ½.
+Simulated questionnaire answers come from ``study.answers`` (its stated model of what the
+participant experienced in the block's recorded trials).
 """
 
 from __future__ import annotations
@@ -57,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.participants import RealisticParticipant, Traits, population
-from hardware.samples import CEDED, INTERACTING, RAMP
-from hardware.sim import LinearJoints
-from hardware.trial import FAMILIES, TrialSpec
-from hardware.twin import OpenWristTwin
+from hardware.control.trial import FAMILIES, TrialSpec
+from hardware.robots.sim import LinearJoints
+from hardware.robots.twin import OpenWristTwin
 from lqrl.errors import InputError
+from person.models import RealisticParticipant
+from person.population import Traits, population
+from study.answers import Experience, experience, synthetic_answers
 from study.counterbalance import make_plan
 from study.engine import Engine
 from study.output_files import is_study_file
@@ -70,8 +41,6 @@ from study.protocol import Protocol, load_protocol
 from study.session import InProcessRunner, SessionManager
 from study.store import Store
 
-RESIST_REF = 0.5  # of their strength: the robot's push-back that makes its response slow
-EFFORT_REF = 0.3  # of their strength: the mean push over a trial that is "a lot of force"
 SAMPLE_BATCH = 1000  # samples per stored BLOB (1 s at 1 kHz)
 
 
@@ -122,7 +91,7 @@ def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "tw
     """Participants 1..``participants`` of a simulated study as tasks.
 
     ``person`` changes the population the people come from, {trait: (median, σ)}
-    (``hardware.participants.population``, checked here, before anything runs).
+    (``person.population.population``, checked here, before anything runs).
 
     Each job holds the participant's recorded trials (``every_trial``: the familiarisation
     trials too, as ``simulate study`` runs them), with their steps and seeds from the full
@@ -161,7 +130,7 @@ def make_participant(p_seed: int, dt: float, person: tuple = ()):
 def make_robot(robot: str, plant: tuple, seed: int):
     """The simulated robot of one trial: the OpenWrist twin (default), measuring u_h as a real
     session does — the motors' current sense with its seeded noise, then the protocol's
-    estimator (Butterworth filter and deadband, ``hardware.estimator``, made by the twin's
+    estimator (Butterworth filter and deadband, ``hardware.control.estimator``, made by the twin's
     ``make_estimator`` inside the controller) — or the protocol's linearised plant ("linear",
     ~3x faster, a perfect torque sensor)."""
     inertia, damping, dt = plant
@@ -196,67 +165,6 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
                 "contact": person.contact / max(trial.spec.duration, 1e-9),
                 "cpu_s": time.process_time() - start}
         out.append((info, samples))
-    return out
-
-
-# --- the answer model (in the parent) --------------------------------------------------------
-
-
-@dataclass
-class Experience:
-    """What the model says a participant experienced in one trial (see the module docstring)."""
-
-    learned: float  # z_L
-    resisted: float  # r / s: the robot's push-back while they interacted, of their strength
-    interacting: float  # f
-    effort: float  # ū / s: their own mean push, of their strength
-    held: float = 0.0  # h: the fraction of the trial they had hold of the handle
-
-
-def experience(samples: np.ndarray, family, effort: float, strength: float,
-               held: float = 0.0) -> Experience:
-    """The model's view of one trial, at 20 Hz after the ramp (see the module docstring);
-    ``effort`` is the person's own mean ‖u_h‖ over the trial, ``strength`` their correction
-    strength (N·m) and ``held`` the fraction of the trial they had hold of the handle
-    (``run_pool_participant``'s info: effort, strength, contact)."""
-    s = samples[(samples["flags"] & RAMP) == 0][::50]
-    scale = max(strength, 1e-9)
-    if len(s) < 2:
-        return Experience(0.0, 0.0, 0.0, effort / scale, held)
-    n = s["q"].shape[1]
-    t = s["t"] - s["t"][0]
-    T = float(t[-1]) if t[-1] > 0 else 1.0
-    e = np.linalg.norm(s["xi_star"][:, :n] - s["xi"][:, :n], axis=1)
-    initial = family.sample(samples["theta"][0], s["t"])[:, :n]  # ξ(θ0): had nothing changed
-    e0 = np.linalg.norm(s["xi_star"][:, :n] - initial, axis=1)
-    last = t >= T - min(5.0, T / 4)
-    learned = float(np.clip(1 - e[last].mean() / max(e0[last].mean(), 1e-9), 0, 1))
-    acting = (s["flags"] & (INTERACTING | CEDED)) != 0
-    resisted = float(np.linalg.norm(s["u_r"][acting], axis=1).mean()) if acting.any() else 0.0
-    return Experience(learned, resisted / scale, float(np.mean(acting)), effort / scale, held)
-
-
-def topic_scores(exps: list[Experience]) -> dict[str, float]:
-    L = float(np.mean([x.learned for x in exps]))
-    r = float(np.mean([x.resisted for x in exps]))
-    f = float(np.mean([x.interacting for x in exps]))
-    u = float(np.mean([x.effort for x in exps]))
-    h = float(np.mean([x.held for x in exps]))
-    return {"learning": L, "speed": 0.5 * (1 - float(np.clip(r / RESIST_REF, 0, 1))) + 0.5 * L,
-            "predictability": 0.5 * L + 0.5 * (1 - f),
-            "effort": 1 - float(np.clip(0.5 * u / EFFORT_REF + 0.5 * h, 0, 1))}
-
-
-def synthetic_answers(protocol: Protocol, exps: list[Experience],
-                      rng: np.random.Generator, bias: float) -> dict[str, int]:
-    z = topic_scores(exps) if exps else {}
-    out = {}
-    for item in protocol.questionnaire:
-        lo, hi = item.scale
-        span = hi - lo
-        zi = z.get(item.topic, 0.5)
-        mean = (hi - span * zi) if item.reverse else (lo + span * zi)
-        out[item.id] = int(np.clip(round(mean + bias + rng.normal(0, 0.6)), lo, hi))
     return out
 
 
@@ -372,7 +280,7 @@ def _remove(path: Path) -> None:
 
 def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: list) -> None:
     """Walk one participant's session through their plan with the trials their task ran."""
-    sm = SessionManager(store, synthetic=True)
+    sm = SessionManager(store, synthetic=True, robot=job.robot)  # no demographics: n/a
     sm.register(f"S{job.number:02d}", number=job.number, seed=job.seed)
     ran = {info["step"]: (info, samples) for info, samples in trials}
     rng = np.random.default_rng([job.seed, 1])

@@ -1,7 +1,7 @@
 """The study's records in one SQLite file: participants, sessions, trials, samples, events, answers.
 
 One file per study (default ``data/lqrl-study.sqlite``) in WAL mode with a recorded schema
-version. Samples (1 kHz, ``hardware.samples.sample_dtype``) are stored as raw little-endian
+version. Samples (1 kHz, ``hardware.control.samples.sample_dtype``) are stored as raw little-endian
 record bytes, one BLOB per batch; each batch is its own transaction, so a crash loses at most
 the batch not yet written (the session manager writes one at least every 100 ms) and never
 corrupts the file. A trial is ``incomplete`` from its first sample until it is finished, so a
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hardware.samples import sample_dtype
+from hardware.control.samples import sample_dtype
 from lqrl.errors import InputError
 from study.protocol import Protocol, load_protocol, protocol_from_json
 

@@ -13,7 +13,7 @@ import pytest
 from numba import config as numba_config
 from numba.core.registry import CPUDispatcher
 
-PACKAGES = ("lqrl", "hardware", "study", "analysis", "app")
+PACKAGES = ("lqrl", "person", "hardware", "study", "analysis", "app")
 
 
 def _kernels():
@@ -33,7 +33,7 @@ def _kernels():
 def test_every_kernel_is_compiled_ahead_for_exactly_its_signatures():
     kernels = _kernels()
     assert {"hardware._compiled.advance", "lqrl._compiled.eq9", "lqrl._compiled.eq12",
-            "hardware._compiled.realistic_torque"} <= set(kernels)
+            "person.kernel.realistic_torque"} <= set(kernels)
     for name, kernel in kernels.items():
         assert kernel.signatures, f"{name}: no signature given (it would compile on first call)"
         assert not kernel._can_compile, f"{name}: may still compile lazily"
@@ -51,7 +51,7 @@ def test_a_short_array_is_an_index_error_not_a_read_past_its_end():
 def test_a_strategy_goes_to_the_controller_process_without_a_kernel(name):
     # the controller process receives its strategy pickled; a kernel pickled along with it
     # would be rebuilt there and compiled anew, seconds inside the 1 kHz loop
-    from hardware.trial import build_strategy
+    from hardware.control.trial import build_strategy
     from study.protocol import load_protocol
 
     class NoKernels(pickle.Pickler):

@@ -57,7 +57,7 @@ def test_the_method_page_names_where_eq_2_9_and_12_live():
 
 
 def test_the_data_page_describes_every_stored_column():
-    from hardware.samples import sample_dtype
+    from hardware.control.samples import sample_dtype
     from study.store import _SCHEMA
 
     text = (DOCS / "reference" / "data.md").read_text(encoding="utf-8")

@@ -1,4 +1,5 @@
-"""docs/design.md §2: one chain, app → benchmarks → analysis → study → hardware → lqrl, each
+"""docs/design.md §2: one chain, app → benchmarks → analysis → study → hardware → person → lqrl,
+each
 package importing only those to its right; lint clean; no dead code."""
 
 import ast
@@ -7,14 +8,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("lqrl", "hardware", "study", "app", "analysis", "benchmarks")
+PACKAGES = ("lqrl", "person", "hardware", "study", "app", "analysis", "benchmarks")
 ALLOWED = {
     "lqrl": set(),
-    "hardware": {"lqrl"},
-    "study": {"hardware", "lqrl"},
-    "analysis": {"study", "hardware", "lqrl"},
-    "benchmarks": {"study", "hardware", "lqrl", "analysis"},
-    "app": {"study", "hardware", "lqrl", "analysis", "benchmarks"},
+    "person": {"lqrl"},
+    "hardware": {"person", "lqrl"},
+    "study": {"hardware", "person", "lqrl"},
+    "analysis": {"study", "hardware", "person", "lqrl"},
+    "benchmarks": {"study", "hardware", "person", "lqrl", "analysis"},
+    "app": {"study", "hardware", "person", "lqrl", "analysis", "benchmarks"},
 }
 
 

@@ -104,7 +104,8 @@ class Strategy(ABC):
         """One control tick: returns (u_r, desired state)."""
 
     def kernel_state(self) -> KernelState | None:
-        """This strategy's kernel and state for a compiled loop (``hardware.compiled_tick``),
+        """This strategy's kernel and state for a compiled loop
+        (``hardware.control.compiled_tick``),
         or None: it has no kernel, the loop runs its ``step`` in Python."""
         return None
 

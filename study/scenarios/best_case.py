@@ -3,7 +3,7 @@ centre, and corrects by the trajectory error (the observation model, Eq. 5, no n
 
 Setup: the trajectory family is Eq. 13 (``lqrl.trajectories.stirring``) in joint space,
 θ = (spurious t offset rate, radius, centre q1, centre q2): θ0 = (0, 0.2, 0, 1.2) and
-θ* = (0, 0.35, 0.25, 1.0) (rad; the t term should stay 0). The arm (``hardware.arm``) is
+θ* = (0, 0.35, 0.25, 1.0) (rad; the t term should stay 0). The arm (``hardware.robots.arm``) is
 horizontal, so gravity compensated; Eq. 12's gain is the LQR gain of the arm linearised at the
 circle's centre with Q, R of ``common``. The person pushes u_h = 2 N·m/rad · (ξ(θ*) − ξ)_q
 (``IdealParticipant``) for 20 s (about three stirring circles). Strategies:
@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
-from hardware.arm import PlanarArm
-from hardware.participants import IdealParticipant
+from hardware.robots.arm import PlanarArm
 from lqrl.learning import LearningRule
 from lqrl.strategies import make_strategy
 from lqrl.trajectories import stirring
+from person.models import IdealParticipant
 from study.scenarios.common import DT, Run, arm_gain, simulate, time_update
 
 THETA0 = np.array([0.0, 0.2, 0.0, 1.2])

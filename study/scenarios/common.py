@@ -1,5 +1,5 @@
 """What the Section 6 scenarios share: the arm and its LQR gains, one simulated run through the
-controller tick (``hardware.controller.Controller``), and the timing of one strategy update.
+controller tick (``hardware.control.controller.Controller``), and the timing of one strategy update.
 
 A scenario returns ``Run`` records (the controller's samples plus what only the live strategy
 knows); ``analysis.metrics`` turns records into numbers.
@@ -12,12 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hardware.arm import PlanarArm
-from hardware.controller import Controller
-from hardware.participants import Participant
+from hardware.control.controller import Controller
+from hardware.robots.arm import PlanarArm
 from lqrl.lqr import lqr
 from lqrl.strategies import Strategy
 from lqrl.trajectories import Trajectory
+from person.models import Participant
 
 #: Eq. 3's weights for the arm, also the LQR design (Eq. 12): 400 on position, 1 on velocity
 #: error (rad, rad/s), 1 on torque (N·m). On the arm they give a PD-like law with
@@ -31,7 +31,8 @@ THRESHOLD = 0.01
 
 @dataclass
 class Run:
-    """One condition of a scenario: its label, samples (``hardware.samples``), the strategy after
+    """One condition of a scenario: its label, samples (``hardware.control.samples``), the strategy
+    after
     the run, the correct trajectory family and θ*, and scenario extras."""
 
     label: str

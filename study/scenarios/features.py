@@ -33,7 +33,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hardware.arm import PlanarArm
+from hardware.robots.arm import PlanarArm
 from lqrl.dmp import DMP
 from lqrl.trajectories import Trajectory
 

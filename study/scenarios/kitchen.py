@@ -42,11 +42,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from hardware.arm import PlanarArm
-from hardware.participants import ActualParticipant, IdealParticipant, Intermittent
+from hardware.robots.arm import PlanarArm
 from lqrl.dmp import DMP
 from lqrl.learning import LearningRule, normalised_rates
 from lqrl.strategies import make_strategy
+from person.models import ActualParticipant, IdealParticipant, Intermittent
 from study.scenarios.common import DT, Run, arm_gain, simulate
 from study.scenarios.features import WeightedFeatures, feature_shape, ranged_distance
 

@@ -4,7 +4,7 @@ A module of its own (not conftest) so that the tests can import it by a unique n
 
 import numpy as np
 
-from hardware.samples import sample_dtype
+from hardware.control.samples import sample_dtype
 
 
 def synthetic_samples(duration=10.0, fs=1000.0, n=3, m=7):
@@ -21,7 +21,7 @@ STRATEGY_SPEED = {"share": 0.0, "deform": 0.3, "lqrl": 2.0}  # how fast θ appro
 def synthetic_trial(protocol, strategy, task, rng, duration=3.0, fs=200.0):
     """A structured fake trial: θ moves toward θ* at a strategy-dependent rate, the robot
     tracks ξ(θ) with a lag, the person pushes by the remaining error (with noise)."""
-    from hardware.trial import build_family
+    from hardware.control.trial import build_family
 
     fam = build_family(protocol.trial_spec(strategy, task))
     t0 = protocol.tasks[task]

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from analysis import cost, metrics
-from hardware.controller import run_trial
-from hardware.participants import ActualParticipant
-from hardware.samples import INTERACTING, RAMP
-from hardware.sim import LinearJoints
+from hardware.control.controller import run_trial
+from hardware.control.samples import INTERACTING, RAMP
+from hardware.robots.sim import LinearJoints
+from person.models import ActualParticipant
 from study.protocol import load_protocol
 
 

@@ -53,7 +53,7 @@ def test_skip_damaged_analyses_the_others_and_says_which_were_skipped(folder):
 
 def test_analyze_exits_2_on_a_damaged_file_and_0_with_skip_damaged(folder, tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    cmd = [sys.executable, "-m", "app.cli", "analyze", str(folder), "--out", str(out)]
+    cmd = [sys.executable, "-m", "app.cli.main", "analyze", str(folder), "--out", str(out)]
     refused = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1
     assert "damaged" in refused.stderr and "Traceback" not in refused.stderr

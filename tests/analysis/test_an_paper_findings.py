@@ -98,7 +98,7 @@ def test_analyze_paper_puts_the_comparison_in_results_json_the_report_and_the_te
         study_dir, tmp_path, capsys):
     import json
 
-    from app.cli import main
+    from app.cli.main import main
 
     out = tmp_path / "report"
     assert main(["analyze", str(study_dir), "--out", str(out), "--json", "--paper"]) == 0

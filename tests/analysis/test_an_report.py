@@ -12,7 +12,7 @@ from an_synthetic import synthetic_trial, write_study
 
 from analysis import figures, pipeline, report
 from analysis.load import load_study
-from app.cli import main
+from app.cli.main import main
 from lqrl.errors import InputError
 from study.store import Store
 

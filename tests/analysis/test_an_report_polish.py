@@ -12,7 +12,7 @@ from an_synthetic import write_study
 from test_an_stats import _study_like
 
 from analysis import figures, pipeline, report, stats
-from app.cli import main
+from app.cli.main import main
 
 SMALL = {"duration": 1.0, "fs": 100.0}
 

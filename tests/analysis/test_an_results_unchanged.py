@@ -16,7 +16,7 @@ import pytest
 from test_an_stats import _answers, _study_like
 
 from analysis import report, stats
-from app.cli import main
+from app.cli.main import main
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "results_before_frames.json")
                        .read_text())

@@ -1,8 +1,8 @@
 """Test helpers for the app: a short protocol and a stand-in for the controller process.
 
-``ThreadProcess`` keeps the ``hardware.realtime.ControllerProcess`` contract (start_trial,
+``ThreadProcess`` keeps the ``hardware.realtime.process.ControllerProcess`` contract (start_trial,
 abort_trial, estop, reenable, heartbeat, set_handle, drain, status) but runs the real
-``hardware.controller.Controller`` in a thread, faster than real time, so that the app's own
+``hardware.control.controller.Controller`` in a thread, faster than real time, so that the app's own
 logic (tee, recorder, session, faults) is tested in-process and quickly. Its ``die()`` makes it
 look like a crashed process.
 """
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.controller import Controller
-from hardware.participants import Participant
-from hardware.sim import LinearJoints
-from hardware.trial import build_family, build_strategy
+from hardware.control.controller import Controller
+from hardware.control.trial import build_family, build_strategy
+from hardware.robots.sim import LinearJoints
+from person.models import Participant
 from study.protocol import PAPER
 
 
@@ -159,7 +159,7 @@ class ThreadProcess:
         self.handle = None if q is None else np.asarray(q, float)
 
     def drain(self):
-        from hardware.samples import from_rows
+        from hardware.control.samples import from_rows
 
         with self._lock:
             rows, self._rows = self._rows, []

@@ -1,4 +1,5 @@
-"""``lqrl-study serve`` (``app.cli.main``) with one addition for tests: once the app has started,
+"""``lqrl-study serve`` (``app.cli.main.main``) with one addition for tests: once the app has
+started,
 it registers P01, starts its first trial and prints "trial running" when the trial's samples are
 being stored — so that a test can press Ctrl-C mid-trial on the real command.
 
@@ -12,8 +13,8 @@ import threading
 
 from app_helpers import wait_for
 
-from app import runtime
-from app.cli import main
+from app.cli.main import main
+from app.runtime.rooms import rooms as runtime
 
 
 def _start_a_trial(app) -> None:

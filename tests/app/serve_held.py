@@ -1,9 +1,10 @@
-"""``lqrl-study serve`` (``app.cli.main``) held in one phase of its start-up until Ctrl-C comes, so
+"""``lqrl-study serve`` (``app.cli.main.main``) held in one phase of its start-up until Ctrl-C
+comes, so
 that a test presses Ctrl-C in that phase on every machine, however fast or slow:
 
     python serve_held.py loading|controller serve --data D --console-port C ...
 
-- ``loading``: the command's module (app.cmd_serve, and the scientific stack under it) starts
+- ``loading``: the command's module (app.cli.serve, and the scientific stack under it) starts
   to load, prints "held: loading" and waits there until the SIGINT has arrived;
 - ``controller``: the controller process has been spawned and serve has not yet seen it tick;
   prints "held: controller starting" and waits there until the SIGINT has arrived.
@@ -41,19 +42,18 @@ def hold(phase: str) -> None:
 
 
 class _HoldAtLoad(importlib.abc.MetaPathFinder):
-    """Holds the first import of ``app.cmd_serve`` (then finds nothing: the usual finders
+    """Holds the first import of ``app.cli.serve`` (then finds nothing: the usual finders
     load it)."""
 
     def find_spec(self, fullname, path=None, target=None):
-        if fullname == "app.cmd_serve":
+        if fullname == "app.cli.serve":
             sys.meta_path.remove(self)
             hold("loading")
         return None
 
 
 def _hold_after_spawn() -> None:
-    from hardware import realtime
-
+    from hardware.realtime import process as realtime
     spawn = realtime._spawn
 
     def spawn_then_hold(proc) -> None:
@@ -71,6 +71,6 @@ if __name__ == "__main__":  # not when the controller's spawn imports this file
         _hold_after_spawn()
     else:
         sys.exit(f"serve_held.py: unknown phase {phase!r}")
-    from app.cli import main
+    from app.cli.main import main
 
     sys.exit(main(argv))

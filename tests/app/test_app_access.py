@@ -1,5 +1,5 @@
 """Only the experimenter's own console page reaches the console, only its own pages reach the
-participant display, and a page's junk messages are dropped with one log line (app.access).
+participant display, and a page's junk messages are dropped with one log line (app.web.access).
 
 Raw websocket clients stand in for pages: a foreign page (foreign ``Origin``), a page of the
 right origin without the per-run token, a DNS-rebinding page (foreign ``Host``), and the
@@ -33,9 +33,9 @@ from app_helpers import (
 )
 from websockets.exceptions import InvalidStatus
 
-from app.access import CLIENT_MESSAGES, _fields, console_access, participant_access
-from app.cmd_serve import Served
-from app.servers import bind
+from app.cli.serve import Served
+from app.web.access import CLIENT_MESSAGES, _fields, console_access, participant_access
+from app.web.servers import bind
 
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "a-test-token"
@@ -289,7 +289,7 @@ def test_a_foreign_page_cannot_register_a_participant_or_press_the_estop_of_serv
 def test_serve_prints_the_console_url_with_its_token_and_writes_the_token_file(tmp_path):
     cport, pport = free_port(), free_port()
     token_file = tmp_path / "console.json"
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--data",
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli.main", "serve", "--data",
                              str(tmp_path / "d"), "--console-port", str(cport),
                              "--participant-port", str(pport), "--console-token-file",
                              str(token_file)],
@@ -323,7 +323,8 @@ def test_serve_prints_the_console_url_with_its_token_and_writes_the_token_file(t
 
 
 def test_a_token_file_in_a_missing_folder_is_one_line_exit_2_and_nothing_started(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--data", str(tmp_path / "d"),
+    r = subprocess.run([sys.executable, "-m", "app.cli.main", "serve",
+                        "--data", str(tmp_path / "d"),
                         "--console-port", str(free_port()), "--participant-port", str(free_port()),
                         "--console-token-file", str(tmp_path / "nowhere" / "t.json")],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)

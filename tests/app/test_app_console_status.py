@@ -17,7 +17,7 @@ def test_when_serve_dies_the_controller_says_so_in_one_line(tmp_path):
     controller's end of the command pipe at EOF: one line, no EOFError traceback."""
     script = textwrap.dedent("""
         import os
-        from hardware.realtime import ControllerProcess
+        from hardware.realtime.process import ControllerProcess
         p = ControllerProcess("twin", participant="none", priority=False)
         p.start()
         print("ticking", flush=True)
@@ -44,7 +44,7 @@ def _status(state, q=(0.0, 0.0, 0.0), qd=(0.0, 0.0, 0.0), **more):
 
 
 def test_between_trials_the_console_says_when_the_robot_is_at_rest():
-    from app.console import status_text
+    from app.console.page import status_text
 
     returning = status_text(_status("done", q=(0.0, 0.2, -0.1), qd=(0.0, -0.3, 0.1)), None, 35)
     assert "returning to rest" in returning
@@ -55,7 +55,7 @@ def test_between_trials_the_console_says_when_the_robot_is_at_rest():
 
 
 def test_the_missed_ticks_shown_are_the_trials_not_the_loops_lifetime_count():
-    from app.console import status_text
+    from app.console.page import status_text
 
     idle = status_text(_status("idle"), None, None, {"updates": 0, "trial_missed": None})
     assert "123456" not in idle and "no trial yet" in idle
@@ -69,8 +69,8 @@ def test_the_missed_ticks_shown_are_the_trials_not_the_loops_lifetime_count():
 def test_the_publisher_counts_the_late_ticks_of_each_trial():
     import numpy as np
 
-    from app.live import Publisher
-    from hardware.samples import LATE, sample_dtype
+    from app.runtime.publisher import Publisher
+    from hardware.control.samples import LATE, sample_dtype
 
     def batch(t0, n, late):
         s = np.zeros(n, sample_dtype(3, 7))
@@ -91,7 +91,7 @@ def test_the_publisher_counts_the_late_ticks_of_each_trial():
 
 # -- the review -----------------------------------------------------------------------------------
 def test_the_review_slider_ends_at_the_trials_duration_in_its_step():
-    from app.review_view import slider_end
+    from app.console.review_view import slider_end
 
     assert slider_end(34.999162) == 35.0
     assert slider_end(12.3) == 12.3 and slider_end(0.0) == 0.01
@@ -100,10 +100,10 @@ def test_the_review_slider_ends_at_the_trials_duration_in_its_step():
 def test_the_theta_plot_has_units_and_a_target_unlike_its_theta():
     import numpy as np
 
-    from app.review import TrialReview
-    from app.review_view import theta_chart
-    from hardware.samples import sample_dtype
-    from hardware.trial import build_family
+    from app.console.review import TrialReview
+    from app.console.review_view import theta_chart
+    from hardware.control.samples import sample_dtype
+    from hardware.control.trial import build_family
     from study.protocol import load_protocol
 
     protocol = load_protocol(None)
@@ -132,7 +132,7 @@ def test_the_theta_plot_has_units_and_a_target_unlike_its_theta():
 
 # -- what the commands say while they work -----------------------------------------------------
 def test_serve_says_it_is_starting_before_its_modules_load(monkeypatch, capsys, tmp_path):
-    from app import cli
+    from app.cli import main as cli
     from lqrl.errors import InputError
 
     said_before = []
@@ -177,8 +177,7 @@ def test_simulate_study_piped_prints_lines_and_json_nothing(monkeypatch, tmp_pat
     import argparse
     import contextlib
 
-    from app import cmd_simulate_study
-
+    from app.cli import simulate_study as cmd_simulate_study
     seen = []
     monkeypatch.setattr(cmd_simulate_study, "simulate_study", lambda *a, **k: seen.append(
         k["progress"]) or {"path": "p", "participants": 1, "trials": 1, "simulated_s": 1,

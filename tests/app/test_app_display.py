@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from app_helpers import free_port
 
-from app.access import participant_access
-from app.display import RAD, ParticipantDisplay, plane, trajectory_curve
-from app.live import Publisher
-from app.servers import bind
-from hardware.samples import INTERACTING, sample_dtype
+from app.participant.display import RAD, ParticipantDisplay, plane, trajectory_curve
+from app.runtime.publisher import Publisher
+from app.web.access import participant_access
+from app.web.servers import bind
+from hardware.control.samples import INTERACTING, sample_dtype
 from lqrl.trajectories import WristFamily
 
 

@@ -7,11 +7,19 @@ import numpy as np
 import pytest
 from app_helpers import free_port
 
-from app.access import participant_access
-from app.display import PS_SCALE, RAD, Frame, ParticipantDisplay, gauge, handle_angles, plane
-from app.servers import bind
-from hardware.participants import VirtualSpringParticipant
+from app.participant.display import (
+    PS_SCALE,
+    RAD,
+    Frame,
+    ParticipantDisplay,
+    gauge,
+    handle_angles,
+    plane,
+)
+from app.web.access import participant_access
+from app.web.servers import bind
 from lqrl.errors import InputError
+from person.models import VirtualSpringParticipant
 
 
 @pytest.fixture(scope="module")
@@ -77,8 +85,8 @@ def _ps_push_on_the_twin(handle_fe_ru):
     hand on a PS handle 0.4 rad past θ0's c and ``handle_fe_ru`` for FE and RU."""
     import dataclasses
 
-    from hardware.controller import run_trial
-    from hardware.twin import OpenWristTwin
+    from hardware.control.controller import run_trial
+    from hardware.robots.twin import OpenWristTwin
     from study.protocol import load_protocol
 
     protocol = load_protocol()

@@ -1,12 +1,12 @@
-"""Listeners (app.listeners) hear every stored batch and the session's events; a failing one
+"""Listeners (app.lab.listeners) hear every stored batch and the session's events; a failing one
 never stops the recording."""
 
 import numpy as np
 import pytest
 from app_helpers import ThreadProcess, wait_for
 
-from app.controller_keeper import ControllerKeeper
-from app.runtime import StudyApp
+from app.runtime.keeper import ControllerKeeper
+from app.runtime.rooms import StudyApp
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store

@@ -1,4 +1,4 @@
-"""serve --lsl's outlets on their own (app.lsl): a pylsl inlet receives every sample once, in
+"""serve --lsl's outlets on their own (app.lab.lsl): a pylsl inlet receives every sample once, in
 order, on its tick's time, with the channels described; markers carry the trial's fields."""
 
 import json
@@ -9,7 +9,7 @@ import numpy as np
 import pylsl
 import pytest
 
-from app.lsl import (
+from app.lab.lsl import (
     MARKERS_STREAM,
     SAMPLES_STREAM,
     LslOutlets,
@@ -18,7 +18,7 @@ from app.lsl import (
     tick_times,
     use_loopback_only,
 )
-from hardware.samples import STALLED, sample_dtype
+from hardware.control.samples import STALLED, sample_dtype
 
 use_loopback_only(f"lqrl-test-{os.getpid()}")  # before this process's first LSL call
 

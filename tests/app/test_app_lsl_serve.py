@@ -16,8 +16,8 @@ import pylsl
 import pytest
 from app_helpers import free_port, short_protocol, wait_for
 
-from app.cmd_serve import Served, _process_factory
-from app.lsl import MARKERS_STREAM, SAMPLES_STREAM, rows, use_loopback_only
+from app.cli.serve import Served, _process_factory
+from app.lab.lsl import MARKERS_STREAM, SAMPLES_STREAM, rows, use_loopback_only
 from study.store import Store
 
 use_loopback_only(f"lqrl-test-{os.getpid()}")  # before this process's first LSL call
@@ -132,7 +132,7 @@ def test_serve_lsl_streams_every_stored_sample_on_its_tick_and_the_trials_as_mar
 
 
 def test_without_lsl_serve_loads_no_lsl_library():
-    code = ("import sys; from app.cli import build_parser; import app.cmd_serve; "
+    code = ("import sys; from app.cli.main import build_parser; import app.cli.serve; "
             "assert build_parser().parse_args(['serve']).lsl is False; "
             "assert 'pylsl' not in sys.modules, 'pylsl was imported'")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,

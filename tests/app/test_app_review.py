@@ -8,13 +8,13 @@ import pytest
 from app_helpers import ThreadProcess, free_port, wait_for
 
 from analysis import metrics
-from app.access import console_access
-from app.controller_keeper import ControllerKeeper
-from app.display import ParticipantDisplay, plane
-from app.review import load_review, trial_choices
-from app.review_view import ReviewView
-from app.runtime import StudyApp
-from app.servers import bind
+from app.console.review import load_review, trial_choices
+from app.console.review_view import ReviewView
+from app.participant.display import ParticipantDisplay, plane
+from app.runtime.keeper import ControllerKeeper
+from app.runtime.rooms import StudyApp
+from app.web.access import console_access
+from app.web.servers import bind
 from lqrl.errors import InputError
 from study.protocol import load_protocol
 from study.session import SessionManager

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from app_helpers import ThreadProcess, wait_for
 
-from app.controller_keeper import ControllerKeeper
-from app.runtime import StudyApp
+from app.runtime.keeper import ControllerKeeper
+from app.runtime.rooms import StudyApp
 from lqrl.errors import InputError
 from study.protocol import load_protocol
 from study.session import SessionManager

@@ -12,14 +12,14 @@ from pathlib import Path
 import pytest
 from app_helpers import free_port, short_protocol, wait_for
 
-from app.cmd_serve import Served, _process_factory
+from app.cli.serve import Served, _process_factory
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 
 def _serve(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "app.cli", "serve", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "app.cli.main", "serve", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -104,7 +104,7 @@ def test_ctrl_c_stops_serve_cleanly(tmp_path):
     import signal
 
     cport, pport = free_port(), free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--data", str(tmp_path),
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli.main", "serve", "--data", str(tmp_path),
                              "--console-port", str(cport), "--participant-port", str(pport)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

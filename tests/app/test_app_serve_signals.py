@@ -5,7 +5,7 @@ whole-suite run: serve deaf to Ctrl-C for good)."""
 import signal
 import threading
 
-from app.cmd_serve import _on_signals
+from app.cli.serve import _on_signals
 
 
 def test_a_signal_landing_while_the_stop_events_lock_is_held_still_sets_it():

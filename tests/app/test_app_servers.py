@@ -5,8 +5,8 @@ import socket
 import pytest
 from viser import _messages
 
-from app.access import participant_access
-from app.servers import bind, check_free
+from app.web.access import participant_access
+from app.web.servers import bind, check_free
 from lqrl.errors import InputError
 
 

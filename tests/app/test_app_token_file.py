@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from app_helpers import ThreadProcess, free_port, short_protocol
 
-from app.cmd_serve import Served
+from app.cli.serve import Served
 from lqrl.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,7 +38,8 @@ def _args(data: Path, token_file: Path, protocol: Path) -> argparse.Namespace:
 def test_a_study_file_at_the_token_path_is_one_line_exit_2_and_kept_whole(tmp_path):
     study = tmp_path / "simulated-study-seed1.sqlite"
     data = _study_file(study)
-    r = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--data", str(tmp_path / "d"),
+    r = subprocess.run([sys.executable, "-m", "app.cli.main", "serve",
+                        "--data", str(tmp_path / "d"),
                         "--console-port", str(free_port()), "--participant-port", str(free_port()),
                         "--console-token-file", str(study)],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)

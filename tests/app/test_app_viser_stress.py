@@ -1,11 +1,11 @@
 """GUI updates from the app's own threads reach the page (issue 23, item 1: the console froze).
 
 viser 1.1.1 sets its message buffer's ``asyncio.Event`` from whatever thread queues a message
-(app.servers explains the lost wake-up). The first test makes that thread queue its update in
+(app.web.servers explains the lost wake-up). The first test makes that thread queue its update in
 the exact instant the page's sender goes to sleep — today's viser then never sends it; the
 second is the stress test: threads updating a console's handles at the console's and the
 display's rates while real websocket clients read everything, on a server bound as serve binds
-it, for up to ``STRESS_S`` seconds. Both go through ``app.servers.bind``.
+it, for up to ``STRESS_S`` seconds. Both go through ``app.web.servers.bind``.
 
 The suite stresses for 10 s (the first test catches the lost wake-up on every run, by
 construction); for the long stress, minutes on a loaded machine, set ``LQRL_STRESS_S``:
@@ -25,8 +25,8 @@ import pytest
 import zstandard
 from app_helpers import become_client, free_port, raw_page
 
-from app.access import console_access
-from app.servers import STALE_S, bind
+from app.web.access import console_access
+from app.web.servers import STALE_S, bind
 
 STRESS_S = float(os.environ.get("LQRL_STRESS_S", "10"))
 #: an update not on the page this long after it was queued is lost (the lost wake-up is

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from app_helpers import short_protocol
 
-from app.cli import main
+from app.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
 DESIGN = (ROOT / "analysis" / "designs" / "example-cost.toml").read_text()

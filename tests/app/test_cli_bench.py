@@ -3,7 +3,8 @@
 import functools
 import json
 
-from app import cli, cmd_bench
+from app.cli import bench as cmd_bench
+from app.cli import main as cli
 from benchmarks import strategies
 
 

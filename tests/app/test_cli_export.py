@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from app_helpers import short_protocol
 
-from app.cli import main
-from hardware.participants import ActualParticipant
-from hardware.sim import LinearJoints
+from app.cli.main import main
+from hardware.robots.sim import LinearJoints
+from person.models import ActualParticipant
 from study.protocol import load_protocol
 from study.session import InProcessRunner, SessionManager
 from study.store import Store

@@ -17,8 +17,8 @@ import pandas as pd
 import pytest
 from app_helpers import free_port, short_protocol
 
-from app import export_bids
-from app.cli import main
+from app.cli import export_bids
+from app.cli.main import main
 from study.codebook import codebook, samples_table
 from study.protocol import PAPER, load_protocol
 from study.simulated import simulate_study

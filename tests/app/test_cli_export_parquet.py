@@ -11,10 +11,10 @@ import pyarrow.parquet as pq
 import pytest
 from app_helpers import short_protocol
 
-from app import lsl
-from app.cli import main
-from hardware.participants import ActualParticipant
-from hardware.sim import LinearJoints
+from app.cli.main import main
+from app.lab import lsl
+from hardware.robots.sim import LinearJoints
+from person.models import ActualParticipant
 from study.codebook import SAMPLE_FLAGS, codebook, plot_label, sample_columns
 from study.protocol import load_protocol
 from study.session import InProcessRunner, SessionManager

@@ -5,7 +5,7 @@ from importlib.metadata import version
 
 import pytest
 
-from app.cli import main
+from app.cli.main import main
 
 
 def test_help_says_what_the_tool_does_and_how_to_start(capsys):

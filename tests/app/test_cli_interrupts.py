@@ -1,5 +1,5 @@
-"""A Ctrl-C is not lost while a command starts (``app.cli._load``) or where Python has to drop
-it inside a callback (``app.cli.reraise_dropped_interrupts``; numba loads its kernels through
+"""A Ctrl-C is not lost while a command starts (``app.cli.main._load``) or where Python has to drop
+it inside a callback (``app.cli.main.reraise_dropped_interrupts``; numba loads its kernels through
 ctypes callbacks)."""
 
 import ctypes
@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from app import cli
+from app.cli import main as cli
 
 CALLBACK = ctypes.CFUNCTYPE(None)
 

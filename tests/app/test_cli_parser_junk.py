@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.cli import build_parser
+from app.cli.main import build_parser
 
 PARSER = build_parser()
 COMMANDS = {name: sub for action in PARSER._actions

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from app_helpers import short_protocol
 
-from app.cli import main
+from app.cli.main import main
 
 DESIGN = (Path(__file__).resolve().parents[2] / "analysis" / "designs"
           / "example-cost.toml").read_text()

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from analysis import simulations
-from app import cli
+from app.cli import main as cli
 from lqrl.errors import InputError
 from study.scenarios import best_case, hypothesis_space
 from study.scenarios.kitchen import CONDITIONS, DEFAULT_PERSON, PEOPLE, Person
@@ -40,7 +40,7 @@ def assert_as_before(scenario, printed, out, added=()):
 
 
 def run_cli(*argv):
-    return subprocess.run([sys.executable, "-m", "app.cli", *argv], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "app.cli.main", *argv], capture_output=True,
                           text=True, timeout=120)
 
 

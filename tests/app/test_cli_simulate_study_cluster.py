@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from app_helpers import short_protocol
 
-from app.cli import main
+from app.cli.main import main
 from study.store import Store, find_studies
 
 pytestmark = pytest.mark.slow

@@ -141,7 +141,7 @@ class Served:
         self.participant = f"http://127.0.0.1:{self.participant_port}"
         self.log = open(data / "serve.log", "w+b")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--data", str(data),
+            [sys.executable, "-m", "app.cli.main", "serve", "--data", str(data),
              "--console-port", str(self.console_port),
              "--participant-port", str(self.participant_port), *(extra or [])],
             cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT,
@@ -351,7 +351,8 @@ def wait_until(predicate, timeout: float, interval: float = 0.1) -> bool:
 
 def scene_point(page, x: float, y: float) -> tuple[float, float]:
     """Screen pixel of a point of the display's FE-RU plane (scene units), from the camera the
-    display sets (app.display: top-down, looking at (0, -0.08), 1.9 away, 50° field of view)."""
+    display sets (app.participant.display: top-down, looking at (0, -0.08), 1.9 away, 50° field of
+    view)."""
     import math
 
     box = page.locator("canvas").first.bounding_box()

@@ -37,7 +37,7 @@ from br_helpers import (
     wait_until,
 )
 
-from hardware.samples import INTERACTING
+from hardware.control.samples import INTERACTING
 from study.store import Store
 
 WAIT = 300.0  # s: a GUI round trip took over 60 s with the 2 shared cores at a load of 30
@@ -170,7 +170,7 @@ def test_a_console_that_gets_no_updates_says_so_and_recovers(browser, served_liv
 
 
 # -- the participant's view during a trial ------------------------------------------------------
-PS_ROW = -0.62  # app.display's PS gauge
+PS_ROW = -0.62  # app.participant.display's PS gauge
 
 
 def _idle_robot(page) -> tuple[float, float]:

@@ -1,4 +1,5 @@
-"""In a real browser: the participant's questionnaire (app.questionnaire_view) on a participant
+"""In a real browser: the participant's questionnaire (app.participant.questionnaire) on a
+participant
 display server of its own. An unanswered item looks unanswered, an answer (4 included) is one
 click, an incomplete questionnaire is refused, and every protocol string is shown as text:
 markup in it is neither rendered nor run (the protocol's validation refuses markup too; the
@@ -10,9 +11,9 @@ import threading
 import pytest
 from br_helpers import free_port, open_page, press, wait_until
 
-from app.access import participant_access
-from app.questionnaire_view import QuestionnaireDesk
-from app.servers import bind
+from app.participant.questionnaire import QuestionnaireDesk
+from app.web.access import participant_access
+from app.web.servers import bind
 from study.protocol import load_protocol
 
 PAYLOAD = "<iframe srcdoc=\"<script>parent.document.body.dataset.x='1'</script>\">"

@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 
-from hardware.realtime import ControllerProcess
+from hardware.realtime.process import ControllerProcess
 
 
 def replace(n: int) -> None:

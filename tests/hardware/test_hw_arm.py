@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from hardware.arm import PlanarArm
+from hardware.robots.arm import PlanarArm
 from lqrl.lqr import lqr
 
 

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from hardware import _compiled as kernels
-from hardware import safety_checks
-from hardware import wrist_model as wm
 from hardware._compiled import TWIN_READING, TWIN_VARS
-from hardware.layout import flat_layout, named
-from hardware.twin import OpenWristTwin, control_period, encoder_reading
+from hardware.robots import wrist_model as wm
+from hardware.robots.twin import OpenWristTwin, control_period, encoder_reading
+from hardware.safety import checks as safety_checks
+from lqrl.layouts import flat_layout, named
+from person import kernel as person_kernel
 
 RNG = np.random.default_rng(20261215)
 
@@ -123,8 +124,9 @@ def test_clamp_is_the_supervisors_torque_clamp():
 
 
 def test_realistic_torque_is_the_persons_push():
-    from hardware._compiled import Need
-    from hardware.participants import RealisticParticipant, Traits, realistic_push
+    from person.kernel import Need
+    from person.models import RealisticParticipant, realistic_push
+    from person.population import Traits
 
     outcomes = set()
     for k in range(300):
@@ -146,19 +148,19 @@ def test_realistic_torque_is_the_persons_push():
             args[9] = np.zeros((0, n))
         elif RNG.random() < 0.1:  # the ring full
             args[4] = args[4].copy()
-            args[4][kernels.COUNTER.count] = len(args[3])
+            args[4][person_kernel.COUNTER.count] = len(args[3])
         mine = [a.copy() if isinstance(a, np.ndarray) else a for a in args] + [np.zeros(n)]
         ref = [a.copy() if isinstance(a, np.ndarray) else a for a in args] + [np.zeros(n)]
-        got, expected = kernels.realistic_torque(*mine), realistic_push(*ref)
+        got, expected = person_kernel.realistic_torque(*mine), realistic_push(*ref)
         assert got == expected
         for a, b in zip(mine, ref, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
-        outcomes.add((int(got), bool(person._state[kernels.COUNTER.holding])))
+        outcomes.add((int(got), bool(person._state[person_kernel.COUNTER.holding])))
     assert {o for o, _ in outcomes} == set(Need) and {h for _, h in outcomes} == {0, 1}
 
 
 def test_estimate_is_the_filter_and_deadband_of_record():
-    from hardware.estimator import HumanTorqueEstimator, estimate
+    from hardware.control.estimator import HumanTorqueEstimator, estimate
 
     for _ in range(50):
         est = HumanTorqueEstimator(dt=1e-3, cutoff=float(RNG.uniform(5, 200)),
@@ -190,9 +192,13 @@ COVERED = {"estimate": test_estimate_is_the_filter_and_deadband_of_record,
            "realistic_torque": test_realistic_torque_is_the_persons_push}
 
 
-@pytest.mark.parametrize("name", sorted(kernels.REFERENCES))
+#: every registered kernel of hardware/ and person/ with the equations of record it computes
+REFERENCES = {**kernels.REFERENCES, **person_kernel.REFERENCES}
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCES))
 def test_every_kernel_has_a_reference_and_a_test_against_it(name):
     assert name in COVERED, f"kernel {name}: add a test against its reference here"
-    for ref in kernels.REFERENCES[name]:
+    for ref in REFERENCES[name]:
         module, function = ref.split(":")
         assert callable(getattr(importlib.import_module(module), function))

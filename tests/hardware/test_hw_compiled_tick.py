@@ -1,4 +1,4 @@
-"""The compiled trial (``hardware.compiled_tick``) against the Python tick, its reference of
+"""The compiled trial (``hardware.control.compiled_tick``) against the Python tick, its reference of
 record (``Controller.tick``): the same samples bit for bit, on every study strategy × task, with
 either twin sensor, with and without a person, and with faults injected (an e-stop, a stall's
 trip, a NaN reading, a joint driven into its soft limit, one too fast) — and the same state left
@@ -14,13 +14,13 @@ import math
 import numpy as np
 import pytest
 
-from hardware import compiled_tick
-from hardware.controller import Controller
-from hardware.participants import RealisticParticipant
-from hardware.robot import Reading
-from hardware.samples import INTERACTING, SAFE
-from hardware.trial import build_family, build_strategy
-from hardware.twin import OpenWristTwin
+from hardware.control import compiled_tick
+from hardware.control.controller import Controller
+from hardware.control.samples import INTERACTING, SAFE
+from hardware.control.trial import build_family, build_strategy
+from hardware.robots.robot import Reading
+from hardware.robots.twin import OpenWristTwin
+from person.models import RealisticParticipant
 from study.protocol import load_protocol
 
 PROTOCOL = load_protocol()

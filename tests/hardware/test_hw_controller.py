@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from hardware.controller import Controller, run_trial
-from hardware.participants import IdealParticipant, Participant
-from hardware.robot import RobotState
-from hardware.samples import INTERACTING, RAMP, sample_dtype
-from hardware.sim import LinearJoints
-from hardware.trial import TrialSpec, build_family, build_strategy
+from hardware.control.controller import Controller, run_trial
+from hardware.control.samples import INTERACTING, RAMP, sample_dtype
+from hardware.control.trial import TrialSpec, build_family, build_strategy
+from hardware.robots.robot import RobotState
+from hardware.robots.sim import LinearJoints
 from lqrl.errors import InputError
 from lqrl.lqr import joint_space_model, lqr
 from lqrl.trajectories import stirring
+from person.models import IdealParticipant, Participant
 
 INERTIA = [0.01, 0.006, 0.002]
 THETA0 = (0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0)
@@ -155,10 +155,10 @@ def test_same_inputs_same_samples():
 def test_share_on_the_twin_with_a_realistic_person_stays_within_the_safety_limits():
     # regression: the person's damping used to be clipped with their push, so once Share
     # dropped its gains a push flung the RU joint past 400°/s and tripped the supervisor
-    from hardware.motion import HOLD_GAIN
-    from hardware.participants import RealisticParticipant
-    from hardware.safety import Supervisor
-    from hardware.twin import OpenWristTwin
+    from hardware.control.motion import HOLD_GAIN
+    from hardware.robots.twin import OpenWristTwin
+    from hardware.safety.supervisor import Supervisor
+    from person.models import RealisticParticipant
 
     spec = TrialSpec("share", (0.2, 0.1, 0, 0.2, 0.2, 0, 1), (0.5, 0.5, 0.2, 0, 0, 0, 1),
                      tuple(map(tuple, HOLD_GAIN)), duration=7.0, ramp=5.0)
@@ -171,8 +171,8 @@ def test_share_on_the_twin_with_a_realistic_person_stays_within_the_safety_limit
 
 
 def test_the_twins_current_sense_goes_through_the_authors_estimate():
-    from hardware.motion import HOLD_GAIN
-    from hardware.twin import OpenWristTwin
+    from hardware.control.motion import HOLD_GAIN
+    from hardware.robots.twin import OpenWristTwin
 
     class Steady(Participant):
         def torque(self, t, x, xi, xi_star):
@@ -197,9 +197,9 @@ class Lean(Participant):
 def test_an_unpaced_trial_has_the_safety_of_a_real_session():
     # issue 12: run_trial (simulated studies, Section 6) attached no supervisor, so an unpaced
     # run skipped the torque clamps and the soft-limit trips a real session has
-    from hardware.motion import HOLD_GAIN
-    from hardware.samples import SAFE, SATURATED
-    from hardware.twin import OpenWristTwin
+    from hardware.control.motion import HOLD_GAIN
+    from hardware.control.samples import SAFE, SATURATED
+    from hardware.robots.twin import OpenWristTwin
 
     spec = TrialSpec("impedance", (0, 0, 0, 0, 0, 0, 1), (0, 0, 0, 0, 0, 0, 1),
                      tuple(map(tuple, HOLD_GAIN)), duration=4.0, ramp=0.0)

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.openwrist import OpenWrist
-from hardware.realtime import ControllerProcess
-from hardware.samples import STALLED
-from hardware.trial import TrialSpec
-from hardware.twin import OpenWristTwin
+from hardware.control.samples import STALLED
+from hardware.control.trial import TrialSpec
+from hardware.realtime.process import ControllerProcess
+from hardware.robots.openwrist import OpenWrist
+from hardware.robots.twin import OpenWristTwin
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from hardware.estimator import HumanTorqueEstimator, soft_deadband
+from hardware.control.estimator import HumanTorqueEstimator, soft_deadband
 from lqrl.errors import InputError
 
 

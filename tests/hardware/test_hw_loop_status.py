@@ -4,7 +4,7 @@ views and read back by name."""
 
 import numpy as np
 
-from hardware.loop_status import FAULT_BYTES, STATUS, Life, State, Status
+from hardware.realtime.status import FAULT_BYTES, STATUS, Life, State, Status
 
 
 def test_every_number_is_an_aligned_float64():

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware import owparams as ow
-from hardware.robot import RobotState
+from hardware.robots import owparams as ow
+from hardware.robots.robot import RobotState
 from lqrl.errors import InputError
 
 FAKE = str(Path(__file__).parent / "fake_quanser")
@@ -35,7 +35,7 @@ def hil(monkeypatch):
 
 @pytest.fixture
 def robot(hil):
-    from hardware.openwrist import OpenWrist
+    from hardware.robots.openwrist import OpenWrist
 
     r = OpenWrist(offsets=[0.0, 0.0, 0.0])
     r.open()
@@ -49,7 +49,7 @@ def _card(hil):
 
 def test_without_the_sdk_one_line_says_what_is_needed(monkeypatch):
     monkeypatch.setitem(sys.modules, "quanser", None)  # import fails as if not installed
-    from hardware.openwrist import OpenWrist
+    from hardware.robots.openwrist import OpenWrist
 
     with pytest.raises(InputError) as err:
         OpenWrist()
@@ -86,7 +86,7 @@ def test_enable_zeroes_the_commands_before_raising_the_enables(robot, hil):
 
 
 def test_enable_is_refused_on_a_fault_line_or_without_calibration(hil):
-    from hardware.openwrist import OpenWrist
+    from hardware.robots.openwrist import OpenWrist
 
     r = OpenWrist()
     r.open()
@@ -166,7 +166,7 @@ def test_close_always_disables_the_amplifiers(robot, hil, failing):
 
 
 def test_a_failing_open_leaves_nothing_enabled(hil):
-    from hardware.openwrist import OpenWrist
+    from hardware.robots.openwrist import OpenWrist
 
     hil.HIL.fail_open = True
     with pytest.raises(InputError, match="no Q8-USB found"):
@@ -190,7 +190,7 @@ def test_a_failing_open_leaves_nothing_enabled(hil):
 
 
 def test_calibration_finds_the_stops_and_ends_at_zero(hil):
-    from hardware.openwrist import OpenWrist
+    from hardware.robots.openwrist import OpenWrist
 
     r = OpenWrist()
     r.gravity = lambda q: np.zeros(3)  # the fake plant has no gravity
@@ -209,7 +209,7 @@ def test_calibration_finds_the_stops_and_ends_at_zero(hil):
 
 
 def test_calibration_with_the_wrong_span_disables_and_says_why(hil):
-    from hardware.openwrist import OpenWrist
+    from hardware.robots.openwrist import OpenWrist
 
     r = OpenWrist()
     r.open()
@@ -222,7 +222,7 @@ def test_calibration_with_the_wrong_span_disables_and_says_why(hil):
 
 
 def test_the_controller_process_reports_the_missing_sdk_in_one_line():
-    from hardware.realtime import ControllerProcess
+    from hardware.realtime.process import ControllerProcess
 
     p = ControllerProcess("openwrist", participant="none")
     with pytest.raises(InputError, match="Quanser SDK"):
@@ -232,9 +232,9 @@ def test_the_controller_process_reports_the_missing_sdk_in_one_line():
 
 
 def test_a_labs_identified_model_is_the_one_its_gravity_compensation_uses(hil, tmp_path):
-    from hardware import wrist_model as wm
-    from hardware.openwrist import OpenWrist
-    from hardware.twin import OpenWristTwin
+    from hardware.robots import wrist_model as wm
+    from hardware.robots.openwrist import OpenWrist
+    from hardware.robots.twin import OpenWristTwin
 
     path = tmp_path / "our-wrist.toml"
     path.write_text("[RU]\ncom = [0.06, 0.0, 0.004]\nmass = 0.25\n")

@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware import owparams as ow
-from hardware.controller import run_trial
-from hardware.participants import RealisticParticipant
-from hardware.sim import LinearJoints
-from hardware.twin import OpenWristTwin
+from hardware.control.controller import run_trial
+from hardware.robots import owparams as ow
+from hardware.robots.sim import LinearJoints
+from hardware.robots.twin import OpenWristTwin
+from person.models import RealisticParticipant
 from study.protocol import load_protocol
 
 REFERENCE = Path(__file__).with_name("data") / "perf_equiv_reference.npz"

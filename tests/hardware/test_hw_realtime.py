@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from hardware.realtime import ControllerProcess
-from hardware.samples import RAMP, sample_dtype
-from hardware.trial import TrialSpec
+from hardware.control.samples import RAMP, sample_dtype
+from hardware.control.trial import TrialSpec
+from hardware.realtime.process import ControllerProcess
 from lqrl.errors import InputError
 
 GAIN = ((6.25, 0, 0, 0.29, 0, 0), (0, 5.0, 0, 0, 0.25, 0), (0, 0, 5.0, 0, 0, 0.0625))

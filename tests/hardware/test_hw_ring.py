@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from hardware.ring import Ring
+from hardware.realtime.ring import Ring
 
 
 def test_rows_come_out_in_order_once():

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from hardware import owparams as ow
-from hardware.controller import Controller
-from hardware.openwrist import OpenWrist
-from hardware.robot import RobotState
-from hardware.safety import Supervisor
-from hardware.samples import SAFE, SATURATED, row_slices
-from hardware.trial import TrialSpec, build_family, build_strategy
-from hardware.twin import OpenWristTwin
+from hardware.control.controller import Controller
+from hardware.control.samples import SAFE, SATURATED, row_slices
+from hardware.control.trial import TrialSpec, build_family, build_strategy
+from hardware.robots import owparams as ow
+from hardware.robots.openwrist import OpenWrist
+from hardware.robots.robot import RobotState
+from hardware.robots.twin import OpenWristTwin
+from hardware.safety.supervisor import Supervisor
 from lqrl.errors import InputError
 
 THETA0 = (0.2, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0)
@@ -155,7 +155,7 @@ def test_the_twin_trips_only_beyond_its_own_stall_limit():
     tw, sup, c = _setup(clock=clock)
     assert sup.stall == OpenWristTwin.stall_limit == 0.250
     _ticks(c, 0, 100, clock)
-    clock.now += 0.015  # a loaded machine's stall: its time pauses (hardware.realtime)
+    clock.now += 0.015  # a loaded machine's stall: its time pauses (hardware.realtime.process)
     c.tick(0.1)
     assert not sup.safe
     _ticks(c, 101, 110, clock)

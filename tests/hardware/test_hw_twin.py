@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from hardware import owparams as ow
-from hardware import wrist_model as wm
-from hardware.robot import RobotState
-from hardware.twin import OpenWristTwin
+from hardware.robots import owparams as ow
+from hardware.robots import wrist_model as wm
+from hardware.robots.robot import RobotState
+from hardware.robots.twin import OpenWristTwin
 from lqrl.errors import InputError
 
 MODEL = wm.WristModel()

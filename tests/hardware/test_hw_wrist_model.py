@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from hardware import owparams as ow
-from hardware.wrist_model import WristModel
+from hardware.robots import owparams as ow
+from hardware.robots.wrist_model import WristModel
 from lqrl.errors import InputError
 
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from st_helpers import tiny_dict, to_toml
 
-from hardware.participants import ActualParticipant
-from hardware.sim import LinearJoints
+from hardware.robots.sim import LinearJoints
+from person.models import ActualParticipant
 from study.protocol import parse_protocol
 from study.session import InProcessRunner
 from study.store import Store

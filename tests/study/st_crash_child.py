@@ -3,7 +3,8 @@
 The samples of one trial are computed up front by the one controller tick (unpaced) and handed
 out by ``Replay`` as a real-time ring would: every sample becomes available at its wall-clock
 time. The session polls every 50 ms, as the app's recorder does, until the parent kills it.
-With ``--realtime LOG`` the trial runs on ``hardware.realtime.ControllerProcess`` (the twin at
+With ``--realtime LOG`` the trial runs on ``hardware.realtime.process.ControllerProcess`` (the twin
+at
 1 kHz in its own process, a simulated person) and each poll appends "attempt t wall" to LOG.
 Usage: python st_crash_child.py STUDY.sqlite PROTOCOL.toml [--realtime LOG]
 """
@@ -13,10 +14,10 @@ import time
 
 import numpy as np
 
-from hardware.controller import run_trial
-from hardware.participants import ActualParticipant
-from hardware.sim import LinearJoints
+from hardware.control.controller import run_trial
+from hardware.robots.sim import LinearJoints
 from lqrl.errors import InputError
+from person.models import ActualParticipant
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store
@@ -69,7 +70,7 @@ def main(path, protocol_path):
 def main_realtime(path, protocol_path, log_path):
     """As an experimenter would: a trial that the safety layer stops (a stalled tick on a busy
     machine) is aborted; re-enable and redo it as a new attempt."""
-    from hardware.realtime import ControllerProcess
+    from hardware.realtime.process import ControllerProcess
 
     protocol = load_protocol(protocol_path)
     store = Store(path, create=True, protocol=protocol)

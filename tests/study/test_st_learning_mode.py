@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from st_helpers import paper_dict, to_toml
 
-from hardware.controller import run_trial
-from hardware.participants import RealisticParticipant
-from hardware.sim import LinearJoints
+from hardware.control.controller import run_trial
+from hardware.robots.sim import LinearJoints
 from lqrl.errors import InputError
+from person.models import RealisticParticipant
 from study.protocol import load_protocol, parse_protocol
 
 

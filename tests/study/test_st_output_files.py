@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from st_helpers import tiny_dict, to_toml
 
-from app.cli import main
+from app.cli.main import main
 from lqrl.errors import InputError
 from study.folder_lock import FolderLock
 from study.output_files import RECORD_NAME, CreatedFile, OutputFolder, is_study_file

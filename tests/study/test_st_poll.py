@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from hardware.samples import INTERACTING, LATE, sample_dtype
+from hardware.control.samples import INTERACTING, LATE, sample_dtype
 from study.session import SessionManager
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hardware.trial import build_strategy
+from hardware.control.trial import build_strategy
 from lqrl.errors import InputError
 from study.protocol import load_protocol, parse_protocol, protocol_from_json
 
@@ -35,8 +35,8 @@ def test_lqr_gains_land_near_the_authors_pd_gains():
 
 
 def test_the_plant_is_the_twin_linearised_at_rest():
-    from hardware import owparams, wrist_model
-
+    from hardware.robots import owparams
+    from hardware.robots import wrist_model
     p = load_protocol()
     at_rest = wrist_model.mass_matrix(wrist_model.WristModel(), np.zeros(3)).diagonal()
     np.testing.assert_allclose(p.inertia, at_rest, rtol=0.01)

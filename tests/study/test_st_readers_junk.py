@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analysis.power import design_source
-from hardware.trial import build_strategy
-from hardware.wrist_model import WristModel
+from hardware.control.trial import build_strategy
+from hardware.robots.wrist_model import WristModel
 from lqrl.errors import InputError
 from study.protocol import load_protocol, parse_protocol
 

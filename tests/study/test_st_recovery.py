@@ -3,9 +3,9 @@
 
 import pytest
 
-from app.cmd_serve import STUDY_FILE, _open_store
-from hardware.controller import run_trial
-from hardware.sim import LinearJoints
+from app.cli.serve import STUDY_FILE, _open_store
+from hardware.control.controller import run_trial
+from hardware.robots.sim import LinearJoints
 from study.session import SessionManager
 from study.store import CRASH_REASON, Store
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hardware.samples import sample_dtype
+from hardware.control.samples import sample_dtype
 from lqrl.errors import InputError
 from study.protocol import load_protocol
 from study.session import SessionManager
@@ -51,8 +51,8 @@ def test_abort_keeps_the_attempt_and_the_redo_is_a_new_attempt(study, runner):
     sm = SessionManager(study)  # no runner: the caller feeds samples
     sm.register("P02")
     spec = sm.start_trial()
-    from hardware.controller import run_trial
-    from hardware.sim import LinearJoints
+    from hardware.control.controller import run_trial
+    from hardware.robots.sim import LinearJoints
 
     samples = run_trial(LinearJoints([0.01, 0.01, 0.005]), spec)
     sm.feed(samples[:100])

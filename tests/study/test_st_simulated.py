@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from st_helpers import tiny_dict, to_toml
 
-from app.cli import main
-from hardware.samples import INTERACTING, RAMP, sample_dtype
+from app.cli.main import main
+from hardware.control.samples import INTERACTING, RAMP, sample_dtype
 from lqrl.trajectories import WristFamily
+from study.answers import Experience, experience, synthetic_answers, topic_scores
 from study.protocol import load_protocol
-from study.simulated import Experience, experience, synthetic_answers, topic_scores
 from study.store import SCRATCH_PAGE_SIZE, Store, find_studies
 
 
@@ -174,7 +174,7 @@ def test_the_answer_model_follows_what_the_participant_experienced():
 
 
 def test_the_answer_model_counts_the_time_share_had_ceded_the_robot_as_interacting():
-    from hardware.samples import CEDED
+    from hardware.control.samples import CEDED
 
     family = WristFamily()
     s = _samples(0.0, interacting=0.0)
@@ -184,7 +184,8 @@ def test_the_answer_model_counts_the_time_share_had_ceded_the_robot_as_interacti
 
 def test_the_persons_effort_is_the_torque_they_applied_even_where_the_robot_cannot_see_it():
     # a push inside the deadband is invisible to the robot's sensors, not to the person
-    from hardware.participants import RealisticParticipant, Traits
+    from person.models import RealisticParticipant
+    from person.population import Traits
 
     tr = Traits(delay=0.2, kp=np.full(3, 4.0), kv=np.zeros(3), strength=np.full(3, 0.1),
                 engage=0.01, release=0.005, hold=100.0, pause=0.0, muscle=0.001, noise=0.0,
@@ -227,9 +228,10 @@ def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_dea
     # old code (sensor="ideal") the person's torque went to the learning rule as it was.
     import dataclasses
 
-    from hardware.controller import run_trial
-    from hardware.estimator import DEADBAND, HumanTorqueEstimator
-    from hardware.participants import RealisticParticipant, Traits
+    from hardware.control.controller import run_trial
+    from hardware.control.estimator import DEADBAND, HumanTorqueEstimator
+    from person.models import RealisticParticipant
+    from person.population import Traits
     from study.simulated import make_robot
 
     protocol = load_protocol()
@@ -257,9 +259,9 @@ def test_share_counts_the_time_it_has_ceded_the_robot_as_interaction():
     import dataclasses
 
     from analysis.metrics import interaction_time
-    from hardware.controller import run_trial
-    from hardware.participants import RealisticParticipant
-    from hardware.samples import CEDED
+    from hardware.control.controller import run_trial
+    from hardware.control.samples import CEDED
+    from person.models import RealisticParticipant
     from study.simulated import make_robot
 
     protocol = load_protocol()

@@ -5,7 +5,7 @@ import sqlite3
 import pytest
 from st_helpers import tiny_dict, to_toml
 
-from app.cli import main
+from app.cli.main import main
 from lqrl.errors import InputError
 from study.store import SCHEMA_VERSION, Store, find_studies, scan_folder
 
