@@ -10,8 +10,9 @@ the parameters θ (the wrist family's a … g, §4.3) and the flags. ``sample_ch
 vector entry; ``SAMPLE_FLAGS`` the flag columns a table splits the bitmask into.
 
 ``codebook(protocol, ...)`` is the whole book for a protocol (its strategies, tasks and items
-are the levels), keyed by table then column, each entry in BIDS's sidecar vocabulary
-(``Description``, ``Units``, ``Levels``) so the same entries go into the BIDS sidecars.
+are the levels; its ``[[demographics]]`` are columns of the participants table), keyed by
+table then column, each entry in BIDS's sidecar vocabulary (``Description``, ``Units``,
+``Levels``) so the same entries go into the BIDS sidecars.
 """
 
 from __future__ import annotations
@@ -31,6 +32,12 @@ STRATEGY_NAMES = {"lqrl": "LQR+L: LQR that learns the trajectory from the person
                   "share": "Share: shared control that cedes the robot while the person pushes",
                   "deform": "Deform: the trajectory deformed locally by the person's push",
                   "replan": "Replan: the trajectory replanned from the person's push"}
+#: the robots a trial runs on (``trials.robot``; the BIDS ``tracksys`` entity)
+ROBOT_NAMES = {"openwrist": "the OpenWrist (Pezent et al. 2017), a 3-DoF wrist exoskeleton",
+               "twin": "the OpenWrist's simulated twin (hardware.robots.twin: its dynamics, "
+                       "motors, encoders and current sense)",
+               "linear": "the protocol's linearised plant (a simulation with a perfect torque "
+                         "sensor)"}
 
 
 @dataclass(frozen=True)
@@ -216,6 +223,8 @@ def _shared(protocol) -> dict[str, Column]:
         _c("missed", "ticks that missed their deadline"),
         _c("n_samples", "samples (1 kHz ticks) stored"),
         _c("step", "the step of the participant's plan (from 0)"),
+        _c("robot", "the robot the trial ran on (empty: not recorded, a study file of schema 1)",
+           levels=dict(ROBOT_NAMES)),
         _c("block", "the strategy block of the plan (from 0)"),
         _c("samples_file", "the trial's samples file, relative to this folder"),
         _c("item", "the questionnaire item (Table 1)", levels=items),
@@ -244,12 +253,13 @@ def _shared(protocol) -> dict[str, Column]:
 _ATTEMPTS = ["trial_id", "participant", "strategy", "task", "kind", "attempt", "status",
              "started_at", "ended_at", "synthetic", "rate_hz", "late_p99_us", "missed",
              "late_p50_us", "late_max_us", "n_samples", "step", "block", "session_id",
-             "participant_number"]
+             "participant_number", "robot"]
 TABLES = {
     "trials": [*_ATTEMPTS, "samples_file"],
     "attempts": _ATTEMPTS,
     "answers": ["participant", "strategy", "item", "reverse", "value", "answered_at",
                 "synthetic", "session_id", "topic"],
+    #: then the protocol's demographic fields (``demographic_columns``)
     "participants": ["participant", "number", "synthetic", "seed", "created_at",
                      "participant_id"],
     "events": ["t", "kind@events", "detail", "trial_id", "participant", "wall"],
@@ -272,10 +282,19 @@ class Codebook:
         return next(c for c in self.tables[table] if c.name == name)
 
 
+def demographic_columns(protocol) -> list[Column]:
+    """The participants table's column for each of the protocol's ``[[demographics]]``: its
+    label, and its choices as the levels; missing for "prefer not to say" or not asked."""
+    return [Column(d.name, f"{d.label} (asked at registration; empty/n/a: prefer not to say, "
+                   "or not asked, as of a simulated participant)",
+                   levels={c: c for c in d.choices}) for d in protocol.demographics]
+
+
 def codebook(protocol, joints=WRIST_JOINTS, params=WRIST_PARAMS,
              theta_units=WRIST_THETA_UNITS) -> Codebook:
     """Every exported table's columns with their meaning, unit and levels, for ``protocol``."""
     shared = _shared(protocol)
     tables = {name: [shared[c] for c in cols] for name, cols in TABLES.items()}
+    tables["participants"] += demographic_columns(protocol)
     tables["samples"] = samples_table(joints, params, theta_units)
     return Codebook(tables)

@@ -22,7 +22,9 @@ and ``status()`` — ``hardware.realtime.process.ControllerProcess`` for ``serve
 runner
 attached, ``start_trial`` starts it and ``poll()`` (call it every ≤ 100 ms, never from the
 tick) drains the new samples into the store and finishes the trial when the runner is done.
-Without a runner the caller runs the spec and calls ``feed`` / ``finish_trial`` itself.
+Without a runner the caller runs the spec and calls ``feed`` / ``finish_trial`` itself. Each
+trial is stored with the robot it ran on, ``robot`` ("twin" or "openwrist" for ``serve``,
+"twin" or "linear" for a simulated study; None: not known).
 """
 
 from __future__ import annotations
@@ -154,11 +156,13 @@ class InProcessRunner:
 class SessionManager:
     """One participant's session in one study file. Thread-safe (the UI calls from threads)."""
 
-    def __init__(self, store: Store, runner=None, *, synthetic: bool = False):
+    def __init__(self, store: Store, runner=None, *, synthetic: bool = False,
+                 robot: str | None = None):
         self.store = store
         self.protocol: Protocol = store.protocol()
         self.runner = runner
         self.synthetic = synthetic
+        self.robot = robot
         self._lock = threading.RLock()
         self.code: str | None = None
         self.number: int | None = None
@@ -175,11 +179,14 @@ class SessionManager:
         sessions = store.sessions()
         return sessions.loc[sessions["status"] != "done", "participant"].tolist()
 
-    def register(self, code: str, *, number: int | None = None, seed: int | None = None) -> str:
-        """Register a new participant (pseudonymous code), create their session, open it."""
+    def register(self, code: str, *, number: int | None = None, seed: int | None = None,
+                 demographics: dict[str, str | None] | None = None) -> str:
+        """Register a new participant (pseudonymous code) with their answers to the protocol's
+        demographics (``Store.add_participant``), create their session, open it."""
         with self._lock:
             self._refuse_while_running()
-            pid = self.store.add_participant(code, number, synthetic=self.synthetic, seed=seed)
+            pid = self.store.add_participant(code, number, synthetic=self.synthetic, seed=seed,
+                                             demographics=demographics)
             info = self.store.participant_info(code)
             self.store.add_event("registered", f"number {info['number']}", participant_id=pid)
             self.open(code)  # creates the session with the participant's plan
@@ -290,7 +297,8 @@ class SessionManager:
                 session_id=self.session_id, participant_id=self.participant_id,
                 step=step.index, block=step.block, strategy=step.strategy, task=step.task,
                 kind=step.trial_kind, spec_json=json.dumps(dataclasses.asdict(spec)),
-                n_joints=family.n_joints, n_params=family.n_params, synthetic=self.synthetic)
+                n_joints=family.n_joints, n_params=family.n_params, synthetic=self.synthetic,
+                robot=self.robot)
             self._active = _Active(trial_id, attempt, step, spec)
         if self.runner is not None:
             try:

@@ -9,6 +9,12 @@ crash leaves it marked so, until the next ``serve`` marks it aborted (``abort_in
 
 Reading (the analysis and the app): ``trials()``, ``samples(trial_id)``, ``answers()``,
 ``events()``, ``participants()``, ``protocol()``. Writing: the session manager.
+
+Schema versions: 1 had no demographics and did not record the robot; 2 adds the
+``demographics`` table (a participant's answers to the protocol's ``[[demographics]]``, a
+missing value for "prefer not to say") and ``trials.robot``. Opening a version-1 file to write
+migrates it in one transaction (``MIGRATIONS``; its trials' robot stays unknown, its
+participants have no demographics); reading one read-only reads it as it is.
 """
 
 from __future__ import annotations
@@ -29,10 +35,10 @@ import numpy as np
 import pandas as pd
 
 from hardware.control.samples import sample_dtype
-from lqrl.errors import InputError
-from study.protocol import Protocol, load_protocol, protocol_from_json
+from lqrl.errors import InputError, one_line
+from study.protocol import PREFER_NOT, Protocol, load_protocol, protocol_from_json
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 DEFAULT_PATH = Path("data") / "lqrl-study.sqlite"
 APPLICATION_ID = 0x4C515231  # "LQR1": marks the file as an lqrl-study store
 CODE_PATTERN = re.compile(r"^(?=.*[0-9])[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
@@ -40,6 +46,16 @@ TRIAL_STATUSES = ("complete", "aborted", "incomplete")
 TRIAL_KINDS = ("practice", "recorded")
 #: the reason given to a trial found ``incomplete`` by the next ``serve`` (``abort_interrupted``)
 CRASH_REASON = "serve stopped unexpectedly (crash or kill)"
+
+#: one row per participant and protocol field answered; value NULL: "prefer not to say"
+_DEMOGRAPHICS = """
+CREATE TABLE demographics (
+    participant_id INTEGER NOT NULL REFERENCES participants,
+    field TEXT NOT NULL,
+    value TEXT,
+    PRIMARY KEY (participant_id, field)
+);
+"""
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -80,6 +96,7 @@ CREATE TABLE trials (
     n_samples INTEGER NOT NULL DEFAULT 0,
     rate_hz REAL, late_p50_us REAL, late_p99_us REAL, late_max_us REAL, missed INTEGER,
     spec TEXT NOT NULL,
+    robot TEXT,
     UNIQUE (participant_id, step, attempt)
 );
 CREATE TABLE samples (
@@ -111,7 +128,10 @@ CREATE TABLE answers (
     UNIQUE (participant_id, strategy, item)
 );
 CREATE INDEX events_trial ON events (trial_id);
-"""
+""" + _DEMOGRAPHICS
+
+#: version -> the SQL that takes a file of that version to the next
+MIGRATIONS = {1: _DEMOGRAPHICS + "ALTER TABLE trials ADD COLUMN robot TEXT;"}
 
 
 #: the page size of a file built whole (``scratch``): its sample BLOBs are whole seconds
@@ -256,17 +276,40 @@ class Store:
         except (sqlite3.DatabaseError, KeyError, ValueError):
             con.close()
             raise DamagedStudy(f"{self.path}: study file is damaged (no schema version)") from None
-        if version != SCHEMA_VERSION:
+        if version != SCHEMA_VERSION and not (version in MIGRATIONS and version < SCHEMA_VERSION):
             con.close()
             raise InputError(
-                f"{self.path}: study schema version {version}; this lqrl-study reads version "
-                f"{SCHEMA_VERSION}"
+                f"{self.path}: study schema version {version}; this lqrl-study reads versions "
+                f"{min(MIGRATIONS)} to {SCHEMA_VERSION}"
             )
+        if version < SCHEMA_VERSION and not self.readonly:
+            version = self._migrate(con, version)
         self.schema_version = version
         self._protocol = protocol_from_json(meta["protocol"], f"{self.path} (stored protocol)")
         if self.scratch:
             con.execute("PRAGMA journal_mode = MEMORY")
         self._con = con
+
+    @staticmethod
+    def _migrate(con: sqlite3.Connection, version: int) -> int:
+        """Bring an older file to ``SCHEMA_VERSION`` in one transaction (all or nothing); its
+        meta keeps the version it was written with (``migrated_from``)."""
+        con.execute("BEGIN IMMEDIATE")
+        try:
+            start = version
+            while version < SCHEMA_VERSION:
+                for statement in MIGRATIONS[version].split(";"):
+                    if statement.strip():
+                        con.execute(statement)
+                version += 1
+            con.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(version),))
+            con.execute("INSERT OR IGNORE INTO meta VALUES ('migrated_from', ?)", (str(start),))
+            con.execute(f"PRAGMA user_version = {version}")
+            con.execute("COMMIT")
+        except BaseException:
+            con.execute("ROLLBACK")
+            raise
+        return version
 
     def close(self) -> None:
         with self._lock:
@@ -312,11 +355,24 @@ class Store:
         return self._q("PRAGMA integrity_check").fetchone()[0]
 
     def participants(self) -> pd.DataFrame:
+        """One row per participant; then one column per field of the protocol's
+        ``[[demographics]]``: the choice, or None ("prefer not to say", or not asked: a
+        simulated participant, a file of schema 1)."""
         df = self._df(
             "SELECT code AS participant, number, synthetic, seed, created_at, participant_id "
             "FROM participants ORDER BY number")
         df["synthetic"] = df["synthetic"].astype(bool)
         df["created_at"] = _utc(df["created_at"])
+        fields = [d.name for d in self._protocol.demographics]
+        if not fields:
+            return df
+        answers = (self._df("SELECT participant_id, field, value FROM demographics")
+                   if self.schema_version >= 2 else
+                   pd.DataFrame(columns=["participant_id", "field", "value"]))
+        for name in fields:
+            mine = answers.loc[answers["field"] == name].set_index("participant_id")["value"]
+            values = df["participant_id"].map(mine).astype(object)
+            df[name] = values.where(values.notna(), None)
         return df
 
     def trials(self) -> pd.DataFrame:
@@ -325,8 +381,9 @@ class Store:
             "SELECT t.trial_id, p.code AS participant, t.strategy, t.task, t.kind, t.attempt, "
             "t.status, t.started_at, t.ended_at, t.synthetic, t.rate_hz, t.late_p99_us, "
             "t.missed, t.late_p50_us, t.late_max_us, t.n_samples, t.step, t.block, "
-            "t.session_id, p.number AS participant_number "
-            "FROM trials t JOIN participants p USING (participant_id) "
+            "t.session_id, p.number AS participant_number, "
+            + ("t.robot " if self.schema_version >= 2 else "NULL AS robot ")
+            + "FROM trials t JOIN participants p USING (participant_id) "
             "ORDER BY p.number, t.step, t.attempt")
         df["synthetic"] = df["synthetic"].astype(bool)
         for col in ("started_at", "ended_at"):
@@ -435,13 +492,19 @@ class Store:
 
     # --- writing (the session manager) -----------------------------------------------------
     def add_participant(self, code: str, number: int | None = None, synthetic: bool = False,
-                        seed: int | None = None) -> int:
-        """Register a pseudonymous participant; refuses a duplicate code or number."""
+                        seed: int | None = None,
+                        demographics: dict[str, str | None] | None = None) -> int:
+        """Register a pseudonymous participant; refuses a duplicate code or number.
+
+        ``demographics``: field -> answer for the protocol's ``[[demographics]]`` fields, each
+        one of the field's choices, or None / "prefer not to say" (stored as missing); a field
+        left out is not stored (not asked)."""
         if not isinstance(code, str) or not CODE_PATTERN.match(code):
             raise InputError(
                 f"participant code {code!r} is not a pseudonym: use letters, digits, '-' or '_' "
                 "with at least one digit (e.g. P07), never a name"
             )
+        answers = self._demographic_answers(demographics or {})
         with self._lock:
             if self._q("SELECT 1 FROM participants WHERE code = ?", (code,)).fetchone():
                 raise InputError(f"participant {code!r} is already registered in {self.path}")
@@ -450,10 +513,30 @@ class Store:
                 raise InputError(f"participant number must be >= 1, got {number}")
             if self._q("SELECT 1 FROM participants WHERE number = ?", (number,)).fetchone():
                 raise InputError(f"participant number {number} is already taken in {self.path}")
-            cur = self._write([(
-                "INSERT INTO participants (code, number, synthetic, seed, created_at) "
-                "VALUES (?, ?, ?, ?, ?)", (code, number, int(synthetic), seed, time.time()))])
-            return cur.lastrowid
+            self._write([
+                ("INSERT INTO participants (code, number, synthetic, seed, created_at) "
+                 "VALUES (?, ?, ?, ?, ?)", (code, number, int(synthetic), seed, time.time())),
+                *(("INSERT INTO demographics (participant_id, field, value) VALUES "
+                   "((SELECT participant_id FROM participants WHERE code = ?), ?, ?)",
+                   (code, name, value)) for name, value in answers.items())])
+            return int(self._q("SELECT participant_id FROM participants WHERE code = ?",
+                               (code,)).fetchone()[0])
+
+    def _demographic_answers(self, given: dict) -> dict[str, str | None]:
+        """``given`` checked against the protocol's fields: each value one of its choices, or
+        None / ``PREFER_NOT`` (-> None); one line naming the field otherwise."""
+        out: dict[str, str | None] = {}
+        for name, value in given.items():
+            field = self._protocol.demographic(name)
+            if value is None or value == PREFER_NOT:
+                out[name] = None
+            elif isinstance(value, str) and value in field.choices:
+                out[name] = value
+            else:
+                raise InputError(
+                    f"{field.label} ({name}): {one_line(repr(value), 60)} is not one of its "
+                    f"choices: {', '.join(field.choices)} or {PREFER_NOT}")
+        return out
 
     def add_session(self, participant_id: int, strategy_order, task_order, n_steps: int) -> int:
         cur = self._write([(
@@ -469,8 +552,11 @@ class Store:
 
     def begin_trial(self, *, session_id: int, participant_id: int, step: int, block: int,
                     strategy: str, task: str, kind: str, spec_json: str, n_joints: int,
-                    n_params: int, synthetic: bool = False) -> tuple[int, int]:
-        """A new attempt of a plan step, status 'incomplete'. Returns (trial_id, attempt)."""
+                    n_params: int, synthetic: bool = False,
+                    robot: str | None = None) -> tuple[int, int]:
+        """A new attempt of a plan step, status 'incomplete', run on ``robot`` (the runner's
+        name for it: "twin", "openwrist", "linear"; None: not known). Returns (trial_id,
+        attempt)."""
         if kind not in TRIAL_KINDS:
             raise InputError(f"trial kind must be one of {TRIAL_KINDS}, got {kind!r}")
         with self._lock:
@@ -479,10 +565,10 @@ class Store:
                 "AND step = ?", (participant_id, step)).fetchone()[0])
             cur = self._write([(
                 "INSERT INTO trials (session_id, participant_id, step, block, strategy, task, "
-                "kind, attempt, status, started_at, synthetic, n_joints, n_params, spec) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'incomplete', ?, ?, ?, ?, ?)",
+                "kind, attempt, status, started_at, synthetic, n_joints, n_params, spec, robot) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'incomplete', ?, ?, ?, ?, ?, ?)",
                 (session_id, participant_id, step, block, strategy, task, kind, attempt,
-                 time.time(), int(synthetic), n_joints, n_params, spec_json))])
+                 time.time(), int(synthetic), n_joints, n_params, spec_json, robot))])
             trial_id = cur.lastrowid
             self._batches[trial_id] = 0
             return trial_id, attempt

@@ -18,6 +18,7 @@ mistake in the command line, the protocol or the data folder (one line says whic
 from __future__ import annotations
 
 import contextlib
+import functools
 import gc
 import io
 import signal
@@ -104,7 +105,8 @@ class Served:
         self.lock = None
         try:
             self.lock = FolderLock.acquire(data, "lqrl-study serve")
-            self._build(args, make_process, console_host, SessionManager, data, protocol)
+            session_cls = functools.partial(SessionManager, robot=args.robot)  # on each trial
+            self._build(args, make_process, console_host, session_cls, data, protocol)
         except BaseException:
             self.close()
             raise

@@ -44,6 +44,9 @@ def test_simulated_study_is_a_complete_synthetic_study(simulated):
         p = store.protocol()
         n = int(round(p.duration / p.dt))
         assert (trials["n_samples"] == n).all()
+        assert (trials["robot"] == "twin").all()  # simulate study's default robot
+        fields = [d.name for d in p.demographics]
+        assert fields and store.participants()[fields].isna().all(axis=None)  # none: n/a
         s = store.samples(int(trials["trial_id"].iloc[-1]))
         assert s.dtype == sample_dtype(3, 7) and np.allclose(np.diff(s["t"]), p.dt)
         answers = store.answers()

@@ -43,10 +43,10 @@ def test_other_files_are_not_studies_and_are_left_alone(tmp_path):
 
 
 def test_a_study_of_another_schema_version_is_refused(study):
-    study._write([("UPDATE meta SET value = '2' WHERE key = 'schema_version'", ())])
+    study._write([("UPDATE meta SET value = '99' WHERE key = 'schema_version'", ())])
     path = study.path
     study.close()
-    with pytest.raises(InputError, match="schema version 2"):
+    with pytest.raises(InputError, match="schema version 99"):
         Store(path)
 
 
