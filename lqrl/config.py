@@ -20,7 +20,7 @@ import re
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar, Union
+from typing import Annotated, Any, ClassVar, TypeVar, Union
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Tag, ValidationError, model_validator
 
@@ -35,6 +35,8 @@ class Table(BaseModel):
     """A table of a file a person writes: its keys are the fields, nothing else."""
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+    #: what a key of this table is, in the message for one it does not have
+    unknown_words: ClassVar[str] = "unknown key"
 
     @model_validator(mode="before")
     @classmethod
@@ -43,8 +45,8 @@ class Table(BaseModel):
             allowed = {f.alias or name for name, f in cls.model_fields.items()}
             for key in data:
                 if key not in allowed:
-                    raise Refused(f"unknown key; allowed here: {', '.join(sorted(allowed))}",
-                                  key)
+                    raise Refused(f"{cls.unknown_words}; allowed here: "
+                                  f"{', '.join(sorted(allowed))}", key)
         return data
 
 
@@ -130,7 +132,7 @@ def describe(exc: ValidationError, source: str) -> str:
     also leaves a key missing), with how many more there are."""
     errors = sorted(exc.errors(include_url=False),
                     key=lambda e: not (isinstance((e.get("ctx") or {}).get("error"), Refused)
-                                       and str(e["ctx"]["error"]).startswith("unknown key")))
+                                       and str(e["ctx"]["error"]).startswith("unknown ")))
     loc, what = _what(errors[0])
     path = key_path(loc)
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
@@ -173,8 +175,15 @@ def load(model: type[M], path: str | Path, what: str, context: dict | None = Non
 
 
 def schema(model: type[BaseModel], title: str) -> str:
-    """``model``'s JSON Schema (draft 2020-12) as the text committed to the docs."""
-    doc = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
-           **model.model_json_schema()}
-    doc["title"] = title
-    return json.dumps(doc, indent=2, ensure_ascii=False, sort_keys=False) + "\n"
+    """``model``'s JSON Schema as the text committed to the docs. Declared draft-07, which the
+    TOML editors' checkers read (Taplo / Even Better TOML): pydantic's schema uses nothing
+    later but ``$defs``, which a ``$ref`` reaches as a JSON pointer. A default of None (an
+    option left to its strategy's own default) is left out: TOML has no null."""
+    def clean(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {k: clean(v) for k, v in node.items() if not (k == "default" and v is None)}
+        return [clean(v) for v in node] if isinstance(node, list) else node
+
+    doc = {"$schema": "http://json-schema.org/draft-07/schema#",
+           **clean(model.model_json_schema()), "title": title}
+    return json.dumps(doc, indent=2, ensure_ascii=False) + "\n"

@@ -17,23 +17,32 @@ import functools
 import hashlib
 import inspect
 import json
-import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Field,
+    ValidationInfo,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from hardware.control.samples import sample_dtype
 from hardware.control.trial import FAMILIES, TrialSpec
+from lqrl import config
+from lqrl.config import Refused, Table, either, shown
 from lqrl.errors import InputError, one_line
 from lqrl.learning import LearningRule, TimingRule
 from lqrl.lqr import joint_space_model, lqr
 from lqrl.strategies import STRATEGIES
 
 PAPER = Path(__file__).with_name("protocols") / "paper.toml"
-GAIN_KEYS = {"kp", "kd"}  # [strategies.<name>] kp, kd: a PD gain instead of the LQR gain
 
 
 #: what LQR+L learns in a task (``[tasks.<name>] learn``): every parameter of θ in one tick;
@@ -254,406 +263,498 @@ class Protocol:
 
 
 # --- reading --------------------------------------------------------------------------------
+# The file's typed definition (lqrl.config): the tables below, one model each, whose rules are
+# the bounds above. Lengths that depend on the family (n joints, m parameters of θ) come from
+# the validation context (``_context``); docs/protocol.schema.json is generated from them.
 
 
-class _Reader:
-    """Pulls typed values out of the parsed TOML, naming file and key in every error."""
+def _plain(value: str, limit: int) -> str:
+    """``value`` if it is plain text a page or a figure can show as it is: printable, no HTML
+    markup, at most ``limit`` characters."""
+    if not value.isprintable():
+        raise Refused(f"expected plain text on one line, got {shown(value[:40])}")
+    if _MARKUP.search(value):
+        raise Refused(f"expected plain text, not HTML markup, got {shown(value[:40])}")
+    if len(value) > limit:
+        raise Refused(f"expected at most {limit} characters, got {len(value)}")
+    return value
 
-    def __init__(self, source: str):
-        self.source = source
 
-    def fail(self, key: str, what: str):
-        if len(what) > MAX_TEXT // 2:  # a value echoed back stays a readable line
-            what = what[:MAX_TEXT // 2 - 3] + "..."
-        raise InputError(f"{self.source}: key '{one_line(key, MAX_NAME * 2)}': {what}")
+def _required(value: str, limit: int) -> str:
+    if not value.strip():
+        raise Refused(f"expected a non-empty string, got {shown(value)}")
+    return _plain(value, limit)
 
-    def table(self, data: dict, key: str, allowed: set[str] | None = None,
-              required: bool = True) -> dict:
-        value = _get(data, key)
-        if value is None:
-            if required:
-                self.fail(key, "missing table")
-            return {}
-        if not isinstance(value, dict):
-            self.fail(key, f"expected a table, got {type(value).__name__}")
-        if allowed is not None:
-            unknown = sorted(set(value) - allowed)
-            if unknown:
-                self.fail(f"{key}.{unknown[0]}",
-                          f"unknown key; allowed here: {', '.join(sorted(allowed))}")
+
+def _name(value: str) -> str:
+    return _required(value, MAX_NAME)
+
+
+def _text(value: str) -> str:
+    return _required(value, MAX_TEXT)
+
+
+def _optional_name(value: str) -> str:
+    return _plain(value, MAX_NAME)
+
+
+Name = Annotated[str, Field(max_length=MAX_NAME), AfterValidator(_name)]
+Plain = Annotated[str, Field(max_length=MAX_NAME), AfterValidator(_optional_name)]
+
+
+def _vector(size: str | int, *, positive: bool = False, limit: float | None = None,
+            minimum: str | None = None) -> Any:
+    """A list of ``size`` numbers (an int, or "joints"/"params": the family's n or m);
+    ``minimum``: the words when a value is below 0."""
+    def check(value: list[float], info: ValidationInfo) -> list[float]:
+        n = size if isinstance(size, int) else info.context[size]
+        if len(value) != n:
+            raise Refused(f"expected {n} numbers, got {len(value)}")
+        if positive and min(value) <= 0:
+            raise Refused(f"values must be > 0, got {shown(value)}")
+        if minimum is not None and min(value) < 0:
+            raise Refused(minimum)
+        if limit is not None and max(abs(v) for v in value) > limit:
+            raise Refused(f"values must be within ±{limit:g}, got {shown(value)}")
         return value
+    return Annotated[list[float], AfterValidator(check)]
 
-    def number(self, data: dict, key: str, default=None, *, positive=False, minimum=None):
-        value = _get(data, key, default)
-        if value is None:
-            self.fail(key, "missing")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(key, f"expected a number, got {value!r}")
-        value = _float(value)
-        if not math.isfinite(value):
-            self.fail(key, "must be finite")
-        if positive and value <= 0:
-            self.fail(key, f"must be > 0, got {value}")
-        if minimum is not None and value < minimum:
-            self.fail(key, f"must be >= {minimum}, got {value}")
-        return value
 
-    def integer(self, data, key, default=None, minimum=0):
-        value = _get(data, key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(key, f"expected a whole number, got {value!r}")
-        if value < minimum:
-            self.fail(key, f"must be >= {minimum}, got {value}")
-        return value
+def _is_rows(value) -> str:
+    return "rows" if isinstance(value, list) and value and all(
+        isinstance(r, list) for r in value) else "diagonal"
 
-    def boolean(self, data, key, default=None):
-        value = _get(data, key, default)
-        if not isinstance(value, bool):
-            self.fail(key, f"expected true or false, got {value!r}")
-        return value
 
-    def string(self, data, key, default=None, limit: int = MAX_NAME):
-        value = _get(data, key, default)
-        if not isinstance(value, str) or not value.strip():
-            self.fail(key, f"expected a non-empty string, got {value!r}")
-        return self.text(value, key, limit)
+#: a size × size matrix as its rows, or its diagonal as one list (``Cost``)
+Matrix = either(_is_rows, rows=list[list[float]], diagonal=list[float])
+NonNegative = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+#: [strategies.<name>] kp, kd: one gain per joint
+Gains = _vector("joints", minimum="gains must be >= 0")
 
-    def text(self, value: str, key: str, limit: int = MAX_NAME) -> str:
-        """``value`` if it is plain text a page or a figure can show as it is: printable, no
-        HTML markup, at most ``limit`` characters."""
-        if not value.isprintable():
-            self.fail(key, f"expected plain text on one line, got {value[:40]!r}")
-        if _MARKUP.search(value):
-            self.fail(key, f"expected plain text, not HTML markup, got {value[:40]!r}")
+
+def _at_most(limit: int, noun: str):
+    """At most ``limit`` entries (``noun``: what they are)."""
+    def check(value):
         if len(value) > limit:
-            self.fail(key, f"expected at most {limit} characters, got {len(value)}")
+            raise Refused(f"at most {limit} {noun}, got {len(value)}")
         return value
-
-    def vector(self, data, key, length: int, default=None, *, positive=False, limit=None):
-        value = _get(data, key, default)
-        if (not isinstance(value, list) or len(value) != length
-                or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
-            got = (f"{len(value)}" if isinstance(value, list) else repr(value)[:40])
-            self.fail(key, f"expected a list of {length} numbers, got {got}")
-        arr = np.array([_float(v) for v in value])
-        if not np.all(np.isfinite(arr)):
-            self.fail(key, "values must be finite")
-        if positive and np.any(arr <= 0):
-            self.fail(key, f"values must be > 0, got {value}")
-        if limit is not None and np.any(np.abs(arr) > limit):
-            self.fail(key, f"values must be within ±{limit:g}, got {value}")
-        return tuple(float(v) for v in arr)
-
-    def matrix(self, data, key, size: int) -> np.ndarray:
-        """A size×size symmetric positive (semi)definite matrix, or its diagonal as a list."""
-        value = _get(data, key)
-        if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
-            try:
-                arr = np.asarray(value, dtype=float)
-            except (TypeError, ValueError, OverflowError):
-                self.fail(key, "rows must be lists of numbers")
-            if arr.shape != (size, size):
-                self.fail(key, f"expected a {size}x{size} matrix, got shape {arr.shape}")
-        else:
-            arr = np.diag(self.vector(data, key, size))
-        if not np.all(np.isfinite(arr)):
-            self.fail(key, "values must be finite")
-        if not np.allclose(arr, arr.T):
-            self.fail(key, "must be symmetric")
-        return arr
+    return AfterValidator(check)
 
 
-_MISSING = object()
+class StudyTable(Table):
+    """[study]: what is run, and how long."""
+
+    name: Name = Field(description="the study's name")
+    family: str = Field("wrist", description="the trajectory family ξ(θ, t): " +
+                        ", ".join(FAMILIES))
+    strategies: list[str] = Field(description="the strategies compared, in the order of the "
+                                  "paper's table: " + ", ".join(
+                                      k for k, v in STRATEGIES.items() if v.realtime))
+    duration: Positive = Field(description="s per trial")
+    ramp: NonNegative = Field(0.0, description="s of start-up ramp (no learning, no "
+                              "interaction), shorter than the trial")
+    practice_trials: Annotated[int, Field(ge=0, le=MAX_PRACTICE)] = Field(
+        1, description="familiarisation trials per condition, before its recorded one")
+    interaction_threshold: NonNegative = Field(0.01, description="N·m: ‖u_h‖ above this "
+                                               "counts as interacting")
+    dt: Positive = Field(LOOP_PERIOD, description=f"s, the controller's period: "
+                         f"{LOOP_PERIOD} (1 kHz)")
+
+    @field_validator("family")
+    @classmethod
+    def _family(cls, name: str) -> str:
+        if name not in FAMILIES:
+            raise Refused(f"unknown family {shown(name)}; known: {', '.join(FAMILIES)}")
+        return name
+
+    @field_validator("strategies")
+    @classmethod
+    def _strategies(cls, names: list[str]) -> list[str]:
+        if not names:
+            raise Refused("expected a non-empty list of names, got []")
+        for s in names:
+            if s not in STRATEGIES:
+                raise Refused(f"unknown strategy {shown(s)}; known: {', '.join(STRATEGIES)}")
+            if not STRATEGIES[s].realtime:
+                raise Refused(f"{s!r} cannot run in the 1 kHz loop (simulation only); use one "
+                              "of: " + ", ".join(k for k, v in STRATEGIES.items() if v.realtime))
+        if len(set(names)) != len(names):
+            raise Refused("a strategy is listed twice")
+        return names
+
+    @model_validator(mode="after")
+    def _runs(self, info: ValidationInfo):
+        if self.ramp >= self.duration:
+            raise Refused(f"must be shorter than the trial ({self.duration} s), got "
+                          f"{self.ramp}", "ramp")
+        if abs(self.dt - LOOP_PERIOD) > 1e-12:
+            raise Refused(f"must be the controller loop's period, {LOOP_PERIOD} s (1 kHz), got "
+                          f"{self.dt}", "dt")
+        row = 2 * sample_dtype(info.context["joints"], info.context["params"]).itemsize
+        ticks = round(self.duration / self.dt)
+        if ticks * row > MAX_TRIAL_BYTES:
+            raise Refused(f"a trial of {self.duration:g} s holds {ticks:,} samples, "
+                          f"{ticks * row / 2**30:,.1f} GiB in memory; at most "
+                          f"{MAX_TRIAL_BYTES / 2**30:g} GiB "
+                          f"({MAX_TRIAL_BYTES // row * self.dt:,.0f} s)", "duration")
+        return self
 
 
-def _float(value: int | float) -> float:
-    """A TOML number as a float: an integer too large for one becomes inf (refused as such)."""
-    try:
-        return float(value)
-    except OverflowError:
-        return math.inf
+class Cost(Table):
+    """[cost]: Eq. 3's weights, L = ‖x − ξ(θ*)‖²_Q + ‖u_r‖²_R, which also give the LQR gain
+    (Eq. 12); each a symmetric matrix (2n × 2n, n × n) or its diagonal."""
+
+    Q: Matrix = Field(description="2n × 2n, positive semidefinite, or its diagonal")
+    R: Matrix = Field(description="n × n, positive definite, or its diagonal")
+
+    @model_validator(mode="after")
+    def _definite(self, info: ValidationInfo):
+        n = info.context["joints"]
+        Q, R = _matrix(self.Q, 2 * n, "Q"), _matrix(self.R, n, "R")
+        if np.any(np.linalg.eigvalsh(Q) < 0):
+            raise Refused("must be positive semidefinite", "Q")
+        if np.any(np.linalg.eigvalsh(R) <= 0):
+            raise Refused("must be positive definite", "R")
+        return self
 
 
-def _get(data: dict, key: str, default=None):
-    value = data.get(key.rsplit(".", 1)[-1], _MISSING)
-    return default if value is _MISSING else value
+def _matrix(value: list, size: int, key: str) -> np.ndarray:
+    """The size × size symmetric matrix a ``Matrix`` value writes."""
+    if _is_rows(value) == "rows":
+        if len(value) != size or any(len(row) != size for row in value):
+            raise Refused(f"expected a {size}x{size} matrix (or its diagonal, {size} "
+                          f"numbers), got {len(value)} rows of "
+                          f"{'/'.join(str(n) for n in sorted({len(r) for r in value}))}", key)
+        arr = np.array(value, dtype=float)
+    elif len(value) != size:
+        raise Refused(f"expected {size} numbers (the diagonal), got {len(value)}", key)
+    else:
+        arr = np.diag(np.array(value, dtype=float))
+    if not np.allclose(arr, arr.T):
+        raise Refused("must be symmetric", key)
+    return arr
 
 
-def _strategy_keys(name: str) -> set[str]:
-    """The options a strategy takes: its constructor's keywords (LearningRule's for LQR+L)."""
+class Plant(Table):
+    """[plant]: the gravity-compensated joints, linearised (Eq. 1): M q̈ = u − b q̇."""
+
+    inertia: _vector("joints", positive=True) = Field(description="kg·m², one per joint")
+    damping: _vector("joints", minimum="must be >= 0") = Field(
+        None, description="N·m·s/rad, one per joint (default 0)")
+
+
+class TaskTable(Table):
+    """[tasks.<name>]: θ0 → θ*, and what LQR+L learns there."""
+
+    theta0: _vector("params", limit=MAX_THETA) = Field(description="the robot's initial θ")
+    theta_star: _vector("params", limit=MAX_THETA) = Field(description="the θ the person "
+                                                           "wants")
+    recorded: bool = Field(True, description="false: a practice task, never recorded")
+    learn: str = Field("both", description="what LQR+L learns: " + ", ".join(LEARN_MODES))
+
+    @field_validator("learn")
+    @classmethod
+    def _learn(cls, learn: str, info: ValidationInfo) -> str:
+        if learn not in LEARN_MODES:
+            raise Refused(f"expected one of {', '.join(LEARN_MODES)}, got {shown(learn)}")
+        if learn != "both" and info.context["rate_index"] is None:
+            raise Refused(f"family {info.context['family']!r} has no timing parameter; use "
+                          'learn = "both"')
+        return learn
+
+
+class Timing(Table):
+    """[strategies.lqrl] timing: the rate g moved by ±step a tick, kept within bounds."""
+
+    step: Positive = TimingRule.step
+    bounds: _vector(2, positive=True) = list(TimingRule.bounds)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.bounds[0] >= self.bounds[1]:
+            raise Refused(f"lower bound must be below the upper, got {shown(self.bounds)}",
+                          "bounds")
+        return self
+
+
+def _sparse(k: int, info: ValidationInfo) -> int:
+    if k > info.context["params"]:
+        raise Refused(f"must be at most the {info.context['params']} parameters of θ, got {k}")
+    return k
+
+
+def _deform_window(window: float) -> float:
+    if window > MAX_DEFORM_WINDOW:
+        raise Refused(f"must be at most {MAX_DEFORM_WINDOW:g} s (Deform reshapes the whole "
+                      f"window within a 1 ms tick), got {window:g}")
+    return window
+
+
+def _number_or_vector(number: Any, vector: Any) -> Any:
+    return either(lambda v: "vector" if isinstance(v, list) else "number",
+                  number=number, vector=vector)
+
+
+#: the type of each LQR+L option that is not a plain number >= 0
+_LQRL_OPTIONS = {
+    "alpha": _number_or_vector(NonNegative, _vector(
+        "params", minimum="learning rates must be >= 0")),
+    "lower": _number_or_vector(float, _vector("params")),
+    "upper": _number_or_vector(float, _vector("params")),
+    "timing": Timing,
+    "sparse": Annotated[int, Field(ge=1), AfterValidator(_sparse)],
+}
+
+
+class StrategyOptions(Table):
+    """[strategies.<name>]: the options of one strategy (its constructor's keywords; LQR+L's
+    are ``LearningRule``'s), and optionally its own PD gain."""
+
+    kp: Gains = Field(None, description="N·m/rad per joint: a PD gain instead of the LQR gain")
+    kd: Gains = Field(None, description="N·m·s/rad per joint (with kp)")
+
+    @model_validator(mode="after")
+    def _both_gains(self):
+        if (self.kp is None) != (self.kd is None):
+            raise Refused("give both kp and kd (a PD gain for this strategy), or neither (the "
+                          "LQR gain)", "kd" if self.kd is None else "kp")
+        return self
+
+    def options(self) -> dict:
+        """The options written, as plain data (``Protocol.strategy_options``)."""
+        out = {}
+        for key in (k for k in type(self).model_fields if k in self.model_fields_set):
+            value = getattr(self, key)
+            out[key] = value.model_dump() if isinstance(value, Timing) else value
+        return out
+
+
+def _option_type(strategy: str, key: str) -> Any:
+    if strategy == "lqrl" and key in _LQRL_OPTIONS:
+        return _LQRL_OPTIONS[key]
+    if strategy == "deform" and key == "window":
+        return Annotated[Positive, AfterValidator(_deform_window)]
+    return Positive if key in POSITIVE_OPTIONS.get(strategy, ()) else NonNegative
+
+
+def _options_model(name: str) -> type[StrategyOptions]:
+    """The table of ``name``'s options: its constructor's keywords (LearningRule's for LQR+L,
+    except the private ones; dt comes from the study)."""
     if name == "lqrl":
-        params = inspect.signature(LearningRule).parameters
-        return {p for p in params if not p.startswith("_")} | GAIN_KEYS
-    params = list(inspect.signature(STRATEGIES[name].__init__).parameters)
-    # self, family, theta0, gain; dt comes from the study; kp/kd replace the LQR gain
-    return (set(params[4:]) - {"dt"}) | GAIN_KEYS
+        keys = [p for p in inspect.signature(LearningRule).parameters if not p.startswith("_")]
+    else:  # self, family, theta0, gain, then the options
+        keys = [p for p in list(inspect.signature(STRATEGIES[name].__init__).parameters)[4:]
+                if p != "dt"]
+    return create_model(f"{name.capitalize()}Options", __base__=StrategyOptions,
+                        __doc__=f"[strategies.{name}]",
+                        **{k: (_option_type(name, k), None) for k in keys})
 
 
-def _read_strategy_options(r: _Reader, raw: dict, name: str, n_params: int,
-                           n_joints: int) -> dict:
-    key = f"strategies.{name}"
-    opts = dict(r.table(raw, key, allowed=_strategy_keys(name), required=False))
-    if ("kp" in opts) != ("kd" in opts):
-        r.fail(f"{key}.{'kd' if 'kp' in opts else 'kp'}",
-               "give both kp and kd (a PD gain for this strategy), or neither (the LQR gain)")
-    out: dict = {}
-    for k, v in opts.items():
-        sub = f"{key}.{k}"
-        if k in GAIN_KEYS:
-            vec = r.vector(opts, sub, n_joints)
-            if min(vec) < 0:
-                r.fail(sub, "gains must be >= 0")
-            out[k] = list(vec)
-        elif name == "lqrl" and k in ("alpha", "lower", "upper"):
-            if isinstance(v, list):
-                vec = r.vector(opts, sub, n_params)
-                if k == "alpha" and min(vec) < 0:
-                    r.fail(sub, "learning rates must be >= 0")
-                out[k] = list(vec)
-            else:
-                out[k] = r.number(opts, sub, minimum=0.0 if k == "alpha" else None)
-        elif name == "lqrl" and k == "timing":
-            t = r.table(opts, sub, allowed={"step", "bounds"})
-            step = r.number(t, f"{sub}.step", TimingRule.step, positive=True)
-            bounds = r.vector(t, f"{sub}.bounds", 2, list(TimingRule.bounds), positive=True)
-            if bounds[0] >= bounds[1]:
-                r.fail(f"{sub}.bounds", f"lower bound must be below the upper, got {bounds}")
-            out[k] = {"step": step, "bounds": list(bounds)}
-        elif name == "lqrl" and k == "sparse":
-            out[k] = r.integer(opts, sub, minimum=1)
-            if out[k] > n_params:
-                r.fail(sub, f"must be at most the {n_params} parameters of θ, got {out[k]}")
-        elif k in POSITIVE_OPTIONS.get(name, ()):
-            out[k] = r.number(opts, sub, positive=True)
-        else:
-            out[k] = r.number(opts, sub, minimum=0.0)
-    return out
+Strategies = create_model(
+    "Strategies", __base__=Table, __doc__="[strategies]: per strategy, its options",
+    **{name: (_options_model(name), None) for name, s in STRATEGIES.items() if s.realtime})
 
 
-def _read_demographics(r: _Reader, raw) -> tuple[Demographic, ...]:
-    """The ``[[demographics]]`` fields: each a column name, a label and its fixed choices."""
-    if not isinstance(raw, list):
-        r.fail("demographics", "expected a list of [[demographics]] tables")
-    if len(raw) > MAX_DEMOGRAPHICS:
-        r.fail("demographics", f"at most {MAX_DEMOGRAPHICS} fields, got {len(raw)}")
-    fields: list[Demographic] = []
-    for i, d in enumerate(raw):
-        key = f"demographics[{i}]"
-        if not isinstance(d, dict):
-            r.fail(key, "expected a table")
-        unknown = sorted(set(d) - {"name", "label", "choices"})
-        if unknown:
-            r.fail(f"{key}.{unknown[0]}", "unknown key; allowed here: choices, label, name "
-                   "(a field has fixed choices: no free text, nothing that names a person)")
-        name = r.string(d, f"{key}.name")
-        if not DEMOGRAPHIC_NAME.fullmatch(name):
-            r.fail(f"{key}.name", f"a column name: lowercase letters, digits and _, starting "
-                   f"with a letter, got {name!r}")
-        if name in RESERVED_COLUMNS:
-            r.fail(f"{key}.name", f"{name!r} is a column of the participants table already")
-        if name in BIDS_NUMERIC:
-            r.fail(f"{key}.name", f"BIDS's {name!r} column is a number; ask ranges as "
-                   f"{name}_range")
-        if any(f.name == name for f in fields):
-            r.fail(f"{key}.name", f"field {name!r} is listed twice")
-        choices = _get(d, "choices")
-        if not isinstance(choices, list) or not choices:
-            r.fail(f"{key}.choices", f"expected a non-empty list of choices, got {choices!r}")
-        if len(choices) > MAX_CHOICES:
-            r.fail(f"{key}.choices", f"at most {MAX_CHOICES} choices, got {len(choices)}")
-        for c in choices:
-            if not isinstance(c, str) or not c.strip() or c != c.strip():
-                r.fail(f"{key}.choices", f"a choice is text without surrounding spaces, "
-                       f"got {c!r}")
-            r.text(c, f"{key}.choices")
-            if c.lower() in ("n/a", PREFER_NOT):
-                r.fail(f"{key}.choices", f"{c!r} is offered (and stored as n/a) for every "
-                       "field; leave it out")
-        if len(set(choices)) != len(choices):
-            r.fail(f"{key}.choices", "a choice is listed twice")
-        if name in BIDS_COLUMNS and not set(choices) <= set(BIDS_COLUMNS[name]):
-            r.fail(f"{key}.choices", f"BIDS's {name!r} column takes only "
-                   f"{', '.join(BIDS_COLUMNS[name])}, got {choices!r}")
-        fields.append(Demographic(name=name, label=r.string(d, f"{key}.label"),
-                                  choices=tuple(choices)))
-    return tuple(fields)
+def _scale(scale: list[int]) -> list[int]:
+    if len(scale) != 2 or scale[0] >= scale[1]:
+        raise Refused(f"expected [low, high] whole numbers, got {shown(scale)}")
+    if scale[1] - scale[0] + 1 > MAX_SCALE_POINTS:
+        raise Refused(f"at most {MAX_SCALE_POINTS} points (one button each), got {shown(scale)}")
+    return scale
+
+
+def _anchors(anchors: list[str]) -> list[str]:
+    if len(anchors) != 2:
+        raise Refused(f"expected two labels, got {shown(anchors)}")
+    for i, a in enumerate(anchors):
+        try:
+            _plain(a, MAX_NAME)
+        except Refused as exc:
+            raise Refused(str(exc), i) from None
+    return anchors
+
+
+class ItemTable(Table):
+    """[[questionnaire]]: one item, asked after each strategy block."""
+
+    id: Name
+    text: Annotated[str, Field(max_length=MAX_TEXT), AfterValidator(_text)]
+    scale: Annotated[list[int], AfterValidator(_scale)] = Field(
+        [1, 7], description="[low, high] of the scale, one button per point")
+    reverse: bool = Field(False, description="reverse-worded: scored high + low − value")
+    anchors: Annotated[list[str], AfterValidator(_anchors)] = Field(
+        list(Item.anchors), description="the labels of the scale's two ends")
+    topic: Plain = Field("", description="the item's topic (its group in the analysis)")
+
+
+def _demographic_name(name: str) -> str:
+    if not DEMOGRAPHIC_NAME.fullmatch(name):
+        raise Refused(f"a column name: lowercase letters, digits and _, starting with a "
+                      f"letter, got {shown(name)}")
+    if name in RESERVED_COLUMNS:
+        raise Refused(f"{name!r} is a column of the participants table already")
+    if name in BIDS_NUMERIC:
+        raise Refused(f"BIDS's {name!r} column is a number; ask ranges as {name}_range")
+    return name
+
+
+def _choices(choices: Any) -> Any:
+    if not isinstance(choices, list) or not choices:
+        raise Refused(f"expected a non-empty list of choices, got {shown(choices)}")
+    if len(choices) > MAX_CHOICES:
+        raise Refused(f"at most {MAX_CHOICES} choices, got {len(choices)}")
+    for i, c in enumerate(choices):
+        if not isinstance(c, str) or not c.strip() or c != c.strip():
+            raise Refused(f"a choice is text without surrounding spaces, got {shown(c)}", i)
+        try:
+            _plain(c, MAX_NAME)
+        except Refused as exc:
+            raise Refused(str(exc), i) from None
+        if c.lower() in ("n/a", PREFER_NOT):
+            raise Refused(f"{c!r} is offered (and stored as n/a) for every field; leave it "
+                          "out", i)
+    if len(set(choices)) != len(choices):
+        raise Refused("a choice is listed twice")
+    return choices
+
+
+class DemographicTable(Table):
+    """[[demographics]]: one field asked at registration, a fixed set of choices (no free
+    text, nothing that names a person; "prefer not to say" is always offered too)."""
+
+    name: Annotated[Name, AfterValidator(_demographic_name)] = Field(
+        description="the participants table's column (BIDS participants.tsv)")
+    label: Name = Field(description="what the console shows")
+    choices: Annotated[list[str], BeforeValidator(_choices)] = Field(
+        description=f"the answers offered (at most {MAX_CHOICES})")
+
+    @model_validator(mode="after")
+    def _bids(self):
+        if self.name in BIDS_COLUMNS and not set(self.choices) <= set(BIDS_COLUMNS[self.name]):
+            raise Refused(f"BIDS's {self.name!r} column takes only "
+                          f"{', '.join(BIDS_COLUMNS[self.name])}, got {shown(self.choices)}",
+                          "choices")
+        return self
+
+
+def _tables_of(key: str):
+    """A [[key]] list: anything else is named as such."""
+    def check(value: Any) -> Any:
+        if not isinstance(value, list):
+            raise Refused(f"expected a list of [[{key}]] tables, got {shown(value)}")
+        return value
+    return BeforeValidator(check)
+
+
+class ProtocolFile(Table):
+    """A study protocol (TOML): study/protocols/paper.toml is the paper's; see
+    docs/reference/protocol.md."""
+
+    unknown_words: ClassVar[str] = "unknown section"
+
+    study: StudyTable
+    cost: Cost
+    plant: Plant
+    tasks: Annotated[dict[str, TaskTable], Field(json_schema_extra={"maxProperties": MAX_TASKS})]
+    strategies: Strategies = Field(None, description="per strategy, its options")
+    questionnaire: Annotated[list[ItemTable], _tables_of("questionnaire"),
+                             _at_most(MAX_ITEMS, "items")] = []
+    demographics: Annotated[list[DemographicTable], _tables_of("demographics"),
+                            _at_most(MAX_DEMOGRAPHICS, "fields")] = []
+
+    @field_validator("tasks")
+    @classmethod
+    def _tasks(cls, tasks: dict[str, TaskTable]) -> dict[str, TaskTable]:
+        if not tasks:
+            raise Refused("a protocol needs at least one task")
+        if len(tasks) > MAX_TASKS:
+            raise Refused(f"at most {MAX_TASKS} tasks, got {len(tasks)}")
+        for name in tasks:
+            try:
+                _plain(name, MAX_NAME)
+            except Refused as exc:
+                raise Refused(str(exc), name) from None
+            if name.strip() != name or not name or name in RESERVED_TASKS:
+                raise Refused(f"a task name must be text without surrounding spaces and not "
+                              f"{' or '.join(map(repr, RESERVED_TASKS))} (the over-all-tasks "
+                              "rows of the analysis)", name)
+        if not any(t.recorded for t in tasks.values()):
+            raise Refused("no task is recorded; set recorded = true on at least one")
+        return tasks
+
+    @model_validator(mode="after")
+    def _unique(self):
+        for key, attr, what in (("questionnaire", "id", "item id"),
+                                ("demographics", "name", "field")):
+            seen = set()
+            for i, entry in enumerate(getattr(self, key)):
+                value = getattr(entry, attr)
+                if value in seen:
+                    raise Refused(f"{what} {value!r} is "
+                                  f"{'used' if key == 'questionnaire' else 'listed'} twice",
+                                  key, i, attr)
+                seen.add(value)
+        return self
+
+
+def _context(raw: Any) -> dict:
+    """What the file's lengths depend on: its family (the one it names, if known; else the
+    default, and the family's own key says what is wrong)."""
+    study = raw.get("study") if isinstance(raw, dict) else None
+    name = study.get("family", "wrist") if isinstance(study, dict) else "wrist"
+    name = name if isinstance(name, str) and name in FAMILIES else "wrist"
+    family = FAMILIES[name]()
+    return {"family": name, "joints": family.n_joints, "params": family.n_params,
+            "rate_index": family.rate_index}
 
 
 def parse_protocol(raw: dict, source: str) -> Protocol:
     """A Protocol from parsed TOML (or a stored ``to_dict()``); errors name ``source`` and key."""
-    r = _Reader(source)
-    if not isinstance(raw, dict):
-        raise InputError(f"{source}: expected the tables of a protocol (study, cost, plant, "
-                         f"tasks, ...), got {type(raw).__name__}")
-    top = set(raw) - {"study", "cost", "plant", "tasks", "strategies", "questionnaire",
-                      "demographics"}
-    if top:
-        r.fail(sorted(top)[0], "unknown section; allowed: study, cost, plant, tasks, "
-               "strategies, questionnaire, demographics")
-    st = r.table(raw, "study", allowed={"name", "family", "strategies", "duration", "ramp",
-                                        "practice_trials", "interaction_threshold", "dt"})
-    name = r.string(st, "study.name")
-    family_name = r.string(st, "study.family", "wrist")
-    if family_name not in FAMILIES:
-        r.fail("study.family", f"unknown family {family_name!r}; known: {', '.join(FAMILIES)}")
-    family = FAMILIES[family_name]()
-    n, m = family.n_joints, family.n_params
-
-    strategies = _get(st, "strategies")
-    if (not isinstance(strategies, list) or not strategies
-            or not all(isinstance(s, str) for s in strategies)):
-        r.fail("study.strategies", f"expected a non-empty list of names, got {strategies!r}")
-    for s in strategies:
-        if s not in STRATEGIES:
-            r.fail("study.strategies", f"unknown strategy {s!r}; known: {', '.join(STRATEGIES)}")
-        if not STRATEGIES[s].realtime:
-            r.fail("study.strategies", f"{s!r} cannot run in the 1 kHz loop (simulation only); "
-                   "use one of: " + ", ".join(k for k, v in STRATEGIES.items() if v.realtime))
-    if len(set(strategies)) != len(strategies):
-        r.fail("study.strategies", "a strategy is listed twice")
-    duration = r.number(st, "study.duration", positive=True)
-    ramp = r.number(st, "study.ramp", 0.0, minimum=0.0)
-    if ramp >= duration:
-        r.fail("study.ramp", f"must be shorter than the trial ({duration} s), got {ramp}")
-    dt = r.number(st, "study.dt", LOOP_PERIOD, positive=True)
-    if abs(dt - LOOP_PERIOD) > 1e-12:
-        r.fail("study.dt", f"must be the controller loop's period, {LOOP_PERIOD} s (1 kHz), "
-               f"got {dt}")
-    ticks = round(duration / dt)
-    need = ticks * 2 * sample_dtype(n, m).itemsize
-    if need > MAX_TRIAL_BYTES:
-        r.fail("study.duration", f"a trial of {duration:g} s holds {ticks:,} samples, "
-               f"{need / 2**30:,.1f} GiB in memory; at most {MAX_TRIAL_BYTES / 2**30:g} GiB "
-               f"({MAX_TRIAL_BYTES // (2 * sample_dtype(n, m).itemsize) * dt:,.0f} s)")
-    practice = r.integer(st, "study.practice_trials", 1, minimum=0)
-    if practice > MAX_PRACTICE:
-        r.fail("study.practice_trials", f"at most {MAX_PRACTICE} familiarisation trials per "
-               f"condition, got {practice}")
-    threshold = r.number(st, "study.interaction_threshold", 0.01, minimum=0.0)
-
-    cost = r.table(raw, "cost", allowed={"Q", "R"})
-    Q = r.matrix(cost, "cost.Q", 2 * n)
-    R = r.matrix(cost, "cost.R", n)
-    if np.any(np.linalg.eigvalsh(Q) < 0):
-        r.fail("cost.Q", "must be positive semidefinite")
-    if np.any(np.linalg.eigvalsh(R) <= 0):
-        r.fail("cost.R", "must be positive definite")
-    plant = r.table(raw, "plant", allowed={"inertia", "damping"})
-    inertia = r.vector(plant, "plant.inertia", n, positive=True)
-    damping = r.vector(plant, "plant.damping", n, [0.0] * n)
-    if min(damping) < 0:
-        r.fail("plant.damping", "must be >= 0")
-
-    tasks_raw = r.table(raw, "tasks")
-    if not tasks_raw:
-        r.fail("tasks", "a protocol needs at least one task")
-    if len(tasks_raw) > MAX_TASKS:
-        r.fail("tasks", f"at most {MAX_TASKS} tasks, got {len(tasks_raw)}")
-    tasks = {}
-    for tname in tasks_raw:
-        key = f"tasks.{tname}"
-        r.text(tname, key)
-        if tname.strip() != tname or not tname or tname in RESERVED_TASKS:
-            r.fail(key, f"a task name must be text without surrounding spaces and not "
-                   f"{' or '.join(map(repr, RESERVED_TASKS))} (the over-all-tasks rows of "
-                   "the analysis)")
-        t = r.table(tasks_raw, key, allowed={"theta0", "theta_star", "recorded", "learn"})
-        learn = r.string(t, f"{key}.learn", "both")
-        if learn not in LEARN_MODES:
-            r.fail(f"{key}.learn", f"expected one of {', '.join(LEARN_MODES)}, got {learn!r}")
-        if learn != "both" and family.rate_index is None:
-            r.fail(f"{key}.learn", f"family {family_name!r} has no timing parameter; "
-                   "use learn = \"both\"")
-        tasks[tname] = Task(
-            name=tname,
-            theta0=r.vector(t, f"{key}.theta0", m, limit=MAX_THETA),
-            theta_star=r.vector(t, f"{key}.theta_star", m, limit=MAX_THETA),
-            recorded=r.boolean(t, f"{key}.recorded", True),
-            learn=learn,
-        )
-    if not any(t.recorded for t in tasks.values()):
-        r.fail("tasks", "no task is recorded; set recorded = true on at least one")
-
-    strat_raw = r.table(raw, "strategies", allowed=set(STRATEGIES), required=False)
-    options = {s: _read_strategy_options(r, strat_raw, s, m, n) for s in strategies}
-    window = options.get("deform", {}).get("window", 0.0)
-    if window > MAX_DEFORM_WINDOW:
-        r.fail("strategies.deform.window", f"must be at most {MAX_DEFORM_WINDOW:g} s (Deform "
-               f"reshapes the whole window within a 1 ms tick), got {window:g}")
-
-    items_raw = _get(raw, "questionnaire", [])
-    if not isinstance(items_raw, list):
-        r.fail("questionnaire", "expected a list of [[questionnaire]] tables")
-    if len(items_raw) > MAX_ITEMS:
-        r.fail("questionnaire", f"at most {MAX_ITEMS} items, got {len(items_raw)}")
-    items: list[Item] = []
-    for i, it in enumerate(items_raw):
-        key = f"questionnaire[{i}]"
-        if not isinstance(it, dict):
-            r.fail(key, "expected a table")
-        unknown = sorted(set(it) - {"id", "text", "scale", "reverse", "anchors", "topic"})
-        if unknown:
-            r.fail(f"{key}.{unknown[0]}",
-                   "unknown key; allowed here: anchors, id, reverse, scale, text, topic")
-        iid = r.string(it, f"{key}.id")
-        if any(x.id == iid for x in items):
-            r.fail(f"{key}.id", f"item id {iid!r} is used twice")
-        scale = _get(it, "scale", [1, 7])
-        if (not isinstance(scale, list) or len(scale) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) for v in scale)
-                or scale[0] >= scale[1]):
-            r.fail(f"{key}.scale", f"expected [low, high] whole numbers, got {scale!r}")
-        if scale[1] - scale[0] + 1 > MAX_SCALE_POINTS:
-            r.fail(f"{key}.scale", f"at most {MAX_SCALE_POINTS} points (one button each), "
-                   f"got {scale!r}")
-        anchors = _get(it, "anchors", list(Item.anchors))
-        if (not isinstance(anchors, list) or len(anchors) != 2
-                or not all(isinstance(a, str) for a in anchors)):
-            r.fail(f"{key}.anchors", f"expected two labels, got {anchors!r}")
-        for a in anchors:
-            r.text(a, f"{key}.anchors")
-        topic = _get(it, "topic", "")
-        if not isinstance(topic, str):
-            r.fail(f"{key}.topic", f"expected a string, got {topic!r}")
-        r.text(topic, f"{key}.topic")
-        items.append(Item(id=iid, text=r.string(it, f"{key}.text", limit=MAX_TEXT),
-                          scale=tuple(scale),
-                          reverse=r.boolean(it, f"{key}.reverse", False),
-                          anchors=tuple(anchors), topic=topic))
-
-    demographics = _read_demographics(r, _get(raw, "demographics", []))
-
+    context = _context(raw)
+    file = config.check(ProtocolFile, raw, source, context)
+    st, n = file.study, context["joints"]
+    table = file.strategies
     protocol = Protocol(
-        name=name, strategies=list(strategies), tasks=tasks, Q=Q, R=R,
-        interaction_threshold=threshold, duration=duration, ramp=ramp, questionnaire=items,
-        family=family_name, dt=dt, practice_trials=practice, inertia=inertia, damping=damping,
-        strategy_options=options, demographics=demographics, source=source,
+        name=st.name, strategies=list(st.strategies),
+        tasks={name: Task(name=name, theta0=tuple(t.theta0),
+                              theta_star=tuple(t.theta_star), recorded=t.recorded,
+                              learn=t.learn) for name, t in file.tasks.items()},
+        Q=_matrix(file.cost.Q, 2 * n, "Q"), R=_matrix(file.cost.R, n, "R"),
+        interaction_threshold=st.interaction_threshold, duration=st.duration, ramp=st.ramp,
+        questionnaire=[Item(id=i.id, text=i.text, scale=tuple(i.scale), reverse=i.reverse,
+                            anchors=tuple(i.anchors), topic=i.topic)
+                       for i in file.questionnaire],
+        family=st.family, dt=st.dt, practice_trials=st.practice_trials,
+        inertia=tuple(file.plant.inertia),
+        damping=tuple(file.plant.damping or [0.0] * n),
+        strategy_options={s: (getattr(table, s).options()
+                              if table is not None and getattr(table, s) is not None else {})
+                          for s in st.strategies},
+        demographics=tuple(Demographic(name=d.name, label=d.label, choices=tuple(d.choices))
+                           for d in file.demographics),
+        source=source,
     )
     try:  # the gains must exist for this Q, R and plant
         protocol.gain()
     except (InputError, np.linalg.LinAlgError, ValueError) as exc:
-        r.fail("cost", f"no LQR gain for this Q, R and plant ({exc})")
+        raise InputError(f"{source}: cost: no LQR gain for this Q, R and plant "
+                         f"({one_line(str(exc), 120)})") from None
     return protocol
 
 
 def load_protocol(path: str | Path | None = None) -> Protocol:
     """The protocol in a TOML file, or the paper's study when ``path`` is None."""
     file = PAPER if path is None else Path(path)
-    source = "paper" if path is None else str(file)
-    try:
-        text = file.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{file}: protocol file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{file}: cannot read the protocol file ({exc})") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{file}: not valid TOML ({exc})") from None
-    except RecursionError:
-        raise InputError(f"{file}: not valid TOML (nested too deeply)") from None
-    return parse_protocol(raw, source)
+    return parse_protocol(config.read_toml(file, "protocol"),
+                          "paper" if path is None else str(file))
 
 
 def protocol_from_json(text: str, source: str = "stored protocol") -> Protocol:
     return parse_protocol(json.loads(text), source)
+
+
+def protocol_schema() -> str:
+    """The protocol file's JSON Schema (docs/protocol.schema.json; editors check a protocol
+    against it while it is typed)."""
+    return config.schema(ProtocolFile, "lqrl-study protocol")

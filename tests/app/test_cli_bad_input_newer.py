@@ -44,7 +44,7 @@ def _one_line(err: str) -> str:
     (lambda t: t.replace('tasks = ["global", "local", "timing"]',
                          'tasks = ["all", "local", "timing"]').replace("global = [", "all = ["),
      "'all' names the rows over all tasks"),
-    (lambda t: t.replace('measure = "cost"', 'measure = "a\\nb"'), "measure must be a name"),
+    (lambda t: t.replace('measure = "cost"', 'measure = "a\\nb"'), "measure: must be a name"),
     (lambda t: "x = " + "[" * 5000, "not valid TOML"),
 ])
 def test_a_design_that_cannot_run_is_one_line(tmp_path, capsys, edit, says):
@@ -109,7 +109,7 @@ def test_simulate_study_refuses_a_share_ramp_of_zero(tmp_path, capsys):
     data = tmp_path / "data"
     code, _, err = _run(capsys, "simulate", "study", "--data", str(data), "--participants", "1",
                         "--protocol", str(proto), "--workers", "1")
-    assert code == 2 and "'strategies.share.ramp': must be > 0" in _one_line(err)
+    assert code == 2 and "strategies.share.ramp: must be > 0" in _one_line(err)
     assert not data.exists() or not list(data.glob("*.sqlite*"))
 
 

@@ -76,7 +76,7 @@ def test_same_seed_same_power_and_table_on_the_terminal(tmp_path, capsys):
     (lambda t: t.replace("[52.0, 55.0, 77.0]", "[52.0, 55.0]"), "expected 3 finite numbers"),
     (lambda t: t.replace("r = 0.5", "r = -0.9"), "not positive semi-definite"),
     (lambda t: t.replace("r = 0.5", "r = 1.5"), "within [-1, 1]"),
-    (lambda t: t.replace("sd = 30.0", "sd = 0"), "sd must be > 0"),
+    (lambda t: t.replace("sd = 30.0", "sd = 0"), "sd: must be > 0"),
     (lambda t: t.replace("sd = 30.0", "sd = 30.0\nmeans_sd = 1"), "unknown key"),
     (lambda t: t.replace('tasks = ["global", "local", "timing"]', 'tasks = ["global"]'),
      "at least 2 distinct names"),

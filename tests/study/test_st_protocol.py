@@ -35,8 +35,7 @@ def test_lqr_gains_land_near_the_authors_pd_gains():
 
 
 def test_the_plant_is_the_twin_linearised_at_rest():
-    from hardware.robots import owparams
-    from hardware.robots import wrist_model
+    from hardware.robots import owparams, wrist_model
     p = load_protocol()
     at_rest = wrist_model.mass_matrix(wrist_model.WristModel(), np.zeros(3)).diagonal()
     np.testing.assert_allclose(p.inertia, at_rest, rtol=0.01)
@@ -93,7 +92,7 @@ GOOD = (load_protocol().to_dict())
      "true or false"),
     (lambda r: r["study"].update(ramp=40.0), "study.ramp", "shorter"),
     (lambda r: r.update(extra={}), "extra", "unknown section"),
-    (lambda r: r.update({"\n": None}), "\\n", "unknown section"),  # found by the junk test
+    (lambda r: r.update({"\n": None}), '"\\n"', "unknown section"),  # found by the junk test
     (lambda r: r["strategies"]["share"].update(kp=[1.0, 1.0, 1.0]), "strategies.share.kd",
      "give both"),
 ])
@@ -105,7 +104,7 @@ def test_bad_protocol_names_the_file_the_key_and_the_problem(tmp_path, edit, key
     with pytest.raises(InputError) as err:
         parse_protocol(raw, str(tmp_path / "bad.toml"))
     msg = str(err.value)
-    assert "bad.toml" in msg and f"'{key}'" in msg and what in msg and "\n" not in msg
+    assert msg.startswith(f"{tmp_path / 'bad.toml'}: {key}") and what in msg and "\n" not in msg
 
 
 def test_unreadable_files_are_input_errors(tmp_path):

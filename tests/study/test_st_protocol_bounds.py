@@ -55,7 +55,7 @@ def test_what_cannot_run_is_refused_when_read(edit, key, what):
     with pytest.raises(InputError) as err:
         parse_protocol(raw, "my.toml")
     msg = str(err.value)
-    assert msg.startswith("my.toml: ") and f"'{key}'" in msg and what in msg
+    assert msg.startswith(f"my.toml: {key}") and what in msg
     assert "\n" not in msg and len(msg) < 400
 
 

@@ -70,5 +70,5 @@ def test_a_bad_field_names_the_file_the_key_and_the_problem(demographics, key, w
     with pytest.raises(InputError) as err:
         parse_protocol(raw, "bad.toml")
     msg = str(err.value)
-    assert msg.startswith("bad.toml: ") and f"'{key}'" in msg and what in msg
+    assert msg.startswith(f"bad.toml: {key}") and what in msg
     assert "\n" not in msg

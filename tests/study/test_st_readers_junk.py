@@ -1,10 +1,12 @@
 """Random junk into every file a person writes (issue 27): the protocol, the wrist model, the
 power design. Each reader returns something valid or raises one line of InputError, never
-another exception; a protocol it returns can make every trial it names."""
+another exception; a protocol it returns can make every trial it names, and passes the published
+JSON Schema (an editor never flags a file the reader takes)."""
 
 import copy
 import json
 
+import jsonschema
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -13,9 +15,10 @@ from analysis.power import design_source
 from hardware.control.trial import build_strategy
 from hardware.robots.wrist_model import WristModel
 from lqrl.errors import InputError
-from study.protocol import load_protocol, parse_protocol
+from study.protocol import load_protocol, parse_protocol, protocol_schema
 
 GOOD = load_protocol().to_dict()
+SCHEMA = jsonschema.Draft7Validator(json.loads(protocol_schema()))
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])
@@ -78,6 +81,7 @@ def test_the_protocol_reader_takes_any_junk(data):
         for task in protocol.tasks:
             build_strategy(protocol.trial_spec(strategy, task))
     json.loads(protocol.to_json())
+    assert not list(SCHEMA.iter_errors(raw))
 
 
 @SETTINGS
