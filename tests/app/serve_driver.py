@@ -14,7 +14,7 @@ import threading
 from app_helpers import wait_for
 
 from app.cli.main import main
-from app.runtime.rooms import rooms as runtime
+from app.runtime import rooms as runtime
 
 
 def _start_a_trial(app) -> None:
