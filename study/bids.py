@@ -7,15 +7,22 @@ samples, answers), so the analysis of an exported dataset is the analysis of its
 The layout (docs/sharing.md says why each concept sits where it does):
 
 - ``sub-<label>/motion/sub-<label>_task-<task>_tracksys-<robot>_acq-<strategy>_run-<n>_motion.tsv``
-  one file per trial attempt (familiarisation and recorded, every status), its columns the
-  codebook's samples table (``study.codebook.samples_table``), with ``_motion.json``,
-  ``_channels.tsv`` and ``_events.tsv`` beside it. ``run`` numbers a participant's attempts of
+  one file per trial attempt (familiarisation and recorded, every status), ``<robot>`` the
+  one it ran on (``openwrist``, ``twin``, ``linear``; ``unknown`` for a trial of a schema-1
+  study file, which did not record it), its columns the codebook's samples table
+  (``study.codebook.samples_table``), with ``_motion.json``, ``_channels.tsv`` and
+  ``_events.tsv`` beside it. ``run`` numbers a participant's attempts of
   one task with one strategy in the order they ran;
+- ``participants.tsv``: each participant's code and number, then the protocol's
+  ``[[demographics]]`` (n/a: prefer not to say, or not asked);
 - ``sub-<label>/sub-<label>_scans.tsv``: each motion file's trial (trial_id, kind, attempt,
-  status, step, block, …), the concepts BIDS has no entity for;
+  status, step, block, robot, …), the concepts BIDS has no entity for;
 - ``sub-<label>/beh/sub-<label>_task-questionnaire_beh.tsv``: one row per strategy, one column
   per questionnaire item;
-- ``code/lqrl-study/protocol.json``: the protocol the study ran (what ``analyze`` needs).
+- ``code/lqrl-study/protocol.json``: the protocol the study ran (what ``analyze`` needs);
+- ``derivatives/lqrl-study/``: the per-trial measures and the analysis (``export``), and
+  ``report/`` in it, ``analyze``'s default report folder for a dataset (``REPORT``): inside a
+  derivative dataset, the raw dataset stays valid.
 """
 
 from __future__ import annotations
@@ -33,8 +40,12 @@ from study.protocol import Protocol, protocol_from_json
 
 DESCRIPTION = "dataset_description.json"
 PROTOCOL = Path("code") / "lqrl-study" / "protocol.json"
-TRACKSYS = "openwrist"
+#: the tracksys label of a trial whose robot was not recorded (a study file of schema 1)
+UNKNOWN_ROBOT = "unknown"
 QUESTIONNAIRE_TASK = "questionnaire"
+DERIVATIVE = Path("derivatives") / "lqrl-study"
+#: ``analyze``'s default report folder in a dataset
+REPORT = DERIVATIVE / "report"
 
 
 def is_bids(folder: str | Path) -> bool:
@@ -56,9 +67,21 @@ def subject_labels(codes: list[str]) -> dict[str, str]:
     return {c: f"p{k + 1:03d}" for k, c in enumerate(codes)}
 
 
-def motion_stem(sub: str, task: str, strategy: str, run: int) -> str:
-    """The entities of one trial's files (without their suffix)."""
-    return f"sub-{sub}_task-{label(task)}_tracksys-{TRACKSYS}_acq-{label(strategy)}_run-{run}"
+def tracksys(robot: str | None) -> str:
+    """The tracksys label of a trial run on ``robot`` (the store's ``trials.robot``)."""
+    return label(robot) if isinstance(robot, str) and label(robot) else UNKNOWN_ROBOT
+
+
+def motion_stem(sub: str, task: str, strategy: str, run: int, robot: str | None) -> str:
+    """The entities of one trial's motion files (without their suffix)."""
+    return (f"sub-{sub}_task-{label(task)}_tracksys-{tracksys(robot)}_acq-{label(strategy)}"
+            f"_run-{run}")
+
+
+def events_stem(sub: str, task: str, strategy: str, run: int) -> str:
+    """The entities of one trial's events file: its motion file's but tracksys (BIDS gives
+    events no tracksys entity)."""
+    return f"sub-{sub}_task-{label(task)}_acq-{label(strategy)}_run-{run}"
 
 
 def samples_from_frame(frame: pd.DataFrame, n_joints: int, n_params: int) -> np.ndarray:
@@ -118,6 +141,9 @@ class BidsStudy:
     def participants(self) -> pd.DataFrame:
         df = pd.DataFrame({"participant": self._participants["code"].astype(str),
                            "synthetic": self._participants["synthetic"].astype(bool)})
+        for d in self._protocol.demographics:
+            values = self._participants[d.name].astype(object)
+            df[d.name] = values.where(values.notna(), None)
         return df
 
     def trials(self) -> pd.DataFrame:
@@ -128,7 +154,8 @@ class BidsStudy:
             "strategy": s["strategy"].astype(str), "task": s["task"].astype(str),
             "kind": s["kind"].astype(str), "attempt": s["attempt"].astype(int),
             "status": s["status"].astype(str), "synthetic": s["synthetic"].astype(bool),
-            "n_samples": s["n_samples"].astype(int)})
+            "n_samples": s["n_samples"].astype(int),
+            "robot": s["robot"].astype(object).where(s["robot"].notna(), None)})
         return df
 
     def samples(self, trial_id: int) -> np.ndarray:

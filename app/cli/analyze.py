@@ -2,8 +2,10 @@
 statistics, figures, tables (--paper: and the study next to the paper's findings).
 
 Reads every study file in DATA_DIR (read-only: no -wal or -shm files appear there), writes the
-report folder (default DATA_DIR/report/) and prints a compact summary of every test (or, with
---json, results.json on stdout). A damaged study file stops it (exit 2) unless --skip-damaged.
+report folder (default DATA_DIR/report/; for a BIDS dataset
+DATA_DIR/derivatives/lqrl-study/report/, where the dataset stays valid) and prints a compact
+summary of every test (or, with --json, results.json on stdout). A damaged study file stops
+it (exit 2) unless --skip-damaged.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from rich.table import Table
 
 from analysis import labels
 from analysis.load import load_study
+from study import bids
 
 #: the summary's width when not printed to a terminal: its widest table fits
 PIPED_WIDTH = 250
@@ -194,7 +197,8 @@ def _warm_imports() -> None:
 
 def run(args) -> int:
     data_dir = Path(args.data_dir)
-    out = Path(args.out) if args.out else data_dir / "report"
+    out = Path(args.out) if args.out else data_dir / (bids.REPORT if bids.is_bids(data_dir)
+                                                      else "report")
     force = getattr(args, "force", False)
     # with --json, stdout carries only the JSON; everything for people goes to stderr
     console = output_console(stderr=bool(args.json))

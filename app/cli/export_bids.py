@@ -24,7 +24,7 @@ import pandas as pd
 from app.cli.export import samples_frame, staging, write_staged
 from lqrl.errors import InputError
 from study import bids
-from study.codebook import Codebook, codebook, protocol_names
+from study.codebook import ROBOT_NAMES, Codebook, codebook, protocol_names
 from study.output_files import OutputFolder
 from study.store import Store, find_studies
 
@@ -225,10 +225,13 @@ class _Writer:
                            "code": people["participant"].astype(str),
                            "number": people["number"].astype(int),
                            "synthetic": people["synthetic"].astype(bool).map(str)})
+        fields = [d.name for d in self.protocol.demographics]
+        for name in fields:
+            df[name] = people[name].to_numpy()
         _write_tsv(df, self.root / "participants.tsv")
         side = {"participant_id": {"Description": "the participant's BIDS label: their "
                                                   "pseudonymous code, letters and digits only"}}
-        side |= _sidecar(self.book, "participants", ["number", "synthetic"])
+        side |= _sidecar(self.book, "participants", ["number", "synthetic", *fields])
         side["code"] = self.book.column("participants", "participant").entry()
         (self.root / "participants.json").write_text(_json(side))
 
@@ -264,7 +267,7 @@ class _Writer:
         (``analyze``'s results.json) when the study has enough participants for it."""
         from analysis import metrics
 
-        root = self.root / "derivatives" / "lqrl-study"
+        root = self.root / bids.DERIVATIVE
         root.mkdir(parents=True)
         desc = {"Name": f"lqrl-study measures and analysis: {self.protocol.name}",
                 "BIDSVersion": BIDS_VERSION, "DatasetType": "derivative",
@@ -316,10 +319,11 @@ class _Writer:
                 key = (row.task, row.strategy)
                 self.tasks_run.add(row.task)
                 runs[key] = runs.get(key, 0) + 1
-                stem = bids.motion_stem(sub, row.task, row.strategy, runs[key])
+                stem = bids.motion_stem(sub, row.task, row.strategy, runs[key], row.robot)
                 samples = store.samples(int(row.trial_id))
                 frame = samples_frame(samples)
-                self._trial_files(folder, stem, row, frame, events, estops)
+                self._trial_files(folder, stem, row, frame, events, estops,
+                                  bids.events_stem(sub, row.task, row.strategy, runs[key]))
                 if row.kind == "recorded" and row.status == "complete" and len(samples) >= 2:
                     self.measures.append(self._measures(sub, row, stem, samples))
                 scans.append({"filename": f"motion/{stem}_motion.tsv",
@@ -332,7 +336,7 @@ class _Writer:
         return n_files
 
     def _trial_files(self, folder: Path, stem: str, row, frame: pd.DataFrame,
-                     events: pd.DataFrame, estops: pd.DataFrame) -> None:
+                     events: pd.DataFrame, estops: pd.DataFrame, events_stem: str) -> None:
         data = np.column_stack([frame[c].to_numpy(dtype=float) for c in frame.columns])
         fmt = ["%d" if frame[c].dtype.kind in "iub" else "%.17g" for c in frame.columns]
         np.savetxt(folder / f"{stem}_motion.tsv", data, fmt=fmt, delimiter="\t")
@@ -356,7 +360,9 @@ class _Writer:
             "SamplingFrequency": round(1.0 / self.protocol.dt, 6),
             "SamplingFrequencyEffective": (round((len(frame) - 1) / duration, 3)
                                            if duration > 0 else "n/a"),
-            "TrackingSystemName": "OpenWrist (or its simulated twin)",
+            "TrackingSystemName": ROBOT_NAMES.get(row.robot, "not recorded (a study file of "
+                                                             "schema 1): the OpenWrist or its "
+                                                             "twin"),
             "Manufacturer": "Rice University MAHI Lab (OpenWrist)",
             "ManufacturersModelName": "OpenWrist",
             "DeviceSerialNumber": "n/a",
@@ -379,7 +385,6 @@ class _Writer:
         pressed = estops[(estops["participant"] == row.participant) & (estops["wall"] >= started)
                          & ((estops["wall"] <= ended) if pd.notna(ended) else True)]
         at = [float((w - started).total_seconds()) for w in pressed["wall"]]
-        events_stem = stem.replace(f"_tracksys-{bids.TRACKSYS}", "")
         _write_tsv(trial_events(frame, mine, at), folder / f"{events_stem}_events.tsv")
 
     def _questionnaire(self, store: Store) -> None:
@@ -423,7 +428,7 @@ class _Writer:
 
 
 SCAN_COLUMNS = ["trial_id", "strategy", "task", "kind", "attempt", "status", "step", "block",
-                "n_samples", "synthetic"]
+                "n_samples", "synthetic", "robot"]
 
 
 def _check_out(out: Path, force: bool) -> None:

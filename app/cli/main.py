@@ -218,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     a = sub.add_parser("analyze", help="the paper's statistics, figures and tables")
     a.add_argument("data_dir", metavar="DATA_DIR")
-    a.add_argument("--out", default=None, help="report folder (default: DATA_DIR/report/)")
+    a.add_argument("--out", default=None, help="report folder (default: DATA_DIR/report/; for a "
+                   "BIDS dataset DATA_DIR/derivatives/lqrl-study/report/)")
     a.add_argument("--json", action="store_true", help="print results.json on stdout")
     a.add_argument("--skip-damaged", action="store_true",
                    help="analyse the other study files when one is damaged (named in the notes)")

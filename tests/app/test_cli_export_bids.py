@@ -217,7 +217,10 @@ def test_a_session_run_with_serve_exported_as_bids_has_0_errors(tmp_path):
             serve.wait()
     with Store(data / "lqrl-study.sqlite", readonly=True) as store:
         assert list(store.trials()["status"]) == ["aborted"]
+        assert list(store.trials()["robot"]) == ["twin"]  # serve's --robot, on each trial
     assert main(["export", str(data), "--bids", str(tmp_path / "bids")]) == 0
+    assert all("_tracksys-twin_" in p.name for p in (tmp_path / "bids").glob("sub-*/motion/*"
+                                                                             "_motion.tsv"))
     errors, unexplained = errors_and_unexplained(validate(tmp_path / "bids"))
     assert errors == [] and unexplained == set()
     events = pd.concat([pd.read_csv(p, sep="\t")
