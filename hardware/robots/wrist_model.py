@@ -37,24 +37,28 @@ identified its own device writes them in a TOML file (``WristModel.from_toml``):
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import AfterValidator, Field
 
 from hardware.robots import owparams as ow
+from lqrl import config
+from lqrl.config import Refused, Table, shown
 from lqrl.errors import InputError
 
 LINKS = ow.JOINTS  # PS, FE, RU: link k is moved by joints 0..k
 AXES = np.eye(3)[[0, 2, 1]]  # each joint's axis in its own link's frame: x, z, y
 
-#: the model as the compiled kernels take it (``lqrl.layouts``): each link's inertia about
-#: the wrist centre in its frame (xx, yy, zz, xy, xz, yz), m·p, the rotor inertias, g
-#: the ranges a wrist-sized device's parameters lie in, far beyond the OpenWrist's (checked in
-#: ``WristModel.__post_init__``, the one place): kg, m, kg·m², kg·m², m/s²
+#: the ranges a wrist-sized device's parameters lie in, far beyond the OpenWrist's (checked by
+#: ``WristFile``, the one place, for a lab's file and for a model made in code): kg, m, kg·m²,
+#: kg·m², m/s²
 BOUNDS = {"mass": 100.0, "com": 1.0, "inertia": 10.0, "rotor": 10.0, "gravity": 100.0}
 
+#: the model as the compiled kernels take it (``lqrl.layouts``): each link's inertia about
+#: the wrist centre in its frame (xx, yy, zz, xy, xz, yz), m·p, the rotor inertias, g
 MODEL_PARAMS = np.dtype([("inertia", "f8", (3, 6)), ("mp", "f8", (3, 3)), ("rotor", "f8", (3,)),
                          ("gravity", "f8")])
 
@@ -70,6 +74,41 @@ def _openwrist_inertia():
     return ((1.0e-3, 2.0e-3, 2.0e-3), (1.5e-3, 1.0e-3, 1.2e-3), (2.0e-5, 5.0e-5, 5.0e-5))
 
 
+def _three(*, minimum: float | None = None, limit: float) -> Any:
+    """Three numbers (x, y, z), each within ±``limit`` (and >= ``minimum``)."""
+    def check(value: list[float]) -> list[float]:
+        if len(value) != 3:
+            raise Refused(f"expected 3 numbers, got {len(value)}")
+        if minimum is not None and min(value) < minimum:
+            raise Refused(f"values must be >= {minimum:g}, got {shown(value)}")
+        if max(abs(v) for v in value) > limit:
+            raise Refused(f"values must be within ±{limit:g} (SI units), got {shown(value)}")
+        return value
+    return Annotated[list[float], AfterValidator(check)]
+
+
+class LinkTable(Table):
+    """[PS], [FE], [RU]: one link's parameters; a key left out keeps the OpenWrist's value."""
+
+    mass: Annotated[float, Field(gt=0, le=BOUNDS["mass"])] = Field(None, description="kg")
+    com: _three(limit=BOUNDS["com"]) = Field(None, description="m, the centre of mass in the "
+                                             "link's frame")
+    inertia: _three(minimum=0, limit=BOUNDS["inertia"]) = Field(
+        None, description="kg·m², principal, about the centre of mass")
+    rotor: Annotated[float, Field(ge=0, le=BOUNDS["rotor"])] = Field(
+        None, description="kg·m², the motor's inertia seen at the joint (J_m/η²)")
+
+
+class WristFile(Table):
+    """A lab's wrist model (TOML, the module docstring's format): every key optional."""
+
+    gravity: Annotated[float, Field(ge=0, le=BOUNDS["gravity"])] = Field(
+        None, description="m/s², along −z of the world")
+    PS: LinkTable = None
+    FE: LinkTable = None
+    RU: LinkTable = None
+
+
 @dataclass(frozen=True)
 class WristModel:
     """The wrist's rigid-body parameters, per link PS, FE, RU (SI units; see the module
@@ -82,25 +121,21 @@ class WristModel:
     gravity: float = 9.81
 
     def __post_init__(self):
-        checks = (("mass", self.mass, (3,)), ("com", self.com, (3, 3)),
-                  ("inertia", self.inertia, (3, 3)), ("rotor", self.rotor, (3,)))
-        for name, value, shape in checks:
-            try:
-                a = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                a = np.full(0, np.nan)
-            if a.shape != shape or not np.all(np.isfinite(a)):
-                raise InputError(f"wrist model: {name} must be {shape} finite numbers, "
-                                 f"got {value!r}")
-        if min(self.mass) <= 0 or np.min(self.inertia) < 0 or min(self.rotor) < 0:
-            raise InputError("wrist model: masses must be > 0 kg, inertias >= 0 kg·m²")
-        if not (math.isfinite(self.gravity) and 0 <= self.gravity <= BOUNDS["gravity"]):
-            raise InputError(f"wrist model: gravity must be >= 0 m/s² and at most "
-                             f"{BOUNDS['gravity']:g}, got {self.gravity}")
-        for name, limit in BOUNDS.items():
-            if name != "gravity" and np.max(np.abs(getattr(self, name))) > limit:
-                raise InputError(f"wrist model: {name} must be within ±{limit:g} (SI units), "
-                                 f"got {getattr(self, name)!r}")
+        """The parameters must be what a lab's file may hold (``WristFile``, the one place of
+        the rules): one line of InputError naming the link and the parameter otherwise."""
+        def plain(value):  # a NumPy number or array as the file would write it
+            value = np.asarray(value).tolist() if isinstance(value, np.ndarray | np.generic) \
+                else value
+            return [plain(v) for v in value] if isinstance(value, list | tuple) else value
+
+        try:
+            per_link = {link: {key: plain(getattr(self, key))[k]
+                               for key in ("mass", "com", "inertia", "rotor")}
+                        for k, link in enumerate(LINKS)}
+        except (TypeError, IndexError):
+            raise InputError("wrist model: mass and rotor must be 3 numbers, com and inertia 3 "
+                             "triples of numbers") from None
+        config.check(WristFile, {"gravity": plain(self.gravity), **per_link}, "wrist model")
 
     @classmethod
     def of(cls, model: WristModel | str | Path | None) -> WristModel:
@@ -113,44 +148,20 @@ class WristModel:
     @classmethod
     def from_toml(cls, path: str | Path) -> WristModel:
         """A lab's model from a TOML file (format in the module docstring): one line of
-        InputError for a missing file, bad TOML, an unknown key or a bad value."""
-        path = Path(path)
-        try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise InputError(f"wrist model {path}: cannot read it ({exc.strerror})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"wrist model {path}: not valid TOML ({exc})") from None
-        except RecursionError:
-            raise InputError(f"wrist model {path}: not valid TOML (nested too deeply)") from None
-        except UnicodeDecodeError:
-            raise InputError(f"wrist model {path}: not UTF-8 text") from None
-        unknown = set(raw) - {"gravity", *LINKS}
-        if unknown:
-            raise InputError(f"wrist model {path}: unknown key(s) {sorted(unknown)}; "
-                             f"allowed: gravity, {', '.join(LINKS)}")
+        InputError naming the file and the key for a missing file, bad TOML, an unknown key or
+        a bad value."""
+        file = config.load(WristFile, path, "wrist model")
         base = cls()
-        per_link = {"mass": list(base.mass), "com": [list(c) for c in base.com],
-                    "inertia": [list(i) for i in base.inertia], "rotor": list(base.rotor)}
+        per_link = {"mass": list(base.mass), "com": list(base.com),
+                    "inertia": list(base.inertia), "rotor": list(base.rotor)}
         for k, link in enumerate(LINKS):
-            table = raw.get(link, {})
-            if not isinstance(table, dict) or set(table) - set(per_link):
-                raise InputError(f"wrist model {path}: [{link}] takes only "
-                                 f"{', '.join(per_link)}")
-            for key, value in table.items():
-                per_link[key][k] = value
-        try:
-            return replace(base, gravity=_number(raw.get("gravity", base.gravity)),
-                           mass=tuple(_number(v) for v in per_link["mass"]),
-                           com=tuple(tuple(_number(x) for x in c) for c in per_link["com"]),
-                           inertia=tuple(tuple(_number(x) for x in i)
-                                         for i in per_link["inertia"]),
-                           rotor=tuple(_number(v) for v in per_link["rotor"]))
-        except InputError as exc:
-            raise InputError(f"{path}: {exc}") from None
-        except (TypeError, ValueError):
-            raise InputError(f"wrist model {path}: every value must be a number (com and "
-                             f"inertia: three numbers)") from None
+            table = getattr(file, link)
+            for key in table.model_fields_set if table is not None else ():
+                per_link[key][k] = getattr(table, key)
+        return replace(base, gravity=base.gravity if file.gravity is None else file.gravity,
+                       mass=tuple(per_link["mass"]), rotor=tuple(per_link["rotor"]),
+                       com=tuple(tuple(c) for c in per_link["com"]),
+                       inertia=tuple(tuple(i) for i in per_link["inertia"]))
 
     def inertia_about_centre(self) -> np.ndarray:
         """Each link's inertia about the wrist centre in its own frame, (3, 3, 3): the parallel
@@ -170,16 +181,6 @@ class WristModel:
         rec["rotor"] = self.rotor
         rec["gravity"] = self.gravity
         return np.frombuffer(rec.tobytes(), dtype=np.float64).copy()
-
-
-def _number(value) -> float:
-    """A TOML number as a float; TypeError for anything else (a string, a boolean, a table)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise TypeError(value)
-    try:
-        return float(value)
-    except OverflowError:  # an integer too large for a float: refused as not finite
-        return math.inf
 
 
 # --- the equations of record ----------------------------------------------------------------

@@ -19,13 +19,13 @@ def test_a_toml_file_changes_only_what_it_names(tmp_path):
 
 
 @pytest.mark.parametrize("text, says", [
-    ("[PS]\nmass = -1.0\n", "masses must be > 0"),
-    ("[PS]\ncom = [0.0, 0.1]\n", "com must be"),
-    ("[PS]\ncom = 'up'\n", "three numbers"),
-    ("[XY]\nmass = 1.0\n", "unknown key"),
-    ("[RU]\nlength = 0.1\n", r"\[RU\] takes only"),
+    ("[PS]\nmass = -1.0\n", "PS.mass: must be > 0"),
+    ("[PS]\ncom = [0.0, 0.1]\n", "PS.com: expected 3 numbers, got 2"),
+    ("[PS]\ncom = 'up'\n", "PS.com: expected a list"),
+    ("[XY]\nmass = 1.0\n", "XY: unknown key"),
+    ("[RU]\nlength = 0.1\n", "RU.length: unknown key; allowed here: com, inertia"),
     ("[RU\n", "not valid TOML"),
-    ("gravity = -9.81\n", "gravity must be"),
+    ("gravity = -9.81\n", "gravity: must be >= 0"),
 ])
 def test_a_bad_file_is_one_line_that_names_it(text, says, tmp_path):
     path = tmp_path / "wrist.toml"
@@ -33,6 +33,16 @@ def test_a_bad_file_is_one_line_that_names_it(text, says, tmp_path):
     with pytest.raises(InputError, match=says) as info:
         WristModel.from_toml(path)
     assert "\n" not in str(info.value) and path.name in str(info.value)
+
+
+def test_a_model_made_in_code_is_held_to_the_files_rules():
+    with pytest.raises(InputError, match="^wrist model: FE.mass: must be > 0, got -1.0$"):
+        WristModel(mass=(1.0, -1.0, 1.0))
+    with pytest.raises(InputError, match="^wrist model: RU.com: expected 3 numbers, got 2$"):
+        WristModel(com=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0)))
+    with pytest.raises(InputError, match="mass and rotor must be 3 numbers"):
+        WristModel(rotor=(0.0, 0.0))
+    assert WristModel(mass=tuple(np.float64(m) for m in ow.LINK_MASS)) == WristModel()
 
 
 def test_a_missing_file_is_one_line():
