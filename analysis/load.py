@@ -55,6 +55,9 @@ class StudyData:
     excluded: list[dict] = field(default_factory=list)
     synthetic: bool = False
     notes: list[str] = field(default_factory=list)
+    #: one row per participant of the study files: participant, synthetic, then the
+    #: protocol's demographic fields (None: prefer not to say, or not asked)
+    people: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     @property
     def participants(self) -> list[str]:
@@ -202,7 +205,8 @@ def load_study(
     _check_enough(data_dir, list(pd.unique(trials_df["participant"])), excluded)
     return StudyData(files=files, protocol=protocol, family=family, strategies=strategies,
                      tasks=tasks, trials=trials_df.reset_index(drop=True), answers=answers_df,
-                     excluded=excluded, synthetic=synthetic, notes=notes)
+                     excluded=excluded, synthetic=synthetic, notes=notes,
+                     people=pd.concat(parts, ignore_index=True))
 
 
 def _check_enough(data_dir, included: list[str], excluded: list[dict]) -> None:

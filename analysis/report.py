@@ -76,12 +76,32 @@ def results_json(res: pipeline.StudyResults) -> dict:
     return out
 
 
+def participants_text(study: StudyData) -> str:
+    """Who took part: how many in the objective analysis, and the counts of each answer to
+    each of the protocol's demographic fields (its choices in order, then "not stated":
+    prefer not to say, or not asked), or that none were recorded."""
+    used = study.people[study.people["participant"].isin(study.participants)]
+    kind = "simulated participants" if study.synthetic else "participants"
+    head = f"Participants: {len(used)} {kind} in the objective analysis"
+    fields = [d for d in study.protocol.demographics if d.name in used]
+    if not fields or used[[d.name for d in fields]].isna().all(axis=None):
+        return f"{head}; demographics not recorded. "
+    parts = []
+    for d in fields:
+        counts = used[d.name].value_counts()
+        stated = [f"{c} ({counts[c]})" for c in d.choices if c in counts]
+        missing = int(used[d.name].isna().sum())
+        parts.append(f"{d.label.lower()}: " + ", ".join(
+            stated + ([f"not stated ({missing})"] if missing else [])))
+    return f"{head}; " + "; ".join(parts) + ". "
+
+
 def methods_text(study: StudyData) -> str:
     """The methods paragraph (plain text), naming every choice the numbers depend on."""
     p = study.protocol
     others = [labels.strategy(s) for s in study.strategies if s != stats.FOCUS]
     vs = " and ".join(f"{labels.strategy(stats.FOCUS)} vs {o}" for o in others)
-    return (
+    return participants_text(study) + (
         f"Measures, per recorded trial: the total cost J (Eq. 2 with the loss of Eq. 3), the "
         f"trapezoidal integral over the whole {p.duration:g} s trial (start-up ramp included) of "
         f"‖x − ξ(θ*)‖²_Q + ‖u_r‖²_R with x = [q; q̇] and the protocol's Q and R; the interaction "

@@ -43,10 +43,11 @@ def synthetic_trial(protocol, strategy, task, rng, duration=3.0, fs=200.0):
 
 
 def write_study(path, n=4, seed=0, duration=3.0, fs=200.0, synthetic=True, skip=(),
-                answers=True, codes=None):
+                answers=True, codes=None, demographics=None):
     """A study file with ``n`` participants, every recorded condition and the questionnaire.
 
-    ``skip``: (participant code, strategy, task) cells left without a complete trial.
+    ``skip``: (participant code, strategy, task) cells left without a complete trial;
+    ``demographics``: code -> their answers to the protocol's demographic fields.
     """
     import json
 
@@ -58,7 +59,8 @@ def write_study(path, n=4, seed=0, duration=3.0, fs=200.0, synthetic=True, skip=
     codes = codes or [f"P{k + 1:02d}" for k in range(n)]
     with Store(path, create=True, protocol=protocol, durable=False) as store:
         for code in codes:
-            pid = store.add_participant(code, synthetic=synthetic, seed=seed)
+            pid = store.add_participant(code, synthetic=synthetic, seed=seed,
+                                        demographics=(demographics or {}).get(code))
             sid = store.add_session(pid, protocol.strategies, protocol.recorded_tasks, 9)
             step = 0
             for strategy in protocol.strategies:
