@@ -26,6 +26,7 @@ from hardware.control.motion import HOLD_GAIN
 from hardware.control.samples import LATE
 from hardware.control.trial import TrialSpec
 from hardware.realtime.process import ControllerProcess
+from hardware.realtime.status import State
 from hardware.robots.twin import OpenWristTwin
 from person.models import RealisticParticipant
 
@@ -135,9 +136,9 @@ def _client(port: int, stop: threading.Event) -> threading.Thread:
 def _ensure_trial(proc: ControllerProcess, seconds: float) -> None:
     """A trial past its ramp is running (re-enabled and restarted if a fault ended it)."""
     st = proc.status()
-    if st["trial_running"] and st["state"] == "running":
+    if st.trial_running and st.state is State.RUNNING:
         return
-    if st["state"] in ("safe", "fault"):
+    if st.halted:
         proc.heartbeat()
         proc.reenable()
         time.sleep(0.1)
@@ -147,7 +148,7 @@ def _ensure_trial(proc: ControllerProcess, seconds: float) -> None:
 
 def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict:
     _ensure_trial(proc, seconds)
-    before = proc.status()["missed"]
+    before = proc.status().missed
     streamer.chunks.clear()
     streamer.collect = True
     time.sleep(seconds)
@@ -156,18 +157,18 @@ def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict
     s = np.concatenate(streamer.chunks) if streamer.chunks else None
     if s is None or len(s) < 2:
         return {"rate_hz": 0.0, "late_p50_us": float("nan"), "late_p99_us": float("nan"),
-                "late_max_us": float("nan"), "missed": int(after["missed"] - before),
-                "ticks": 0, "fault": after.get("fault") or "no samples came out"}
+                "late_max_us": float("nan"), "missed": int(after.missed - before),
+                "ticks": 0, "fault": after.fault or "no samples came out"}
     t, late = s["t"], s["late"].astype(float) * 1e6
     rate = (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else 0.0
     return {
         "rate_hz": float(rate), "rate_error_pct": float(100 * abs(rate - 1000.0) / 1000.0),
         "late_p50_us": float(np.percentile(late, 50)),
         "late_p99_us": float(np.percentile(late, 99)),
-        "late_max_us": float(late.max()), "missed": int(after["missed"] - before),
+        "late_max_us": float(late.max()), "missed": int(after.missed - before),
         "late_ticks": int(np.count_nonzero(s["flags"] & LATE)), "ticks": int(len(t)),
         "seconds": float(t[-1] - t[0]),
-        "fault": after.get("fault") if after["state"] in ("safe", "fault") else None,
+        "fault": after.fault if after.halted else None,
     }
 
 
@@ -211,7 +212,7 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
             finally:
                 sink.close()
             with_listener.update(sink.stats())
-        priority = proc.status().get("priority")
+        priority = proc.status().priority.label
     finally:
         if stop_client is not None:
             stop_client.set()

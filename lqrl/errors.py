@@ -1,5 +1,6 @@
 """The error types: bad input from a person or a caller (InputError, exit 2), and a failure of
-something a command relies on (Fault, exit 1); ``one_line`` for echoing what a person wrote."""
+something a command relies on (Fault, exit 1) — of the controller process or the machine
+(ControllerFault) or of the robot (RobotFault); ``one_line`` for echoing what a person wrote."""
 
 
 def one_line(text: str, limit: int = 300) -> str:
@@ -22,3 +23,13 @@ class Fault(RuntimeError):
 
     The command line turns it into that line and exit code 1.
     """
+
+
+class ControllerFault(Fault):
+    """The 1 kHz controller process failed: it did not start (in time), it crashed, or it has
+    stopped; or serve is stopping and starts none. Not the person's mistake: exit code 1."""
+
+
+class RobotFault(Fault):
+    """The robot failed: its card or driver reports an error, an amplifier is at fault, a
+    calibration found no hard stop. Not the person's mistake: exit code 1."""

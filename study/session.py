@@ -15,13 +15,12 @@ Everything is in the store as it happens, so reopening the study after a crash (
 resumes at the first step not yet done, with the same plan. An aborted attempt is kept and
 marked; the redo is a new attempt of the same step.
 
-A *runner* runs the trials: anything with ``start_trial(spec)``, ``abort_trial()``, ``drain()``
-and ``status()`` — ``hardware.realtime.process.ControllerProcess`` for ``serve``, or
-``InProcessRunner``
-(the unpaced ``hardware.control.controller.run_trial``) for simulated studies and tests. With a
-runner
-attached, ``start_trial`` starts it and ``poll()`` (call it every ≤ 100 ms, never from the
-tick) drains the new samples into the store and finishes the trial when the runner is done.
+A *runner* runs the trials (``Runner``: ``start_trial(spec)``, ``abort_trial()``, ``drain()``,
+``status()`` and whether it is ``paced``) — ``hardware.realtime.process.ControllerProcess`` for
+``serve``, or ``InProcessRunner`` (the unpaced ``hardware.control.controller.run_trial``) for
+simulated studies and tests. With a runner attached, ``start_trial`` starts it and ``poll()``
+(call it every ≤ 100 ms, never from the tick) drains the new samples into the store and
+finishes the trial when the runner is done.
 Without a runner the caller runs the spec and calls ``feed`` / ``finish_trial`` itself. Each
 trial is stored with the robot it ran on, ``robot`` ("twin" or "openwrist" for ``serve``,
 "twin" or "linear" for a simulated study; None: not known).
@@ -33,11 +32,13 @@ import dataclasses
 import enum
 import json
 import threading
+import typing
 
 import numpy as np
 
 from hardware.control.samples import INTERACTING, LATE, SAFE, STALLED
 from hardware.control.trial import TrialSpec, build_family
+from hardware.realtime.status import ControllerStatus, State
 from lqrl.errors import InputError
 from study.counterbalance import Step, format_plan, make_plan, orders
 from study.protocol import Protocol
@@ -112,9 +113,33 @@ class _Active:
         return out
 
 
+class Runner(typing.Protocol):
+    """What ``SessionManager`` drives: a controller that runs one trial at a time."""
+
+    #: True: a real-time loop, whose trial is done only once it was seen running and whose
+    #: timing a trial stores; False: an unpaced run (done as soon as it started, no timing)
+    paced: bool
+
+    def start_trial(self, spec: TrialSpec) -> None:
+        """Start ``spec``'s trial (or run it whole, unpaced)."""
+        ...
+
+    def abort_trial(self) -> None:
+        """Stop the running trial, if one runs."""
+        ...
+
+    def drain(self) -> np.ndarray | None:
+        """The trial's samples since the last drain (``sample_dtype``), None or empty if none."""
+        ...
+
+    def status(self) -> ControllerStatus:
+        """The controller's state now (read every poll, never from the tick)."""
+        ...
+
+
 class InProcessRunner:
     """Runs a trial with the unpaced in-process controller
-    (``hardware.control.controller.run_trial``).
+    (``hardware.control.controller.run_trial``): a ``Runner``, not paced.
 
     ``robot_factory()`` makes a fresh robot per trial; ``participant`` is the simulated person
     (reset with ``seed_for(spec)`` if given). ``start_trial`` runs the whole trial at once.
@@ -128,7 +153,7 @@ class InProcessRunner:
         self.seed_for = seed_for
         self.options = controller_options
         self._pending = None
-        self._state = "idle"
+        self._state = State.IDLE
 
     def start_trial(self, spec: TrialSpec) -> None:
         from hardware.control.controller import run_trial
@@ -140,23 +165,23 @@ class InProcessRunner:
             self._pending = run_trial(robot, spec, self.participant, **self.options)
         finally:
             robot.close()
-        self._state = "done"
+        self._state = State.DONE
 
     def abort_trial(self) -> None:
-        self._state = "idle"
+        self._state = State.IDLE
 
     def drain(self) -> np.ndarray | None:
         out, self._pending = self._pending, None
         return out
 
-    def status(self) -> dict:
-        return {"state": self._state, "trial_running": False, "fault": None}
+    def status(self) -> ControllerStatus:
+        return ControllerStatus(state=self._state)
 
 
 class SessionManager:
     """One participant's session in one study file. Thread-safe (the UI calls from threads)."""
 
-    def __init__(self, store: Store, runner=None, *, synthetic: bool = False,
+    def __init__(self, store: Store, runner: Runner | None = None, *, synthetic: bool = False,
                  robot: str | None = None):
         self.store = store
         self.protocol: Protocol = store.protocol()
@@ -302,7 +327,7 @@ class SessionManager:
             self._active = _Active(trial_id, attempt, step, spec)
         if self.runner is not None:
             try:
-                before = self.runner.status().get("trials_started")
+                before = self.runner.status().trials_started
                 self._active.trials_started = before
                 self.runner.start_trial(spec)
             except BaseException as exc:
@@ -323,33 +348,32 @@ class SessionManager:
             self.store.append_samples(self._active.trial_id, samples, batch_size)
             self._active.observe(samples)
 
-    def poll(self) -> dict:
+    def poll(self) -> ControllerStatus:
         """Drain the runner into the store; finish or abort the trial when the runner says so.
 
-        Returns the runner's status (plus the session's progress) for the UI.
+        Returns the runner's status (the session's own is ``progress()``).
         """
         if self.runner is None:
             raise InputError("no controller attached to this session")
-        status = dict(self.runner.status())
+        status = self.runner.status()
         with self._lock:
             a = self._active
             if a is not None:
                 self.feed(self.runner.drain())
-                state = status.get("state")
                 # the runner may still report the previous trial's "done" until it has taken
                 # the start command: only a "done" after this trial was seen running ends it
-                started = status.get("trials_started")
-                if (status.get("trial_running") or state in ("ramp", "running")
+                started = status.trials_started
+                if (status.trial_running or status.moving
                         or (started is not None and a.trials_started is not None
                             and started > a.trials_started)):
                     a.seen_running = True
-                if state in ("safe", "fault"):
-                    self._close("aborted", status, [("fault", status.get("fault") or state)])
-                elif state == "done" and not status.get("trial_running") and (
-                        a.seen_running or not getattr(self.runner, "paced", True)):
+                if status.halted:
+                    self._close("aborted", status.timing(),
+                                [("fault", status.fault or status.state.label)])
+                elif status.state is State.DONE and not status.trial_running and (
+                        a.seen_running or not self.runner.paced):
                     self.feed(self.runner.drain())
-                    self._close("complete", status)
-        status["session"] = self.progress()
+                    self._close("complete", status.timing())
         return status
 
     def run_trial(self, poll_interval: float = 0.05) -> int:
@@ -384,7 +408,7 @@ class SessionManager:
 
     def _close(self, status: str, runner_stats: dict, extra_events=()) -> int:
         a = self._active
-        paced = bool(getattr(self.runner, "paced", True)) if self.runner is not None else bool(
+        paced = self.runner.paced if self.runner is not None else bool(
             runner_stats.get("paced", False))
         stats = a.stats(paced)
         for key in ("rate_hz", "late_p50_us", "late_p99_us", "late_max_us", "missed"):

@@ -38,7 +38,7 @@ from study.counterbalance import make_plan
 from study.engine import Engine
 from study.output_files import is_study_file
 from study.protocol import Protocol, load_protocol
-from study.session import InProcessRunner, SessionManager
+from study.session import InProcessRunner, SessionManager, SessionState
 from study.store import Store
 
 SAMPLE_BATCH = 1000  # samples per stored BLOB (1 s at 1 kHz)
@@ -287,9 +287,9 @@ def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: 
     bias = float(rng.normal(0, 0.4))
     family = FAMILIES[protocol.family]()
     block: list[Experience] = []
-    while sm.state != "done":
+    while sm.state is not SessionState.DONE:
         step = sm.current_step
-        if sm.state in ("familiarisation", "recorded"):
+        if sm.state in (SessionState.FAMILIARISATION, SessionState.RECORDED):
             info, samples = ran.pop(step.index)
             sm.start_trial()
             sm.feed(samples, batch_size=SAMPLE_BATCH)
@@ -297,10 +297,10 @@ def _record_participant(store: Store, protocol: Protocol, job: PoolJob, trials: 
             if step.trial_kind == "recorded":
                 block.append(experience(samples, family, info["effort"], info["strength"],
                                         info["contact"]))
-        elif sm.state == "questionnaire":
+        elif sm.state is SessionState.QUESTIONNAIRE:
             sm.submit_answers(synthetic_answers(protocol, block, rng, bias))
             block = []
-        elif sm.state == "break":
+        elif sm.state is SessionState.BREAK:
             sm.end_break()
 
 

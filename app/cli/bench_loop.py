@@ -39,7 +39,7 @@ class _LslFed:
         self._thread.start()
 
     def _origin(self):
-        origin = self.proc.status().get("origin")
+        origin = self.proc.status().origin
         self._origins.add(origin)
         return origin
 

@@ -11,8 +11,10 @@ study file is closed. A second Ctrl-C changes nothing: the stop is already under
 Exit status: 0 after a clean stop by Ctrl-C or SIGTERM once serve was running; 130 when Ctrl-C
 (or SIGTERM) came during start-up (what had started is stopped again, nothing is served);
 1 when the controller could not confirm that it disabled the robot on the way out (it did not
-answer and was killed; on the OpenWrist the Q8-USB watchdog cuts the amplifiers); 2 for a
-mistake in the command line, the protocol or the data folder (one line says which).
+answer and was killed; on the OpenWrist the Q8-USB watchdog cuts the amplifiers), or when the
+controller process or the robot failed at the start (one line names the fault: ControllerFault,
+RobotFault); 2 for a mistake in the command line, the protocol or the data folder (one line
+says which).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from app.web.access import (
     reserve_token_file,
 )
 from app.web.servers import bind, check_free
-from lqrl.errors import InputError
+from lqrl.errors import Fault, InputError
 from study.folder_lock import FolderLock
 
 STUDY_FILE = "lqrl-study.sqlite"
@@ -134,7 +136,7 @@ class Served:
             from app.lab.lsl import LslOutlets
 
             self.lsl = LslOutlets(self.store.protocol().name,
-                                  lambda: keeper.status().get("origin"),
+                                  lambda: keeper.status().origin,
                                   source=str(self.store.path.resolve()))
             self.listeners.append(self.lsl)
         limits = getattr(self.process, "limits", None)
@@ -211,7 +213,7 @@ def _serve(args) -> int:
     signals = _on_signals(stop)  # first: from here on Ctrl-C interrupts nothing half-done
     try:
         served = Served(args, _process_factory(args.robot, cancel=stop))
-    except InputError:
+    except (InputError, Fault):
         if not stop.is_set():
             raise
         served = None  # the controller's start gave up: Served stopped what it had started

@@ -3,14 +3,16 @@
 Register or open a participant, start the next trial (or end the break), abort, redo, e-stop,
 re-enable, restart the twin, end the session, store the questionnaire's answers. Every action
 runs under the desk's ``lock``, which the recorder takes for its rounds too: one thing at a
-time happens to the session. Person-caused refusals are InputError (the console shows them).
+time happens to the session. Person-caused refusals are InputError, failures of the controller
+or the robot a Fault (the console shows both).
 """
 
 from __future__ import annotations
 
 import threading
 
-from lqrl.errors import InputError
+from lqrl.errors import ControllerFault, InputError
+from study.session import SessionState
 
 
 class StudyDesk:
@@ -36,7 +38,7 @@ class StudyDesk:
 
     def running(self) -> bool:
         """Whether a trial runs now."""
-        return self.session.state == "running"
+        return self.session.state is SessionState.RUNNING
 
     def _who(self) -> dict:
         return {"participant": self.session.code}
@@ -44,7 +46,7 @@ class StudyDesk:
     def abort_running(self, reason: str) -> bool:
         """Abort the running trial, if one runs (stored, marked with ``reason``)."""
         with self.lock:
-            if self.session.state != "running":
+            if self.session.state is not SessionState.RUNNING:
                 return False
             try:
                 self.session.abort_trial(reason)
@@ -69,7 +71,7 @@ class StudyDesk:
 
     def end_session(self) -> None:
         with self.lock:
-            if self.session.state not in ("done", "idle"):
+            if self.session.state not in (SessionState.DONE, SessionState.IDLE):
                 raise InputError(f"the session is not finished (it is at '{self.session.state}')")
             who = self._who()
             self.session = self.session_cls(self.store, self.keeper.tee)
@@ -81,10 +83,10 @@ class StudyDesk:
     def start_next(self) -> None:
         """The start button: the next trial, or end the break."""
         with self.lock:
-            if self.session.state == "break":
+            if self.session.state is SessionState.BREAK:
                 self.session.end_break()
                 return
-            if self.keeper.status().get("state") in ("safe", "fault"):
+            if self.keeper.status().halted:
                 raise InputError("the robot is in its safe state: re-enable it first")
             self.spec = self.session.start_trial()
             self.notices.post("")
@@ -129,7 +131,7 @@ class StudyDesk:
         wrist, gravity takes it to a stop outside the soft limits, and re-enabling is refused.
         """
         with self.lock:
-            if self.session.state == "running":
+            if self.session.state is SessionState.RUNNING:
                 raise InputError("a trial is running: abort it first")
             self.keeper.replace()
             self.store.add_event("controller_restart", "the experimenter restarted the twin",
@@ -142,7 +144,7 @@ class StudyDesk:
             self.abort_running("the experimenter console was closed")
             try:
                 self.keeper.estop()
-            except InputError as exc:  # no process to tell: its exit already disabled the robot
+            except ControllerFault as exc:  # no process to tell: its exit disabled the robot
                 self.log(f"lqrl-study: console closed; e-stop not sent ({exc})")
             self.notices.post("The console was closed: the robot was put in its safe state"
                               " (any running trial is kept, marked aborted).")

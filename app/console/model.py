@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import threading
 
+from study.session import SessionState
+
 
 class Notices:
     """The app's current message to the experimenter, and whether the console should refresh."""
@@ -65,39 +67,41 @@ class ConsoleModel:
             state = s.state
             notice = self.notices.text
             codes = [str(c) for c in store.participants()["participant"]]
+            running = state is SessionState.RUNNING
             view = {"participants": codes, "participant": s.code, "plan": "",
-                    "running": state == "running",
-                    "questionnaires": "", "can_start": False, "can_abort": state == "running",
-                    "can_redo": state in ("running", "familiarisation", "recorded")
-                    and self._has_attempt(), "can_end": state == "done",
+                    "running": running, "questionnaires": "", "can_start": False,
+                    "can_abort": running,
+                    "can_redo": state in (SessionState.RUNNING, SessionState.FAMILIARISATION,
+                                          SessionState.RECORDED) and self._has_attempt(),
+                    "can_end": state is SessionState.DONE,
                     "start_label": "Start next trial", "next": ""}
             if s.code is None:
                 view["next"] = notice or "Register or open a participant to begin."
                 return view
             step = s.current_step
             n = len(s.steps)
-            if state == "running":
+            if state is SessionState.RUNNING:
                 p = s.progress()
                 view["next"] = (f"**Running:** step {p['step']}/{n} — {step.trial_kind} trial, "
                                 f"{p['strategy']} / {p['task']} (attempt {p['attempt']})")
                 view["start_label"] = "Trial running…"
-            elif state in ("familiarisation", "recorded"):
-                kind = "familiarisation" if state == "familiarisation" else "recorded"
+            elif state in (SessionState.FAMILIARISATION, SessionState.RECORDED):
+                kind = state.value
                 attempts = store.step_attempts(s.participant_id).get(step.index, [])
                 again = f" again (attempt {len(attempts) + 1})" if attempts else ""
                 view["next"] = (f"**Next:** step {step.index + 1}/{n} — {kind} trial, "
                                 f"{step.strategy} / {step.task}")
                 view["start_label"] = f"Start {kind} trial{again}"
                 view["can_start"] = True
-            elif state == "questionnaire":
+            elif state is SessionState.QUESTIONNAIRE:
                 view["next"] = (f"**Questionnaire** about {step.strategy}: waiting for the "
                                 "participant to send it on their display.")
                 view["start_label"] = "Waiting for the questionnaire"
-            elif state == "break":
+            elif state is SessionState.BREAK:
                 view["next"] = f"**Break** before the {step.strategy} block."
                 view["start_label"] = "End the break"
                 view["can_start"] = True
-            elif state == "done":
+            elif state is SessionState.DONE:
                 view["next"] = "**Session complete.** All trials and questionnaires are stored."
                 view["start_label"] = "Session complete"
             if notice:

@@ -27,7 +27,8 @@ import numpy as np
 from viser import _messages
 
 from app.participant.display import Frame
-from lqrl.errors import InputError
+from hardware.realtime.status import ControllerStatus, State
+from lqrl.errors import Fault, InputError
 
 THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
 #: the key that presses the e-stop while the console's page has the focus
@@ -127,51 +128,50 @@ AT_REST_RAD = math.radians(1.0)
 STILL_RAD_S = math.radians(1.0)
 
 
-def at_rest(status: dict, rest=(0.0, 0.0, 0.0)) -> bool:
+def at_rest(status: ControllerStatus, rest=(0.0, 0.0, 0.0)) -> bool:
     """Whether the robot has come to rest (``rest``: the controller's rest pose, serve's
     default) — the end of the minimum-jerk return after a trial."""
-    q, qd = status.get("q"), status.get("qd")
+    q, qd = status.q, status.qd
     if q is None or qd is None:
         return False
     return bool(np.max(np.abs(np.asarray(q, float) - rest)) < AT_REST_RAD
                 and np.max(np.abs(np.asarray(qd, float))) < STILL_RAD_S)
 
 
-def status_text(status: dict, frame: Frame | None, duration: float | None,
+def status_text(status: ControllerStatus, frame: Frame | None, duration: float | None,
                 display: dict | None = None) -> str:
     """The live status block in plain words (HTML, always five lines high). The missed ticks
     are those of the running (or last) trial, from ``display["trial_missed"]`` (the
     publisher's count of its LATE samples): between trials the loop's own count keeps
     growing with every busy moment of the machine, and nothing depends on it."""
-    state = status.get("state", "?")
+    state = status.state
     words = {
-        "idle": "idle — no trial running", "ramp": "trial starting (gains ramping up)",
-        "running": "trial running",
-        "done": ("trial finished, robot at rest" if at_rest(status)
-                 else "trial finished, robot returning to rest"),
-        "safe": "ROBOT IN SAFE STATE", "fault": "FAULT — robot stopped",
-    }.get(state, state)
-    if not status.get("alive", True):
+        State.IDLE: "idle — no trial running", State.RAMP: "trial starting (gains ramping up)",
+        State.RUNNING: "trial running",
+        State.DONE: ("trial finished, robot at rest" if at_rest(status)
+                     else "trial finished, robot returning to rest"),
+        State.SAFE: "ROBOT IN SAFE STATE", State.FAULT: "FAULT — robot stopped",
+    }[state]
+    if not status.alive:
         words = "CONTROLLER PROCESS NOT RUNNING"
-    alarm = state in ("safe", "fault") or not status.get("alive", True)
-    colour = "#b91c1c" if alarm else "#15803d" if state in ("ramp", "running") else "#111"
+    alarm = status.halted or not status.alive
+    colour = "#b91c1c" if alarm else "#15803d" if status.moving else "#111"
     lines = [f"<b>Robot:</b> <b style='color:{colour}'>{words}</b>"]
-    fault = status.get("fault")
+    fault = status.fault
     lines.append(f"<span style='color:#b91c1c'><b>Fault:</b> {html.escape(fault)}</span>"
                  if fault else "&nbsp;")
-    if frame is not None and state in ("ramp", "running"):
+    if frame is not None and status.moving:
         dur = f" / {duration:.0f}" if duration else ""
         push = ("<b style='color:#16a34a'>● participant pushing</b>" if frame.interacting
                 else "○ no interaction")
         lines.append(f"<b>Trial time:</b> {frame.t:5.1f}{dur} s &nbsp; {push}")
     else:
         lines.append("&nbsp;")
-    rate = status.get("rate_hz")
     missed = (display or {}).get("trial_missed")
-    which = "this trial" if status.get("trial_running") else "last trial"
+    which = "this trial" if status.trial_running else "last trial"
     lines.append(
-        f"<b>Loop:</b> {rate or 0:.0f} Hz · late p50 {status.get('late_p50_us', 0):.0f} µs · "
-        f"p99 {status.get('late_p99_us', 0):.0f} µs · max {status.get('late_max_us', 0):.0f}"
+        f"<b>Loop:</b> {status.rate_hz or 0:.0f} Hz · late p50 {status.late_p50_us or 0:.0f} µs"
+        f" · p99 {status.late_p99_us or 0:.0f} µs · max {status.late_max_us or 0:.0f}"
         " µs · " + (f"missed ticks {which}: {missed}" if missed is not None
                     else "no trial yet"))
     if display and display.get("updates"):
@@ -308,11 +308,12 @@ class Console:
         self.h["code"].value = ""
 
     def _act(self, fn, *args) -> None:
-        """Run a button's action; a person's mistake shows as a message, never a traceback."""
+        """Run a button's action; a person's mistake, or a fault of the controller or the robot,
+        shows as a message, never a traceback."""
         try:
             fn(*args)
             self.say("")
-        except InputError as exc:
+        except (InputError, Fault) as exc:
             self.say(f"<span style='color:#b91c1c'><b>Cannot do that:</b> "
                      f"{html.escape(str(exc))}</span>")
         self.refresh_session()
@@ -350,7 +351,7 @@ class Console:
             self.review.set_busy(view["running"])
             self.review.set_participants(view["participants"], view["participant"])
 
-    def update(self, frame: Frame | None, status: dict, display_stats: dict) -> None:
+    def update(self, frame: Frame | None, status: ControllerStatus, display_stats: dict) -> None:
         """Live status (from the publisher, a few times a second, with its own numbers)."""
         with self._lock:
             h = self.h
@@ -359,11 +360,10 @@ class Console:
         trial = self.model.trial_info()
         h["status"].content = status_text(status, frame, trial.get("duration"),
                                           display_stats) + self._beat_mark()
-        safe = status.get("state") in ("safe", "fault") and status.get("alive", True)
-        h["reenable"].disabled = not (safe and not status.get("trial_running"))
+        safe = status.halted and status.alive
+        h["reenable"].disabled = not (safe and not status.trial_running)
         if "restart" in h:
-            h["restart"].disabled = status.get("state") not in ("safe", "fault") or bool(
-                status.get("trial_running"))
+            h["restart"].disabled = not status.halted or status.trial_running
         if frame is not None and trial.get("theta_star") is not None:
             h["theta"].content = (f"**{trial.get('label', '')}**\n\n"
                                   + theta_table(frame.theta, np.asarray(trial["theta_star"])))

@@ -14,7 +14,9 @@ import threading
 import traceback
 from collections.abc import Callable, Sequence
 
-from lqrl.errors import InputError
+from hardware.realtime.status import HALTED, ControllerStatus, State
+from lqrl.errors import Fault, InputError
+from study.session import SessionState
 
 RECORD_HZ = 20.0
 
@@ -67,21 +69,21 @@ class Recorder:
                 return
             status = self.keeper.status()
             self._watch_state(status)
-            if not status.get("alive", True):
+            if not status.alive:
                 if self.keeper.unrestartable is None:  # else the console says so: no retry loop
                     self._controller_died()
                 return
-            if desk.session.state == "running":
+            if desk.session.state is SessionState.RUNNING:
                 desk.session.poll()
-            if desk.session.state != "running" and self.keeper.tee.recording:
+            if desk.session.state is not SessionState.RUNNING and self.keeper.tee.recording:
                 self.keeper.tee.stop_recording()
             self.follow()
 
-    def _watch_state(self, status: dict) -> None:
-        state = "fault" if not status.get("alive", True) else status.get("state")
-        if state in ("safe", "fault") and self._state not in ("safe", "fault"):
+    def _watch_state(self, status: ControllerStatus) -> None:
+        state = State.FAULT if not status.alive else status.state
+        if state in HALTED and self._state not in HALTED:
             s = self.desk.session
-            self.listeners.event("fault", status.get("fault") or f"the robot is {state}",
+            self.listeners.event("fault", status.fault or f"the robot is {state.label}",
                                  {"participant": s.code,
                                   "trial_id": s.progress()["trial_id"]})
         self._state = state
@@ -91,7 +93,7 @@ class Recorder:
         was_running = desk.abort_running("the controller process stopped unexpectedly")
         try:
             self.keeper.replace()
-        except InputError as exc:  # e.g. the robot cannot be opened, or serve is stopping
+        except (Fault, InputError) as exc:  # e.g. the robot cannot be opened, serve is stopping
             self.keeper.unrestartable = str(exc)
             self.notices.post(f"The controller process stopped and could not be started again "
                               f"({exc}). The robot is not driven; restart serve.")

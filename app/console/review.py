@@ -16,6 +16,7 @@ from analysis import metrics
 from app.participant.display import Frame
 from hardware.control.samples import INTERACTING, RAMP
 from hardware.control.trial import build_family
+from hardware.realtime.status import State
 from lqrl.errors import InputError
 
 THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
@@ -75,7 +76,7 @@ class TrialReview:
         return Frame(t=float(s["t"][k]), q=np.array(s["q"][k], float),
                      xi_star=np.array(s["xi_star"][k], float),
                      theta=np.array(s["theta"][k], float), trail=np.array(trail, float),
-                     state="ramp" if flags & RAMP else "running",
+                     state=State.RAMP if flags & RAMP else State.RUNNING,
                      interacting=bool(flags & INTERACTING))
 
     def learned_parameters(self) -> list[int]:

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
+from hardware.realtime.status import ControllerStatus, State
+
 #: scene units per degree: the FE-RU plane spans about ±0.9 scene units
 UNIT = 0.01
 RAD = 180.0 / math.pi * UNIT  # scene units per radian
@@ -38,12 +40,12 @@ ORANGE = (234, 88, 12)
 GREY = (120, 120, 120)
 
 MESSAGES = {
-    "idle": "Please wait: the experimenter will start the next trial.",
-    "ramp": "Get ready: the robot is starting to move.",
-    "running": "Follow the green point. Push the robot where it should go.",
-    "done": "Trial finished. Please wait.",
-    "safe": "The robot is stopped. Please wait for the experimenter.",
-    "fault": "The robot is stopped. Please wait for the experimenter.",
+    State.IDLE: "Please wait: the experimenter will start the next trial.",
+    State.RAMP: "Get ready: the robot is starting to move.",
+    State.RUNNING: "Follow the green point. Push the robot where it should go.",
+    State.DONE: "Trial finished. Please wait.",
+    State.SAFE: "The robot is stopped. Please wait for the experimenter.",
+    State.FAULT: "The robot is stopped. Please wait for the experimenter.",
 }
 
 
@@ -66,7 +68,7 @@ class Frame:
     xi_star: np.ndarray  # (6,) the correct state now
     theta: np.ndarray  # (m,) the robot's current θ
     trail: np.ndarray  # (N, 3) recent q, oldest first
-    state: str  # the controller's state word
+    state: State  # the controller's state
     interacting: bool = False
 
 
@@ -142,7 +144,7 @@ class ParticipantDisplay:
         self.status = self.legend = None
         if panel:
             server.gui.set_panel_label("Participant")
-            self.status = server.gui.add_markdown(f"### {MESSAGES['idle']}")
+            self.status = server.gui.add_markdown(f"### {MESSAGES[State.IDLE]}")
             self.legend = server.gui.add_markdown(
                 LEGEND + (HANDLE_HINT if on_handle is not None else ""))
 
@@ -289,9 +291,9 @@ class ParticipantDisplay:
                 HANDLE_HINT if self.handle is not None else "")
 
     @staticmethod
-    def message_for(status: dict) -> str:
+    def message_for(status: ControllerStatus) -> str:
         """The participant's line for the controller's state."""
-        return MESSAGES.get(status.get("state", "idle"), MESSAGES["safe"])
+        return MESSAGES[status.state]
 
     def set_message(self, text: str) -> None:
         if self.status is None or text == self._message:

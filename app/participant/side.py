@@ -7,11 +7,12 @@ import numpy as np
 
 from app.participant.questionnaire import QuestionnaireDesk
 from hardware.control.trial import build_family
+from study.session import SessionState
 
 MESSAGES = {
-    "questionnaire": "Please answer the questions about the robot.",
-    "break": "Break: relax your hand. The experimenter will continue.",
-    "done": "The session is complete. Thank you!",
+    SessionState.QUESTIONNAIRE: "Please answer the questions about the robot.",
+    SessionState.BREAK: "Break: relax your hand. The experimenter will continue.",
+    SessionState.DONE: "The session is complete. Thank you!",
 }
 
 
@@ -47,7 +48,7 @@ class ParticipantSide:
         """(strategy, items) while the participant's questionnaire is due, else None."""
         with self.desk.lock:
             s = self.desk.session
-            if s.state != "questionnaire":
+            if s.state is not SessionState.QUESTIONNAIRE:
                 return None
             return s.current_step.strategy, list(self.desk.protocol.questionnaire)
 

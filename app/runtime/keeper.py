@@ -16,7 +16,8 @@ import traceback
 
 import numpy as np
 
-from lqrl.errors import InputError
+from hardware.realtime.status import ControllerStatus, State
+from lqrl.errors import ControllerFault
 
 
 def _concat(batches: list[np.ndarray]) -> np.ndarray | None:
@@ -26,8 +27,9 @@ def _concat(batches: list[np.ndarray]) -> np.ndarray | None:
 
 
 class Tee:
-    """The runner the session manager drives: a ControllerProcess whose samples also go to the
-    display. ``pull()`` is the display's copy, ``drain()`` the session's; both drain the ring.
+    """The runner the session manager drives (``study.session.Runner``, paced): a
+    ControllerProcess whose samples also go to the display. ``pull()`` is the display's copy,
+    ``drain()`` the session's; both drain the ring.
     """
 
     paced = True
@@ -82,15 +84,15 @@ class Tee:
             out, self._display = _concat(self._display), []
             return out
 
-    def status(self) -> dict:
+    def status(self) -> ControllerStatus:
         try:
-            return dict(self.process.status())
+            return self.process.status()
         except Exception as exc:
-            return {"state": "fault", "alive": False, "trial_running": False,
-                    "fault": f"the controller process does not answer ({exc})"}
+            return ControllerStatus(state=State.FAULT, alive=False,
+                                    fault=f"the controller process does not answer ({exc})")
 
     def alive(self) -> bool:
-        return bool(self.status().get("alive", True))
+        return self.status().alive
 
     def swap(self, process):
         """Put ``process`` in place of the current one; returns the old one."""
@@ -114,18 +116,18 @@ class ControllerKeeper:
         self.unrestartable: str | None = None  # why a dead controller could not be replaced
 
     def start(self) -> None:
-        """Start the first controller (InputError if it cannot)."""
+        """Start the first controller (its Fault, or InputError, if it cannot)."""
         self.tee.process.start()
 
-    def status(self) -> dict:
+    def status(self) -> ControllerStatus:
         return self.tee.status()
 
     def replace(self) -> None:
         """A new controller in place of the current one; never while serve is stopping
-        (InputError), nor when the new one cannot start (its InputError). Called under the
-        study desk's lock."""
+        (ControllerFault), nor when the new one cannot start (its error: a Fault of the
+        controller or the robot). Called under the study desk's lock."""
         if self.stopping.is_set():
-            raise InputError("serve is stopping: no new controller is started")
+            raise ControllerFault("serve is stopping: no new controller is started")
         self.tee.stop_recording()
         self.tee.process.stop()  # safe on a dead process, and more than once
         process = self.make_process()

@@ -20,13 +20,14 @@ import numpy as np
 
 from app.participant.display import Frame
 from hardware.control.samples import INTERACTING, LATE
+from hardware.realtime.status import ControllerStatus, State
 
 
 class Publisher:
     """Calls ``pump()`` (new samples, possibly empty) at ``rate_hz``; fans frames out to sinks.
 
-    ``status()`` is the controller's status dict. ``display(frame)`` runs every round that has a
-    sample (and should hand its messages to the network before it returns);
+    ``status()`` is the controller's status (``ControllerStatus``). ``display(frame)`` runs every
+    round that has a sample (and should hand its messages to the network before it returns);
     ``console(frame, status, stats)`` about ``console_hz`` times a second, in its own thread
     (frame may be None; stats: ``stats()``, the display's rate and delays).
 
@@ -35,15 +36,15 @@ class Publisher:
     the time from the pull to the end of ``display``.
     """
 
-    def __init__(self, pump: Callable[[], np.ndarray], status: Callable[[], dict], *,
-                 display: Callable[[Frame], None] | None = None,
-                 console: Callable[[Frame | None, dict, dict], None] | None = None,
+    def __init__(self, pump: Callable[[], np.ndarray], status: Callable[[], ControllerStatus],
+                 *, display: Callable[[Frame], None] | None = None,
+                 console: Callable[[Frame | None, ControllerStatus, dict], None] | None = None,
                  rate_hz: float = 60.0, console_hz: float = 8.0, trail_points: int = 120):
         self.pump, self.status = pump, status
         self.display, self.console = display, console
         self.period = 1.0 / rate_hz
         self.console_period = 1.0 / console_hz
-        self.status_now: dict = {}
+        self.status_now: ControllerStatus | None = None
         self.trail: collections.deque = collections.deque(maxlen=trail_points)
         self.last: np.void | None = None
         self.frame: Frame | None = None
@@ -72,7 +73,8 @@ class Publisher:
     def _run_console(self) -> None:
         while not self._stop.wait(self.console_period):
             try:
-                self.console(self.frame, self.status_now or self.status(), self.stats())
+                status = self.status_now if self.status_now is not None else self.status()
+                self.console(self.frame, status, self.stats())
             except Exception:
                 self.errors += 1
                 if self.errors <= 3:
@@ -96,7 +98,7 @@ class Publisher:
                     "in_ring_p99_ms": float(np.percentile(w, 99))}
         return out
 
-    def _frame(self, samples: np.ndarray, state: str) -> Frame | None:
+    def _frame(self, samples: np.ndarray, state: State) -> Frame | None:
         if len(samples):
             newest = samples[-1]
             if self.last is None or newest["t"] < self.last["t"]:
@@ -112,17 +114,16 @@ class Publisher:
                      theta=np.array(s["theta"]), trail=np.array(self.trail), state=state,
                      interacting=bool(int(s["flags"]) & INTERACTING))
 
-    def _idle_frame(self, status: dict) -> Frame | None:
-        if status.get("trial_running"):
+    def _idle_frame(self, status: ControllerStatus) -> Frame | None:
+        if status.trial_running:
             return None  # a trial's samples are on their way
-        q = np.asarray(status["q"], dtype=float)
+        q = np.asarray(status.q, dtype=float)
         if self._idle_q is not None and np.allclose(q, self._idle_q, atol=1e-5):
             return None  # nothing moved: nothing to send
         self._idle_q = q
         theta = np.array(self.last["theta"]) if self.last is not None else np.zeros(0)
-        return Frame(t=float(status.get("t", 0.0)), q=q, xi_star=np.zeros(2 * len(q)),
-                     theta=theta, trail=np.zeros((0, len(q))), state=status.get("state", "idle"),
-                     interacting=False)
+        return Frame(t=status.t, q=q, xi_star=np.zeros(2 * len(q)), theta=theta,
+                     trail=np.zeros((0, len(q))), state=status.state, interacting=False)
 
     def round(self, k: int = 0) -> None:
         """One publishing round (public for tests)."""
@@ -131,18 +132,18 @@ class Publisher:
             samples = ()
         status = self.status()
         pulled = time.monotonic()
-        frame = self._frame(samples, status.get("state", "idle"))
+        frame = self._frame(samples, status.state)
         self.frame = frame
         if frame is not None and len(samples) and self.display is not None:
             self.display(frame)
             now = time.monotonic()
             self.publish_times.append(now)
-            behind = max(0.0, float(status.get("t", frame.t)) - frame.t)
+            behind = max(0.0, status.t - frame.t)
             if behind > 1.0:  # the status clock is another trial's: not a delay
                 behind = 0.0
             self.delays.append(behind + (now - pulled))
             self.waits.append(behind)
-        elif not len(samples) and status.get("q") is not None and self.display is not None:
+        elif not len(samples) and status.q is not None and self.display is not None:
             idle = self._idle_frame(status)  # between trials: the live pose from the status
             if idle is not None:
                 frame = self.frame = idle

@@ -55,7 +55,7 @@ class StudyApp:
                                  beat=self.presence.beat, log=log)
 
     def start(self) -> None:
-        """Start the controller process (InputError if it cannot), the recorder, the heartbeat."""
+        """Start the controller process (its Fault if it cannot), the recorder, the heartbeat."""
         self.keeper.start()
         self.recorder.start()
         self.presence.start()

@@ -32,6 +32,7 @@ from hardware.robots.robot import Robot, RobotState
 from hardware.safety.supervisor import Supervisor
 from lqrl.errors import InputError
 from lqrl.strategies import Strategy
+from lqrl.strategies.base import Ceding
 from lqrl.trajectories import Trajectory
 from person.models import Participant
 
@@ -103,8 +104,9 @@ class Controller:
         self.supervisor = supervisor
         self.ramp = float(ramp)
         self._push = float(interaction_threshold) ** 2  # ‖u_h‖² that counts as interaction
-        # a strategy that cedes the robot to the person says so (Share): the tick is CEDED
-        self._cedes = hasattr(type(strategy), "interacting")
+        # a strategy that cedes the robot to the person declares it (``Ceding``, e.g. Share):
+        # the ticks it has ceded are CEDED
+        self._ceding: Ceding | None = strategy if strategy.cedes else None
         self.dt = float(dt)
         self.n = n
         self.m = strategy.family.n_params
@@ -179,7 +181,7 @@ class Controller:
             else:
                 u_r, xi = self.strategy.step(t, x, u_h, dt)
                 push = self._push
-                if self._cedes and self.strategy.interacting:
+                if self._ceding is not None and self._ceding.interacting:
                     flags |= CEDED
             self.xi = xi
             tau = u_r + gravity
@@ -215,7 +217,8 @@ class Controller:
         if not duration > 0:
             raise InputError(f"trial duration must be > 0 s, got {duration}")
         steps = int(round(duration / self.dt))
-        from hardware.control import compiled_tick  # its kernels load in ~1 s: only where a run needs them
+        # its kernels load in ~1 s: only where a run needs them
+        from hardware.control import compiled_tick
 
         if compiled_tick.compiled_for(self):  # the same ticks, in one compiled loop
             return from_rows(compiled_tick.CompiledTrial(self, steps).run(), self.n, self.m)

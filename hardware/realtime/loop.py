@@ -46,6 +46,7 @@ from hardware.realtime.status import (
     N_PARAMS,
     TIMING,
     TIMING_CAPACITY,
+    FaultKind,
     Life,
     Priority,
     State,
@@ -53,7 +54,7 @@ from hardware.realtime.status import (
 )
 from hardware.robots.robot import Robot, RobotState
 from hardware.robots.sim import SimulatedRobot
-from lqrl.errors import InputError
+from lqrl.errors import Fault, InputError, RobotFault
 
 
 @dataclass
@@ -196,7 +197,7 @@ class Loop:
         elif kind == "reenable":
             try:
                 self.sup.reenable(self.robot.read())
-            except InputError as exc:
+            except (InputError, RobotFault) as exc:  # a cause persists, or the robot refuses
                 self.status.set_fault(str(exc))
                 return
             self.status.set_fault(None)
@@ -337,6 +338,13 @@ def realtime_priority() -> Priority:
     return Priority.NORMAL
 
 
+def _kind(exc: BaseException) -> FaultKind:
+    """Whose the fault that ended the child is (the parent raises the error that says so)."""
+    if isinstance(exc, InputError):
+        return FaultKind.INPUT
+    return FaultKind.ROBOT if isinstance(exc, RobotFault) else FaultKind.CONTROLLER
+
+
 def child_main(cfg: LoopConfig, conn, status_name: str, ring_name: str, ring_capacity: int,
                timing_name: str) -> None:
     """The child process: attach to the shared memory, build the loop, run it, and on the way
@@ -359,13 +367,13 @@ def child_main(cfg: LoopConfig, conn, status_name: str, ring_name: str, ring_cap
             f.priority[0] = realtime_priority()
         loop.run()
     except BaseException as exc:  # the loop is over: say why, leave the robot safe
-        message = str(exc) if isinstance(exc, InputError) else (
-            f"controller crashed: {type(exc).__name__}: {exc}")
-        status.set_fault(message)
+        known = isinstance(exc, InputError | Fault)  # it says what is wrong, in one line
+        message = str(exc) if known else f"controller crashed: {type(exc).__name__}: {exc}"
+        status.set_fault(message, _kind(exc))
         f.state[0] = State.FAULT
         if f.life[0] == Life.BOOTING:
             f.life[0] = Life.FAILED
-        if not isinstance(exc, InputError):
+        if not known:
             traceback.print_exc()
     finally:
         if loop is not None:

@@ -38,11 +38,14 @@ from hardware.control.trial import TrialSpec, build_family, build_strategy
 from hardware.realtime.loop import LoopConfig, child_main
 from hardware.realtime.ring import Ring
 from hardware.realtime.status import (
+    HALTED,
     N_JOINTS,
     N_PARAMS,
     STATUS,
     TIMING,
     TIMING_CAPACITY,
+    ControllerStatus,
+    FaultKind,
     Life,
     Priority,
     State,
@@ -50,7 +53,11 @@ from hardware.realtime.status import (
     fault_text,
 )
 from hardware.robots import owparams
-from lqrl.errors import InputError
+from lqrl.errors import ControllerFault, InputError, RobotFault
+
+#: the error a child's start-up fault raises in the parent, by whose it is
+_RAISES = {FaultKind.CONTROLLER: ControllerFault, FaultKind.ROBOT: RobotFault,
+           FaultKind.INPUT: InputError}
 
 
 class _Shared:
@@ -126,7 +133,11 @@ class ControllerProcess:
     "rest"
     (back to ``rest`` after a trial) or "hold"; priority: ask for real-time scheduling;
     cancel: a ``threading.Event`` (serve's stop) that makes a ``start()`` in progress give up.
+
+    A ``study.session.Runner``, paced: its loop keeps real time and measures its own timing.
     """
+
+    paced = True
 
     def __init__(self, robot: str = "twin", *, participant: str = "spring", seed: int = 0,
                  period: float = 1e-3, spin: float = 3e-4, end: str = "rest",
@@ -161,15 +172,17 @@ class ControllerProcess:
 
     # -- life ------------------------------------------------------------------------------
     def start(self, timeout: float = 60.0) -> None:
-        """Spawn the loop and wait until it ticks (InputError with its reason if it cannot).
+        """Spawn the loop and wait until it ticks. If it cannot, the child's reason is raised as
+        whose it is: ``RobotFault`` (the robot or its card), ``InputError`` (a bad option) or
+        ``ControllerFault`` (the process crashed, or did not start in time).
 
         The first start after an install may compile the numba kernels in the child (a few
         seconds, more on a loaded machine): the timeout leaves room for that. A set ``cancel``
-        event ends the wait at once (the child is stopped, InputError)."""
+        event ends the wait at once (the child is stopped, ControllerFault)."""
         if self._proc is not None:
             return
         if self._cancel is not None and self._cancel.is_set():
-            raise InputError("the controller was not started: serve is stopping")
+            raise ControllerFault("the controller was not started: serve is stopping")
         ctx = mp.get_context("spawn")
         mem = self._mem = _Shared(row_width(N_JOINTS, N_PARAMS), self._capacity)
         self.cfg.parent = os.getpid()
@@ -184,22 +197,24 @@ class ControllerProcess:
         _spawn(self._proc)
         reader.close()  # the child's end
         deadline = time.monotonic() + timeout
-        reason = None
+        reason, error = None, ControllerFault
         while reason is None:
             with mem as m:
                 life, ticks = (m.status.f.life[0], m.status.f.ticks[0]) if m else (Life.FAILED, 0)
                 fault = m.status.fault() if m else None
+                kind = FaultKind(int(m.status.f.fault_kind[0])) if m else FaultKind.CONTROLLER
             if life == Life.TICKING and ticks >= 1:
                 break
             if self._cancel is not None and self._cancel.is_set():
                 reason = "the controller's start was cancelled: serve is stopping"
             elif life < 0 or not self._proc.is_alive() or time.monotonic() > deadline:
                 reason = fault or "the controller process did not start in time"
+                error = _RAISES[kind] if fault else ControllerFault
             else:
                 time.sleep(0.005)
         if reason is not None:
             self.stop()
-            raise InputError(reason)
+            raise error(reason)
 
     def stop(self) -> None:
         """End the loop; the robot is left disabled (safe). Safe to call more than once, from
@@ -220,11 +235,11 @@ class ControllerProcess:
     def _send(self, *msg) -> None:
         with self._send_lock:
             if self._proc is None:
-                raise InputError("the controller is not running: start() it first")
+                raise ControllerFault("the controller is not running: start() it first")
             try:
                 self._conn.send(msg)
             except (BrokenPipeError, OSError):
-                raise InputError("the controller process has stopped") from None
+                raise ControllerFault("the controller process has stopped") from None
 
     def start_trial(self, spec: TrialSpec) -> None:
         """Start a trial (its strategy is built here: bad specs fail in the caller)."""
@@ -237,8 +252,8 @@ class ControllerProcess:
             raise InputError(f"trial dt {spec.dt} s differs from the loop's period "
                              f"{self.cfg.period} s")
         strategy = build_strategy(spec)
-        state = self.status()["state"]
-        if state in ("safe", "fault"):
+        state = self.status().state
+        if state in HALTED:
             raise InputError(f"the robot is in its {state} state: re-enable it first")
         self._send("start", spec, strategy)
 
@@ -295,21 +310,19 @@ class ControllerProcess:
         """Samples the reader was too slow to take (overwritten in the ring)."""
         return 0 if self._mem is None else self._mem.ring.lost
 
-    def status(self) -> dict:
-        """rate_hz, late_p50_us, late_p99_us, late_max_us, missed, state, fault, trial_running,
-        t, alive — and the live q, qd, u_h, the tick count, the last measured dt, the samples
-        ``lost`` (overwritten before a drain took them), the scheduling ``priority`` and the
-        loop's ``stalls`` (gaps over 10 ms) with the longest, ``stall_max_ms``; ``origin``: the
+    def status(self) -> ControllerStatus:
+        """The loop's state, timing and live pose (``ControllerStatus``, every field measured;
+        before ``start()`` and after ``stop()``: idle and not alive). ``origin`` is the
         monotonic time of the running (or last) trial's t = 0, so a sample's tick is origin + t
-        (it moves on at a STALLED sample when a simulated robot's time paused)."""
+        (it moves on at a STALLED sample when a simulated robot's time paused); ``stalls`` are
+        the gaps over the robot's stall limit (10 ms)."""
         with self._memory() as mem:
             if mem is not None:
                 v = mem.status.snapshot()
                 timing = mem.timing.latest(TIMING_CAPACITY)
         if mem is None:
-            return {"state": "idle", "alive": False, "trial_running": False, "fault": None,
-                    "rate_hz": 0.0, "late_p50_us": 0.0, "late_p99_us": 0.0,
-                    "late_max_us": 0.0, "missed": 0, "t": 0.0}
+            return ControllerStatus(alive=False, rate_hz=0.0, late_p50_us=0.0, late_p99_us=0.0,
+                                    late_max_us=0.0, missed=0)
         timing = np.ascontiguousarray(timing).view(TIMING)[:, 0]
         if len(timing) >= 2 and timing["at"][-1] > timing["at"][0]:
             rate = (len(timing) - 1) / (timing["at"][-1] - timing["at"][0])
@@ -322,23 +335,21 @@ class ControllerProcess:
         alive = bool(proc is not None and proc.is_alive() and v["life"] == Life.TICKING
                      and time.monotonic() - v["loop_beat"] < 0.5)
         trial_running = bool(v["trial_running"]) and alive
-        state = State(int(v["state"])).label
+        state = State(int(v["state"]))
         if not alive and v["life"] != Life.BOOTING:
-            state = State.FAULT.label
+            state = State.FAULT
         fault = fault_text(v["fault"])
         if not alive and proc is not None and fault is None:
             fault = "the controller process is not running"
-        return {
-            "rate_hz": float(rate), "late_p50_us": float(p50), "late_p99_us": float(p99),
-            "late_max_us": lmax, "missed": int(v["missed"]), "state": state,
-            "fault": fault if state in ("safe", "fault") else None,
-            "trial_running": trial_running, "t": float(v["t"]), "origin": float(v["origin"]),
-            "alive": alive, "q": v["q"], "qd": v["qd"], "u_h": v["u_h"],
-            "ticks": int(v["ticks"]), "dt": float(v["dt"]),
-            "trials_started": int(v["trial_seq"]), "lost": self.lost,
-            "priority": Priority(int(v["priority"])).label,
-            "stalls": int(v["stalls"]), "stall_max_ms": 1e3 * float(v["stall_max"]),
-        }
+        return ControllerStatus(
+            state=state, alive=alive, trial_running=trial_running,
+            fault=fault if state in HALTED else None, t=float(v["t"]),
+            origin=float(v["origin"]), rate_hz=float(rate), late_p50_us=float(p50),
+            late_p99_us=float(p99), late_max_us=lmax, missed=int(v["missed"]), q=v["q"],
+            qd=v["qd"], u_h=v["u_h"], ticks=int(v["ticks"]), dt=float(v["dt"]),
+            trials_started=int(v["trial_seq"]), lost=self.lost,
+            priority=Priority(int(v["priority"])), stalls=int(v["stalls"]),
+            stall_max_ms=1e3 * float(v["stall_max"]))
 
 
 def _cleanup(proc, conn, send_lock, mem: _Shared) -> bool:

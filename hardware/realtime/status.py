@@ -4,12 +4,16 @@
 ``STATUS`` is a numpy structured dtype laid over the shared memory; every number is a float64
 (one aligned 8-byte store: the other process never reads half of one). The loop writes the live
 state every tick; the parent writes the heartbeat and the drag handle. The codes stored in it
-are IntEnums: ``State`` (the controller's state), ``Life`` (the child's start-up and end) and
-``Priority`` (the scheduling it got). ``TIMING`` names the columns of the per-tick timing ring.
+are IntEnums: ``State`` (the controller's state), ``Life`` (the child's start-up and end),
+``Priority`` (the scheduling it got) and ``FaultKind`` (whose the fault text is). ``TIMING``
+names the columns of the per-tick timing ring. ``ControllerStatus`` is what the parent's
+``status()`` makes of a snapshot: one typed record, read by the app at 20-60 Hz (never by the
+tick).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from types import SimpleNamespace
 
@@ -21,7 +25,9 @@ TIMING_CAPACITY = 4096  # ticks of timing history (≈ 4 s at 1 kHz) for rate an
 
 
 class State(enum.IntEnum):
-    """The controller's state, as ``ControllerProcess.status()["state"]`` names it."""
+    """The controller's state (``ControllerStatus.state``); it prints as its word (``label``:
+    "idle", "ramp", "running", "done", "safe", "fault"), the word every message and stored
+    event shows."""
 
     IDLE = 0  # holding its pose, no trial
     RAMP = 1  # a trial's start-up ramp
@@ -33,6 +39,16 @@ class State(enum.IntEnum):
     @property
     def label(self) -> str:
         return self.name.lower()
+
+    def __str__(self) -> str:
+        return self.label
+
+    def __format__(self, spec: str) -> str:
+        return format(self.label, spec)
+
+
+#: the states in which the robot is stopped until re-enabled (or the loop is gone)
+HALTED = frozenset({State.SAFE, State.FAULT})
 
 
 class Life(enum.IntEnum):
@@ -56,6 +72,16 @@ class Priority(enum.IntEnum):
         return ("normal", "raised (nice)", "real-time (SCHED_FIFO)")[self]
 
 
+class FaultKind(enum.IntEnum):
+    """Whose the fault text is, so that the parent raises the error that means it
+    (``lqrl.errors``): a fault of the controller or the machine, of the robot, or a mistake in
+    what the caller asked for."""
+
+    CONTROLLER = 0  # ControllerFault
+    ROBOT = 1  # RobotFault
+    INPUT = 2  # InputError
+
+
 _VEC = ("f8", (N_JOINTS,))
 STATUS = np.dtype([
     # written by the loop
@@ -74,6 +100,7 @@ STATUS = np.dtype([
     ("stalls", "f8"), ("stall_max", "f8"),  # gaps over the physical stall limit; longest (s)
     ("released", "f8"),  # 1 once the child has closed (disabled) the robot
     ("fault_seq", "f8"),  # bumped with every new fault text
+    ("fault_kind", "f8"),  # a FaultKind: whose the fault text is
     # written by the parent
     ("parent_hb", "f8"),  # the app's heartbeat (monotonic s)
     ("handle_seq", "f8"), ("handle_valid", "f8"), ("handle", *_VEC),  # the drag handle (rad)
@@ -101,10 +128,11 @@ class Status:
     def snapshot(self) -> np.void:
         return self.rec[0].copy()
 
-    def set_fault(self, message: str | None) -> None:
+    def set_fault(self, message: str | None, kind: FaultKind = FaultKind.CONTROLLER) -> None:
         data = np.frombuffer((message or "").encode("utf-8")[: FAULT_BYTES - 1], np.uint8)
         self.f.fault[: len(data)] = data
         self.f.fault[len(data)] = 0
+        self.f.fault_kind[0] = kind
         self.f.fault_seq[0] += 1
 
     def fault(self) -> str | None:
@@ -118,3 +146,55 @@ class Status:
 def fault_text(raw: np.ndarray) -> str | None:
     data = bytes(raw)
     return data[: data.index(0) if 0 in data else len(data)].decode("utf-8", "replace") or None
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class ControllerStatus:
+    """The controller's status as a runner reports it (``ControllerProcess.status()``, the
+    in-process runner's, the app's tee): read by the app and the session manager a few tens of
+    times a second, never inside the tick.
+
+    A field that a runner does not measure is None (the in-process runner has no loop timing,
+    no live pose). The names are the keys the console, the benchmarks and the stored trial
+    statistics use.
+    """
+
+    state: State = State.IDLE  #: the controller's state (``HALTED``: safe or fault)
+    alive: bool = True  #: the loop runs (False: its process is gone, or not started)
+    trial_running: bool = False  #: a trial runs (its ramp included)
+    fault: str | None = None  #: why the robot is halted, when it is (one line)
+    t: float = 0.0  #: the controller's time (s): the trial's t while one runs
+    origin: float | None = None  #: monotonic time (s) of the running (or last) trial's t = 0
+    rate_hz: float | None = None  #: ticks per second over the last ≈ 4 s
+    late_p50_us: float | None = None  #: median lateness of a tick's start (µs)
+    late_p99_us: float | None = None  #: 99th percentile of that lateness (µs)
+    late_max_us: float | None = None  #: the largest lateness (µs)
+    missed: int | None = None  #: deadlines missed since the loop started (late ticks, skips)
+    q: np.ndarray | None = None  #: (n,) the last tick's joint angles (rad)
+    qd: np.ndarray | None = None  #: (n,) the last tick's joint velocities (rad/s)
+    u_h: np.ndarray | None = None  #: (n,) the last tick's human torque estimate (N·m)
+    ticks: int | None = None  #: ticks since the loop started
+    dt: float | None = None  #: the last tick's measured period (s)
+    trials_started: int | None = None  #: trials the loop has started
+    lost: int | None = None  #: samples overwritten in the ring before a drain took them
+    priority: Priority | None = None  #: the scheduling the loop got
+    stalls: int | None = None  #: gaps between ticks over the robot's stall limit
+    stall_max_ms: float | None = None  #: the longest such gap (ms)
+
+    @property
+    def halted(self) -> bool:
+        """The robot is stopped until re-enabled: its safe state, or a fault."""
+        return self.state in HALTED
+
+    @property
+    def moving(self) -> bool:
+        """A trial is under way: ramping or running."""
+        return self.state in (State.RAMP, State.RUNNING)
+
+    def timing(self) -> dict:
+        """The loop's timing as a trial's statistics store it (the keys that were measured)."""
+        return {key: getattr(self, key) for key in TIMING_KEYS if getattr(self, key) is not None}
+
+
+#: the loop timing a finished trial stores (``ControllerStatus.timing``)
+TIMING_KEYS = ("rate_hz", "late_p50_us", "late_p99_us", "late_max_us", "missed")

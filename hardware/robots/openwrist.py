@@ -38,7 +38,7 @@ from hardware._compiled import gravity_torque
 from hardware.robots import owparams as ow
 from hardware.robots.robot import Reading, Robot, RobotState
 from hardware.robots.wrist_model import WristModel
-from lqrl.errors import InputError
+from lqrl.errors import InputError, RobotFault
 
 SDK_HELP = (
     "the OpenWrist needs the Quanser SDK's Python API (quanser.hardware), which is not on "
@@ -52,7 +52,9 @@ AMP_GAIN = 1.0  # A per V of command
 
 
 def import_hil():
-    """``quanser.hardware`` or an InputError that says where the SDK comes from."""
+    """``quanser.hardware`` or an InputError that says where the SDK comes from (serve's exit
+    code 2: ``--robot openwrist`` on a machine without it; the fix is the person's: install it,
+    or choose the twin)."""
     try:
         return importlib.import_module("quanser.hardware")
     except ImportError:
@@ -101,7 +103,7 @@ class OpenWrist(Robot):
         try:
             return fn(*args)
         except self.hil.HILError as exc:
-            raise InputError(f"Q8-USB: {what} failed: {exc.get_error_message()}") from None
+            raise RobotFault(f"Q8-USB: {what} failed: {exc.get_error_message()}") from None
 
     def open(self) -> None:
         """Connect to the card, put every output in its safe value, arm the watchdog."""
@@ -165,7 +167,7 @@ class OpenWrist(Robot):
         faulted = self._faulted()
         if faulted:
             self.state = RobotState.FAULT
-            raise InputError(f"amplifier fault on joint(s) {faulted}: clear it, then re-enable")
+            raise RobotFault(f"amplifier fault on joint(s) {faulted}: clear it, then re-enable")
         self._call("enabling the amplifiers", self.card.write_digital, ch, n,
                    np.ones(n, dtype=np.int8))
         self.fault = None
@@ -274,7 +276,7 @@ class OpenWrist(Robot):
                 span = highs[j] - lows[j]
                 expected = ow.Q_MAX[j] - ow.Q_MIN[j]
                 if abs(span - expected) > math.radians(5.0):
-                    raise InputError(
+                    raise RobotFault(
                         f"calibration of joint {j}: the stops are {math.degrees(span):.1f}° "
                         f"apart, expected {math.degrees(expected):.1f}°: check the encoder "
                         f"wiring and the signs")
@@ -301,10 +303,10 @@ class OpenWrist(Robot):
         while True:
             now = clock()
             if now - start > timeout:
-                raise InputError(f"calibration of joint {j}: no hard stop within {timeout} s")
+                raise RobotFault(f"calibration of joint {j}: no hard stop within {timeout} s")
             r = self.read()
             if self.state is not RobotState.ENABLED:
-                raise InputError(f"calibration stopped: {self.fault or 'robot disabled'}")
+                raise RobotFault(f"calibration stopped: {self.fault or 'robot disabled'}")
             target[j] += direction * speed * self.dt
             qd_target = np.zeros(3)
             qd_target[j] = direction * speed

@@ -1,9 +1,10 @@
-"""The interface every interaction strategy implements."""
+"""The interface every interaction strategy implements (``Strategy``), and ``Ceding``, what a
+strategy that cedes the robot to the person adds."""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import ClassVar, Literal, NamedTuple, Protocol
 
 import numpy as np
 
@@ -21,6 +22,18 @@ def input_problem(x, u_h, n: int) -> InputProblem:
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_h))):
         return InputProblem.NOT_FINITE
     return InputProblem.NONE
+
+
+class Ceding(Protocol):
+    """A strategy that cedes the robot to the person (Share, Section 6.2): it declares
+    ``cedes = True`` and says, after each step, whether the person has the robot now."""
+
+    cedes: ClassVar[Literal[True]]
+
+    @property
+    def interacting(self) -> bool:
+        """The gains are ceded (zero) after the last step: the person interacts."""
+        ...
 
 
 #: each equation of this module and its compiled kernel
@@ -78,6 +91,9 @@ class Strategy(ABC):
     #: False for a strategy whose step can block for longer than a control period (Replan's
     #: re-solve): it is for simulations only, never for the robot's 1 kHz loop
     realtime: bool = True
+    #: True for a strategy that cedes the robot to the person while they interact: it is then
+    #: ``Ceding`` (its ``interacting`` says when; the controller marks those ticks CEDED)
+    cedes: ClassVar[bool] = False
 
     def __init__(self, family: Trajectory, theta0, gain: np.ndarray):
         self.family = family

@@ -46,6 +46,7 @@ class Share(Strategy):
     """
 
     name = "share"
+    cedes = True  # ``Ceding``: ``interacting`` says when the person has the robot
 
     def __init__(self, family, theta0, gain, threshold=0.01, quiet=1.0, ramp=2.5):
         self.threshold, self.quiet, self.ramp = float(threshold), float(quiet), float(ramp)
@@ -68,6 +69,7 @@ class Share(Strategy):
 
     @property
     def interacting(self) -> bool:
+        """The gains are ceded (zero): the person interacts."""
         return self.scale == 0.0
 
     def step(self, t, x, u_h, dt):

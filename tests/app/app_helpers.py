@@ -19,6 +19,7 @@ import numpy as np
 
 from hardware.control.controller import Controller
 from hardware.control.trial import build_family, build_strategy
+from hardware.realtime.status import HALTED, ControllerStatus, State
 from hardware.robots.sim import LinearJoints
 from person.models import Participant
 from study.protocol import PAPER
@@ -70,7 +71,7 @@ class ThreadProcess:
         self.fail_start = fail_start
         self._lock = threading.Lock()
         self._rows: list[np.ndarray] = []
-        self.state = "idle"
+        self.state = State.IDLE
         self.fault = None
         self.alive = True
         self.handle = None
@@ -83,16 +84,16 @@ class ThreadProcess:
     def start(self):
         self.calls.append("start")
         if self.fail_start:
-            from lqrl.errors import InputError
+            from lqrl.errors import ControllerFault
 
-            raise InputError(self.fail_start)
+            raise ControllerFault(self.fail_start)
 
     def stop(self):
         self.calls.append("stop")
         self._abort.set()
         if self._thread is not None:
             self._thread.join(2.0)
-        self.state = "safe"
+        self.state = State.SAFE
 
     def die(self):
         self._abort.set()
@@ -101,7 +102,7 @@ class ThreadProcess:
     def start_trial(self, spec):
         if not self.alive:
             raise RuntimeError("dead")
-        if self.state in ("safe", "fault"):
+        if self.state in HALTED:
             raise RuntimeError("robot in safe state")
         self.calls.append("start_trial")
         robot = LinearJoints([0.0128, 0.0081, 0.00265], [0.0252, 0.0019, 0.0029])
@@ -112,7 +113,7 @@ class ThreadProcess:
                          theta_star=spec.theta_star, participant=_Spring(self), ramp=spec.ramp,
                          interaction_threshold=spec.interaction_threshold, dt=spec.dt)
         self._abort.clear()
-        self.state = "ramp"
+        self.state = State.RAMP
         self._thread = threading.Thread(target=self._run, args=(ctl, spec), daemon=True)
         self._thread.start()
 
@@ -130,11 +131,11 @@ class ThreadProcess:
                 with self._lock:
                     self._rows.append(np.array(rows))
                     self.t = k * spec.dt
-                    self.state = "ramp" if self.t < spec.ramp else "running"
+                    self.state = State.RAMP if self.t < spec.ramp else State.RUNNING
             time.sleep(0.002)
         with self._lock:
-            if self.state in ("ramp", "running"):
-                self.state = "idle" if self._abort.is_set() else "done"
+            if self.state in (State.RAMP, State.RUNNING):
+                self.state = State.IDLE if self._abort.is_set() else State.DONE
         self._n, self._m = ctl.n, ctl.m
 
     def abort_trial(self):
@@ -146,11 +147,11 @@ class ThreadProcess:
     def estop(self):
         self.calls.append("estop")
         self.abort_trial()
-        self.state = "safe"
+        self.state = State.SAFE
 
     def reenable(self):
         self.calls.append("reenable")
-        self.state = "idle"
+        self.state = State.IDLE
 
     def heartbeat(self):
         self.heartbeats += 1
@@ -170,9 +171,10 @@ class ThreadProcess:
     def status(self):
         with self._lock:
             running = self._thread is not None and self._thread.is_alive()
-            return {"rate_hz": 1000.0 * self.speed, "late_p50_us": 5.0, "late_p99_us": 20.0,
-                    "late_max_us": 50.0, "missed": 0, "state": self.state, "fault": self.fault,
-                    "trial_running": running and self.alive, "t": self.t, "alive": self.alive}
+            return ControllerStatus(
+                state=self.state, alive=self.alive, trial_running=running and self.alive,
+                fault=self.fault, t=self.t, rate_hz=1000.0 * self.speed, late_p50_us=5.0,
+                late_p99_us=20.0, late_max_us=50.0, missed=0)
 
 
 # -- a page's websocket, without a browser ---------------------------------------------------------

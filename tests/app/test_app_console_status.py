@@ -9,6 +9,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -38,9 +40,11 @@ def test_when_serve_dies_the_controller_says_so_in_one_line(tmp_path):
 
 # -- the console's words ------------------------------------------------------------------------
 def _status(state, q=(0.0, 0.0, 0.0), qd=(0.0, 0.0, 0.0), **more):
-    return {"state": state, "alive": True, "q": list(q), "qd": list(qd), "rate_hz": 1000.0,
-            "late_p50_us": 5.0, "late_p99_us": 20.0, "late_max_us": 50.0, "missed": 123456,
-            **more}
+    from hardware.realtime.status import ControllerStatus, State
+
+    return ControllerStatus(state=State[state.upper()], q=np.asarray(q, float),
+                            qd=np.asarray(qd, float), rate_hz=1000.0, late_p50_us=5.0,
+                            late_p99_us=20.0, late_max_us=50.0, missed=123456, **more)
 
 
 def test_between_trials_the_console_says_when_the_robot_is_at_rest():
@@ -71,6 +75,7 @@ def test_the_publisher_counts_the_late_ticks_of_each_trial():
 
     from app.runtime.publisher import Publisher
     from hardware.control.samples import LATE, sample_dtype
+    from hardware.realtime.status import ControllerStatus, State
 
     def batch(t0, n, late):
         s = np.zeros(n, sample_dtype(3, 7))
@@ -79,7 +84,7 @@ def test_the_publisher_counts_the_late_ticks_of_each_trial():
         return s
 
     batches = [batch(0.0, 100, [3, 50]), batch(0.1, 100, [7]), batch(0.0, 50, [])]
-    status = {"state": "running", "trial_running": True, "t": 0.0, "q": [0, 0, 0]}
+    status = ControllerStatus(state=State.RUNNING, trial_running=True, q=np.zeros(3))
     pub = Publisher(lambda: batches.pop(0), lambda: status, display=lambda frame: None)
     assert pub.stats()["trial_missed"] is None
     pub.round()

@@ -12,6 +12,7 @@ from app.runtime.publisher import Publisher
 from app.web.access import participant_access
 from app.web.servers import bind
 from hardware.control.samples import INTERACTING, sample_dtype
+from hardware.realtime.status import ControllerStatus, State
 from lqrl.trajectories import WristFamily
 
 
@@ -60,7 +61,7 @@ def test_publisher_moves_the_robot_and_keeps_a_trail(server):
     batches[-1]["flags"][-1] = INTERACTING
     pump = iter(batches + [np.zeros(0, sample_dtype(3, 7))])
     shown = []
-    pub = Publisher(lambda: next(pump), lambda: {"state": "running"},
+    pub = Publisher(lambda: next(pump), lambda: ControllerStatus(state=State.RUNNING),
                     display=lambda f: (display.update(f), shown.append(f)))
     for k in range(6):
         pub.round(k)

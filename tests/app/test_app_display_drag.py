@@ -18,6 +18,7 @@ from app.participant.display import (
 )
 from app.web.access import participant_access
 from app.web.servers import bind
+from hardware.realtime.status import State
 from lqrl.errors import InputError
 from person.models import VirtualSpringParticipant
 
@@ -33,7 +34,7 @@ def server():
 
 def _frame(q):
     return Frame(t=1.0, q=np.asarray(q, float), xi_star=np.zeros(6), theta=np.zeros(7),
-                 trail=np.asarray([q], float), state="running")
+                 trail=np.asarray([q], float), state=State.RUNNING)
 
 
 def test_handle_angles_leave_the_joints_of_a_handle_not_held_unset():

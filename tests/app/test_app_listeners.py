@@ -82,14 +82,14 @@ def test_an_abort_an_estop_and_the_fault_are_heard_with_their_reasons(built):
     app, ear, _, made = built
     app.desk.register("P02")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, 3)
     app.desk.abort()
     assert ear.kinds()[-2:] == ["abort", "trial_end"]
     assert ear.events[-2][1] == "aborted by the experimenter"
     assert ear.events[-1][2]["status"] == "aborted"
     assert ear.events[-1][2]["reason"] == "aborted by the experimenter"
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, 3)
     made[-1].fault = "motor current over its limit"
     app.desk.estop()
     assert wait_for(lambda: "fault" in ear.kinds(), 3)

@@ -52,8 +52,8 @@ def _watch(app, polls: list, until_not_running: float) -> None:
     while app.desk.session.state == "running" and time.monotonic() < deadline:
         st = app.keeper.status()
         now = pylsl.local_clock()
-        if st.get("trial_running") and st.get("state") in ("ramp", "running"):
-            polls.append((now, st["t"]))
+        if st.trial_running and st.moving:
+            polls.append((now, st.t))
         time.sleep(0.002)
 
 

@@ -8,7 +8,8 @@ from app_helpers import ThreadProcess, wait_for
 
 from app.runtime.keeper import ControllerKeeper
 from app.runtime.rooms import StudyApp
-from lqrl.errors import InputError
+from hardware.realtime.status import State
+from lqrl.errors import ControllerFault, InputError
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store
@@ -61,7 +62,7 @@ def test_a_trial_is_stored_whole_and_the_session_moves_on(app):
 def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
     app.desk.register("P02")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, PATIENCE)
     app.desk.abort()
     view = app.model.session_view()
     assert "attempt 2" in view["start_label"]
@@ -76,7 +77,7 @@ def test_abort_keeps_the_attempt_and_the_redo_is_a_new_one(app):
 def test_controller_dying_mid_trial_marks_it_and_the_study_goes_on(app):
     app.desk.register("P03")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, PATIENCE)
     app.made[-1].die()
     assert wait_for(lambda: len(app.made) == 2, PATIENCE)
     assert list(app.store.trials()["status"]) == ["aborted"]
@@ -90,7 +91,7 @@ def test_closing_the_console_mid_trial_makes_the_robot_safe(app):
     app.desk.register("P04")
     app.desk.start_next()
     app.desk.console_lost()
-    assert app.made[-1].status()["state"] == "safe"
+    assert app.made[-1].status().state is State.SAFE
     assert list(app.store.trials()["status"]) == ["aborted"]
     with pytest.raises(InputError, match="re-enable"):
         app.desk.start_next()
@@ -102,7 +103,7 @@ def test_closing_the_console_mid_trial_makes_the_robot_safe(app):
 def test_stopping_serve_mid_trial_stores_it_marked(app):
     app.desk.register("P05")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, PATIENCE)
     app.shutdown("serve stopped (Ctrl-C)")
     trials = app.store.trials()
     assert list(trials["status"]) == ["aborted"]
@@ -134,7 +135,7 @@ def test_the_twin_can_be_restarted_between_trials_but_not_during_one(app):
     app.desk.abort()
     app.made[-1].estop()
     app.desk.restart_robot()
-    assert len(app.made) == 2 and app.made[-1].status()["state"] == "idle"
+    assert len(app.made) == 2 and app.made[-1].status().state is State.IDLE
     assert "stop" in app.made[0].calls and "start" in app.made[-1].calls
     app.desk.start_next()
     _finish(app)
@@ -144,14 +145,14 @@ def test_the_twin_can_be_restarted_between_trials_but_not_during_one(app):
 def test_a_controller_gone_while_serve_stops_is_not_restarted(app):
     app.desk.register("P08")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status()["t"] > 0.1, PATIENCE)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, PATIENCE)
     app.made[-1].die()  # the controller goes as serve stops
     app.shutdown("stopped by the experimenter")
     app.recorder.round()  # a recorder round that comes late
     assert len(app.made) == 1 and app.keeper.restarts == 0
     events = app.store.events()
     assert "controller_restart" not in set(events["kind"])
-    with pytest.raises(InputError, match="stopping"):
+    with pytest.raises(ControllerFault, match="stopping"):
         app.desk.restart_robot()
     assert len(app.made) == 1
 

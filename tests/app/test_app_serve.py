@@ -60,7 +60,7 @@ def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_s
         assert wait_for(lambda: served.app.desk.session.progress()["samples"] > 300, 20)
     finally:
         served.close("serve stopped (Ctrl-C)")
-    assert not process.status()["alive"]  # the loop is gone: the robot was disabled on exit
+    assert not process.status().alive  # the loop is gone: the robot was disabled on exit
     from study.store import Store
 
     with Store(tmp_path / "lqrl-study.sqlite") as store:
@@ -93,7 +93,7 @@ def test_the_controller_process_dying_mid_trial_is_marked_and_the_study_resumes(
         assert list(app.store.trials()["status"]) == ["aborted"]
         assert "stopped unexpectedly" in app.model.session_view()["next"]
         assert "controller_restart" in set(app.store.events()["kind"])
-        assert wait_for(lambda: app.keeper.tee.status().get("alive"), 10)
+        assert wait_for(lambda: app.keeper.tee.status().alive, 10)
         app.desk.start_next()  # the redo runs on the new controller
         assert wait_for(lambda: app.desk.session.progress()["samples"] > 100, 20)
     finally:

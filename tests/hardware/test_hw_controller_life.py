@@ -19,6 +19,7 @@ import numpy as np
 from hardware.control.samples import STALLED
 from hardware.control.trial import TrialSpec
 from hardware.realtime.process import ControllerProcess
+from hardware.realtime.status import State
 from hardware.robots.openwrist import OpenWrist
 from hardware.robots.twin import OpenWristTwin
 from study.protocol import load_protocol
@@ -93,7 +94,7 @@ def test_the_controller_ignores_sigint_from_its_first_instruction(capfd):
             os.kill(pid, signal.SIGINT)
         time.sleep(0.3)
         st = p.status()
-        assert st["alive"] and st["state"] == "idle" and st["fault"] is None, st
+        assert st.alive and st.state is State.IDLE and st.fault is None, st
     finally:
         p.stop()
     assert p.released  # it was stopped by its parent, and disabled the twin on the way out
@@ -142,13 +143,13 @@ def test_on_the_twin_a_stall_pauses_its_time_is_recorded_and_trips_only_beyond_i
         session = SessionManager(store, p)
         session.register("P01")
         session.start_trial()
-        assert _wait(lambda: session.poll()["state"] == "running", 10)
+        assert _wait(lambda: session.poll().state is State.RUNNING, 10)
         before = p.status()
         _stall(p._proc.pid, 0.06)  # 60 ms: beyond the OpenWrist's 10 ms, within the twin's
         time.sleep(0.3)
         st = session.poll()
-        assert st["state"] == "running" and session.state == "running", st  # no trip
-        assert st["stalls"] > before["stalls"] and st["stall_max_ms"] >= 55.0, st
+        assert st.state is State.RUNNING and session.state == "running", st  # no trip
+        assert st.stalls > before.stalls and st.stall_max_ms >= 55.0, st
         session.abort_trial("test over")
         trial = int(store.trials()["trial_id"][0])
         s = store.samples(trial)
@@ -168,8 +169,8 @@ def test_on_the_twin_a_stall_pauses_its_time_is_recorded_and_trips_only_beyond_i
         assert len(detail) == 1 and "longest" in detail.iloc[0], events
         # a stall beyond the twin's limit (250 ms) trips it
         _stall(p._proc.pid, 0.4)
-        assert _wait(lambda: p.status()["state"] == "safe", 5)
-        assert "stalled tick" in p.status()["fault"]
+        assert _wait(lambda: p.status().state is State.SAFE, 5)
+        assert "stalled tick" in p.status().fault
     finally:
         p.stop()
         store.close()

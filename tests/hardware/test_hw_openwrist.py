@@ -10,7 +10,7 @@ import pytest
 
 from hardware.robots import owparams as ow
 from hardware.robots.robot import RobotState
-from lqrl.errors import InputError
+from lqrl.errors import InputError, RobotFault
 
 FAKE = str(Path(__file__).parent / "fake_quanser")
 
@@ -94,7 +94,7 @@ def test_enable_is_refused_on_a_fault_line_or_without_calibration(hil):
         r.enable()
     r.calibrated = True
     _card(hil).faults[1] = 1
-    with pytest.raises(InputError, match="fault on joint"):
+    with pytest.raises(RobotFault, match="fault on joint"):
         r.enable()
     assert r.state is RobotState.FAULT and not _card(hil).enabled.any()
     r.close()
@@ -132,7 +132,7 @@ def test_every_write_reloads_the_watchdog_and_expiry_is_a_fault(robot, hil):
         robot.write(np.zeros(3))
     assert card.names().count("watchdog_reload") == before + 5
     card.expire()
-    with pytest.raises(InputError, match="watchdog"):
+    with pytest.raises(RobotFault, match="watchdog"):
         robot.write(np.zeros(3))  # the card locks its outputs once expired
     card.expired = True
     card.fail.clear()
@@ -169,7 +169,7 @@ def test_a_failing_open_leaves_nothing_enabled(hil):
     from hardware.robots.openwrist import OpenWrist
 
     hil.HIL.fail_open = True
-    with pytest.raises(InputError, match="no Q8-USB found"):
+    with pytest.raises(RobotFault, match="no Q8-USB found"):
         OpenWrist().open()
     hil.HIL.fail_open = False
     r = OpenWrist()
@@ -181,7 +181,7 @@ def test_a_failing_open_leaves_nothing_enabled(hil):
 
     hil.HIL.__init__ = broken
     try:
-        with pytest.raises(InputError, match="watchdog"):
+        with pytest.raises(RobotFault, match="watchdog"):
             r.open()
     finally:
         hil.HIL.__init__ = original
@@ -215,7 +215,7 @@ def test_calibration_with_the_wrong_span_disables_and_says_why(hil):
     r.open()
     card = _card(hil)
     card.stops[:] = [[-100.0, 100.0]] * 3  # far too close together
-    with pytest.raises(InputError, match="apart"):
+    with pytest.raises(RobotFault, match="apart"):
         r.calibrate(speed=2.0, clock=card.now, sleep=lambda s: None)
     assert not card.enabled.any() and not r.calibrated
     r.close()
@@ -227,7 +227,7 @@ def test_the_controller_process_reports_the_missing_sdk_in_one_line():
     p = ControllerProcess("openwrist", participant="none")
     with pytest.raises(InputError, match="Quanser SDK"):
         p.start()
-    assert not p.status()["alive"]
+    assert not p.status().alive
     assert math.isfinite(ow.TAU_PEAK.sum())
 
 

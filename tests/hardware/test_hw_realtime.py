@@ -12,7 +12,8 @@ import pytest
 from hardware.control.samples import RAMP, sample_dtype
 from hardware.control.trial import TrialSpec
 from hardware.realtime.process import ControllerProcess
-from lqrl.errors import InputError
+from hardware.realtime.status import State
+from lqrl.errors import ControllerFault, InputError
 
 GAIN = ((6.25, 0, 0, 0.29, 0, 0), (0, 5.0, 0, 0, 0.25, 0), (0, 0, 5.0, 0, 0, 0.0625))
 
@@ -47,57 +48,57 @@ def shared_proc():
 def proc(shared_proc):
     """The shared process, out of any safe state a loaded machine's stall may have left."""
     st = shared_proc.status()
-    if st["state"] in ("safe", "fault"):
+    if st.halted:
         shared_proc.heartbeat()
         shared_proc.reenable()
-        _wait(shared_proc, lambda s: s["state"] == "idle")
+        _wait(shared_proc, lambda s: s.state is State.IDLE)
     return shared_proc
 
 
 def test_a_trial_runs_and_every_tick_comes_out_of_the_ring(proc):
     proc.drain()
     proc.start_trial(_spec())
-    _wait(proc, lambda s: s["trial_running"])
-    st = _wait(proc, lambda s: s["state"] == "done")
+    _wait(proc, lambda s: s.trial_running)
+    st = _wait(proc, lambda s: s.state is State.DONE)
     s = proc.drain()
     assert s.dtype == sample_dtype(3, 7)
     # 0.6 s at 1 kHz; a loaded machine may skip deadlines (counted), the ring loses nothing
-    assert 600 - st["missed"] <= len(s) <= 600
+    assert 600 - st.missed <= len(s) <= 600
     assert np.all(np.diff(s["t"]) > 0) and s["t"][0] == 0.0 and s["t"][-1] > 0.59
     assert np.all(s["flags"][s["t"] < 0.2] & RAMP)
-    assert st["alive"] and st["rate_hz"] > 0 and not st["trial_running"]
+    assert st.alive and st.rate_hz > 0 and not st.trial_running
     assert proc.lost == 0
-    print(f"\nrealtime: {st['rate_hz']:.2f} Hz, p99 {st['late_p99_us']:.0f} µs, "
-          f"missed {st['missed']}, priority {st['priority']}")
+    print(f"\nrealtime: {st.rate_hz:.2f} Hz, p99 {st.late_p99_us:.0f} µs, "
+          f"missed {st.missed}, priority {st.priority.label}")
 
 
 def test_abort_ends_the_trial_at_once_and_the_robot_returns_to_rest(proc):
     proc.drain()
     proc.start_trial(_spec(duration=10.0, ramp=0.1))
-    _wait(proc, lambda s: s["state"] == "running")
+    _wait(proc, lambda s: s.state is State.RUNNING)
     time.sleep(0.4)
     proc.abort_trial()
-    st = _wait(proc, lambda s: not s["trial_running"])
-    assert st["state"] == "idle"
+    st = _wait(proc, lambda s: not s.trial_running)
+    assert st.state is State.IDLE
     n = len(proc.drain())
     time.sleep(0.1)
     assert len(proc.drain()) == 0 and n > 300  # no trial samples after the abort
-    away = np.abs(proc.status()["q"]).max()
+    away = np.abs(proc.status().q).max()
     time.sleep(1.0)
-    assert np.abs(proc.status()["q"]).max() < away  # on its way back to rest (0, 0, 0)
+    assert np.abs(proc.status().q).max() < away  # on its way back to rest (0, 0, 0)
 
 
 def test_estop_then_reenable(proc):
     proc.start_trial(_spec(duration=5.0))
-    _wait(proc, lambda s: s["trial_running"])
+    _wait(proc, lambda s: s.trial_running)
     proc.estop()
-    st = _wait(proc, lambda s: s["state"] == "safe")
-    assert "e-stop" in st["fault"] and not st["trial_running"]
+    st = _wait(proc, lambda s: s.state is State.SAFE)
+    assert "e-stop" in st.fault and not st.trial_running
     with pytest.raises(InputError, match="re-enable"):
         proc.start_trial(_spec())
     proc.reenable()
-    st = _wait(proc, lambda s: s["state"] == "idle")
-    assert st["fault"] is None
+    st = _wait(proc, lambda s: s.state is State.IDLE)
+    assert st.fault is None
 
 
 def test_lost_heartbeat_trips_the_safe_state():
@@ -105,12 +106,12 @@ def test_lost_heartbeat_trips_the_safe_state():
         for _ in range(5):
             proc.heartbeat()
             time.sleep(0.05)
-        assert proc.status()["state"] != "safe"
-        st = _wait(proc, lambda s: s["state"] == "safe")  # no more heartbeats
-        assert "heartbeat" in st["fault"]
+        assert proc.status().state is not State.SAFE
+        st = _wait(proc, lambda s: s.state is State.SAFE)  # no more heartbeats
+        assert "heartbeat" in st.fault
         proc.heartbeat()
         proc.reenable()
-        _wait(proc, lambda s: s["state"] == "idle")
+        _wait(proc, lambda s: s.state is State.IDLE)
 
 
 def test_bad_specs_fail_in_the_caller(proc):
@@ -123,12 +124,12 @@ def test_bad_specs_fail_in_the_caller(proc):
 def test_spring_handle_pulls_the_twin_and_stop_leaves_it_disabled():
     with ControllerProcess("twin", participant="spring", end="hold") as p:
         p.set_handle([0.0, 0.4, 0.0])
-        st = _wait(p, lambda s: s["q"][1] > 0.1)
+        st = _wait(p, lambda s: s.q[1] > 0.1)
         p.set_handle(None)
-        assert st["alive"]
+        assert st.alive
     st = p.status()
-    assert not st["alive"]
-    with pytest.raises(InputError, match="not running"):
+    assert not st.alive
+    with pytest.raises(ControllerFault, match="not running"):
         p.estop()
 
 

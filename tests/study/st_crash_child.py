@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from hardware.control.controller import run_trial
+from hardware.realtime.status import ControllerStatus, State
 from hardware.robots.sim import LinearJoints
 from lqrl.errors import InputError
 from person.models import ActualParticipant
@@ -40,7 +41,7 @@ class Replay:
 
     def status(self):
         ready = self.t0 is not None and self._available() < len(self.samples)
-        return {"state": "running" if ready else "done", "trial_running": ready}
+        return ControllerStatus(state=State.RUNNING if ready else State.DONE, trial_running=ready)
 
     def _available(self):
         return min(len(self.samples), int((time.time() - self.t0) * 1000))
@@ -83,7 +84,7 @@ def main_realtime(path, protocol_path, log_path):
             for _ in range(2000):
                 cp.heartbeat()
                 if sm.state != "running":
-                    if cp.status()["state"] in ("safe", "fault"):
+                    if cp.status().halted:
                         cp.reenable()
                     else:
                         try:
@@ -93,9 +94,9 @@ def main_realtime(path, protocol_path, log_path):
                 else:
                     wall = time.time()  # before status(): t + (kill − wall) never underestimates
                     status = sm.poll()
-                    if sm.state == "running" and status["state"] in ("ramp", "running"):
+                    if sm.state == "running" and status.moving:
                         attempt = sm.progress()["attempt"]
-                        log.write(f"{attempt} {status['t']!r} {wall!r}\n")
+                        log.write(f"{attempt} {status.t!r} {wall!r}\n")
                         log.flush()
                 time.sleep(0.05)
         print("finished before the kill", flush=True)

@@ -3,6 +3,7 @@
 import numpy as np
 
 from hardware.control.samples import INTERACTING, LATE, sample_dtype
+from hardware.realtime.status import ControllerStatus, State
 from study.session import SessionManager
 
 
@@ -10,9 +11,11 @@ class FakeRealtime:
     """Behaves like ControllerProcess from the outside: takes the start command a poll late,
     hands out samples in chunks, reports done (or a fault) when the samples run out."""
 
+    paced = True
+
     def __init__(self, n=1000, chunk=60, fault_at=None):
         self.n, self.chunk, self.fault_at = n, chunk, fault_at
-        self.state, self.running, self.fault = "done", False, None  # the previous trial's end
+        self.state, self.running, self.fault = State.DONE, False, None  # the previous trial's end
         self.pending = None
         self.aborted = False
 
@@ -27,16 +30,16 @@ class FakeRealtime:
     def status(self):
         if self.pending is not None and self.k is None:
             self.k = 0
-            return {"state": self.state, "trial_running": False, "fault": None}
+            return ControllerStatus(state=self.state)
         if self.pending is not None:
             if self.fault_at is not None and self.k >= self.fault_at:
-                self.state, self.running, self.fault = "safe", False, "velocity limit"
+                self.state, self.running, self.fault = State.SAFE, False, "velocity limit"
             elif self.k >= self.n:
-                self.state, self.running = "done", False
+                self.state, self.running = State.DONE, False
             else:
-                self.state, self.running = "running", True
-        return {"state": self.state, "trial_running": self.running, "fault": self.fault,
-                "rate_hz": 999.9}
+                self.state, self.running = State.RUNNING, True
+        return ControllerStatus(state=self.state, trial_running=self.running, fault=self.fault,
+                                rate_hz=999.9)
 
     def drain(self):
         if self.pending is None or self.k is None:
@@ -98,8 +101,7 @@ class CountingRealtime(FakeRealtime):
         return out
 
     def status(self):
-        return {"state": "done", "trial_running": False, "fault": None,
-                "trials_started": self.started}
+        return ControllerStatus(state=State.DONE, trials_started=self.started)
 
 
 def test_a_trial_over_between_two_polls_still_completes(study):
