@@ -138,3 +138,18 @@ def test_unknown_options_are_refused():
         ControllerProcess("robotron")
     with pytest.raises(InputError, match="person"):
         ControllerProcess("openwrist", participant="spring")
+
+
+def test_a_start_that_fails_raises_whose_fault_it_is(capfd):
+    # a bad option of the robot, refused in the child: the caller's mistake
+    with pytest.raises(InputError, match="substeps"):
+        ControllerProcess("twin", participant="none", robot_options={"substeps": 0}).start()
+    # the child crashed: the controller's fault
+    with pytest.raises(ControllerFault, match="controller crashed"):
+        ControllerProcess("twin", participant="none", robot_options={"wheels": 4}).start()
+    assert "Traceback" in capfd.readouterr().err  # the crash's, from the child, for the lab
+    # a start-up that takes longer than it is given: the controller's fault
+    p = ControllerProcess("twin", participant="none")
+    with pytest.raises(ControllerFault, match="did not start in time"):
+        p.start(timeout=0.0)
+    assert not p.status().alive
