@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from typing import ClassVar
 
 import numpy as np
 
@@ -29,7 +30,13 @@ from person.population import Traits
 
 
 class Participant(ABC):
-    """A simulated person. ``reset(seed)`` starts a trial; ``torque`` is called every tick."""
+    """A simulated person. ``reset(seed)`` starts a trial; ``torque`` is called every tick.
+
+    ``follows_handle``: True for a person who follows the browser's drag handle (the virtual
+    spring): the loop then hands them every move of it with ``set_handle(q)``.
+    """
+
+    follows_handle: ClassVar[bool] = False
 
     def reset(self, seed: int | None = None) -> None:  # noqa: B027 - stateless models need none
         """Start a new trial (seeded where the model is random)."""
@@ -250,6 +257,8 @@ class VirtualSpringParticipant(Participant):
     every joint once released (``set_handle(None)``). ``set_handle`` may be called from another
     thread between ticks; ``reset`` keeps the handle.
     """
+
+    follows_handle = True
 
     def __init__(self, k=8.0, b=0.1, max_torque=3.0, n_joints: int = 3):
         self.k = np.broadcast_to(np.asarray(k, dtype=float), (n_joints,)).copy()

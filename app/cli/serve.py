@@ -139,7 +139,7 @@ class Served:
                                   lambda: keeper.status().origin,
                                   source=str(self.store.path.resolve()))
             self.listeners.append(self.lsl)
-        limits = getattr(self.process, "limits", None)
+        limits = self.process.limits
         twin = args.robot == "twin"
         display = self.display = ParticipantDisplay(
             participant_server, limits=limits, on_handle=keeper.set_handle if twin else None)
@@ -193,7 +193,7 @@ class Served:
             self.store.close()
         if self.lock is not None:
             self.lock.release()
-        return getattr(process, "released", None) is not False
+        return process is None or process.released is not False
 
 
 def run(args) -> int:

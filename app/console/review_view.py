@@ -49,7 +49,7 @@ def theta_chart(review: TrialReview):
     data, names = review.theta_plot()
     half = len(names) // 2
     ks = review.learned_parameters()
-    rate = getattr(review.family, "rate_index", None)
+    rate = review.family.rate_index
     t, values = data[0], data[1:]
     series: list[dict] = [{"label": "t (s)"}]
     out = [t]

@@ -102,8 +102,7 @@ def handle_angles(plane_xy, ps_x: float, plane_held: bool, ps_held: bool) -> np.
 def trajectory_curve(family, theta: np.ndarray, n: int = 240) -> tuple[np.ndarray, np.ndarray]:
     """One period of ξ(θ, ·) of the wrist family: (FE-RU points (n, 3), PS angles (n,))."""
     theta = np.asarray(theta, dtype=float)
-    rate_index = getattr(family, "rate_index", None)
-    rate = abs(theta[rate_index]) if rate_index is not None else 1.0
+    rate = abs(theta[family.rate_index]) if family.rate_index is not None else 1.0
     period = 2.0 * math.pi / max(rate, 1e-3)
     xi = family.sample(theta, np.linspace(0.0, period, n, endpoint=False))
     q = xi[:, : family.n_joints]

@@ -266,7 +266,7 @@ class Loop:
             if self.participant is not None and f.handle_seq[0] != self.handle_seq:
                 self.handle_seq = f.handle_seq[0]
                 handle = f.handle.copy() if f.handle_valid[0] else None
-                if hasattr(self.participant, "set_handle"):
+                if self.participant.follows_handle:
                     self.participant.set_handle(handle)
             # -- the trial's life
             t = start - self.ctrl_t0
@@ -283,8 +283,7 @@ class Loop:
                 ring.push(row)
             robot_fault = self.robot.state is RobotState.FAULT
             if robot_fault and not self.sup.safe:  # e.g. an amplifier fault line
-                self.sup.trip(getattr(self.robot, "fault", None) or "the robot reports a fault",
-                              t)
+                self.sup.trip(self.robot.fault or "the robot reports a fault", t)
             if self.sup.safe and self.mode == "trial":
                 self._end_trial(start, "idle")
             # -- status

@@ -66,6 +66,9 @@ class Robot(ABC):
     #: what the safety supervisor does on a fault: "damp" (zero torque plus damping, for
     #: simulations) or "disable" (amplifiers off, for real robots)
     safe_action: str = "damp"
+    #: why the robot is in its FAULT state, in one line, when it can say (the OpenWrist's
+    #: amplifier fault lines, its watchdog); None: it does not say
+    fault: str | None = None
     #: the longest gap between two control ticks (s) before the supervisor calls the loop
     #: stalled and trips: 10 ms protects a physical robot (docs/design.md §3, the project's limit)
     stall_limit: float = 0.010

@@ -76,7 +76,7 @@ class Supervisor:
         self.heartbeat_timeout = float(heartbeat_timeout)
         self.damping = np.broadcast_to(np.asarray(damping, dtype=float), (n,)).copy()
         self.clock = clock
-        self.action = getattr(robot, "safe_action", "damp")
+        self.action = robot.safe_action
         if self.action not in ("damp", "disable"):
             raise InputError(f"safety: unknown safe action {self.action!r}")
         self.safe = False

@@ -65,6 +65,7 @@ class _Spring(Participant):
 
 class ThreadProcess:
     limits = None
+    released: bool | None = None  # as ControllerProcess: not stopped yet
 
     def __init__(self, speed: float = 4.0, fail_start: str | None = None):
         self.speed = speed
