@@ -40,7 +40,25 @@ def loss(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 
 def total_cost(samples: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
-    """Eq. 2: J(θ*) = ∫ L dt over the whole run (trapezoidal in the recorded sample times)."""
+    """Eq. 2: J(θ*) = ∫ L dt over the whole run (trapezoidal in the recorded sample times),
+    L the loss of Eq. 3 (``loss``).
+
+    Parameters
+    ----------
+    samples : ndarray of ``hardware.control.samples.sample_dtype``, shape (N,)
+        One trial's samples (N ≥ 2): t (s), q (rad), qd (rad/s), xi_star (rad, rad/s), u_r
+        (N·m).
+    Q : ndarray, shape (2n, 2n)
+        The state weight of Eq. 3 (the protocol's ``cost.Q``).
+    R : ndarray, shape (n, n)
+        The torque weight of Eq. 3 (the protocol's ``cost.R``).
+
+    Returns
+    -------
+    float
+        The trial's cost (rad²·s for the state part, (N·m)²·s for the torque part, each
+        weighted).
+    """
     require_samples(samples)
     return float(np.trapezoid(loss(samples, Q, R), samples["t"]))
 

@@ -33,9 +33,22 @@ def _durations(t: np.ndarray) -> np.ndarray:
 
 
 def interaction_time(samples: np.ndarray, threshold: float) -> float:
-    """Time (s) during which the participant's torque ‖u_h‖ exceeded ``threshold`` (N·m), or
-    the strategy had ceded the robot to them (``CEDED``: Share with its gains off after a
-    push, when the motors are idle and the current sense measures no torque of theirs)."""
+    """How long the participant interacted (Section 7.5's interaction time).
+
+    Parameters
+    ----------
+    samples : ndarray of ``hardware.control.samples.sample_dtype``, shape (N,)
+        One trial's samples: t (s), u_h (N·m), flags.
+    threshold : float
+        The torque ‖u_h‖ above which a tick counts as interacting, N·m (the protocol's).
+
+    Returns
+    -------
+    float
+        Time, s, during which ‖u_h‖ exceeded ``threshold`` or the strategy had ceded the
+        robot to them (``CEDED``: Share with its gains off after a push, when the motors are
+        idle and the current sense measures no torque of theirs).
+    """
     require_samples(samples)
     above = (_norm(samples["u_h"]) > threshold) | ((samples["flags"] & CEDED) != 0)
     return float(_durations(samples["t"])[above].sum())

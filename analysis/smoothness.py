@@ -21,7 +21,24 @@ def sparc(speed, fs: float, padlevel: int = 4, fc: float = 10.0, amp_th: float =
     that curve with frequency normalised by the range's width. Values near −1.4 are smooth (a
     Gaussian or minimum-jerk profile); less smooth movements are more negative.
 
-    Returns NaN for a speed profile that is zero everywhere (no movement: SPARC is undefined).
+    Parameters
+    ----------
+    speed : array_like, shape (N,)
+        The speed profile (here ‖q̇‖, rad/s), uniformly sampled.
+    fs : float
+        Its sample rate, Hz.
+    padlevel : int
+        Zero padding: nfft = 2^(ceil(log2 N) + padlevel).
+    fc : float
+        The cut-off of the spectrum, Hz (Balasubramanian et al. 2015: 10 Hz).
+    amp_th : float
+        The amplitude threshold of the adaptive cut-off, of the spectrum's maximum.
+
+    Returns
+    -------
+    float
+        SPARC (dimensionless, ≤ 0); NaN for a speed profile that is zero everywhere (no
+        movement: SPARC is undefined).
     """
     v = np.asarray(speed, dtype=float).ravel()
     if v.size < 2:

@@ -42,10 +42,33 @@ def timing_rule(g: float, dg: float, rule: np.void, tau: float) -> tuple[float, 
 def eq9(J, u_h, theta, tau, dt, params, rule, out) -> float:
     """Eq. 9, one tick: θ ← θ + dt·θ̇,  θ̇ = α (∂ξ/∂θ)ᵀ [λ1 I; λ2 I] u_h, into ``out``.
 
-    J: ∂ξ/∂θ at (θ, τ), 2n × m (position rows, then velocity rows). params: one ``PARAMETER``
-    per θ_i (α_i, bounds, timed); rule: the ``RULE`` record (λ1, λ2, sparse, timing step and
-    bounds). Then the options: only the largest entries (``keep_largest``), the timing rule for
-    the timed parameter, the bounds on θ. Returns the trajectory clock τ (rescaled if g moved).
+    Then the options: only the largest entries (``keep_largest``, Section 4.3), the timing
+    rule for the timed parameter (``timing_rule``), the bounds on θ.
+
+    Parameters
+    ----------
+    J : ndarray, shape (2n, m)
+        ∂ξ/∂θ at (θ, τ): n position rows (rad per unit of θ), then n velocity rows.
+    u_h : ndarray, shape (n,)
+        The human torque, N·m.
+    theta : ndarray, shape (m,)
+        The trajectory parameters θ now.
+    tau : float
+        The trajectory clock τ, s.
+    dt : float
+        The control period, s.
+    params : ndarray of ``PARAMETER``, shape (m,)
+        Per θ_i: its rate α_i, bounds (±inf where none), whether the timing rule moves it.
+    rule : ndarray of ``RULE``, shape (1,)
+        λ1, λ2 (Eq. 5's weights), ``sparse`` (how many θ_i one tick may move, 0 = all), the
+        timing rule's step and bounds on g.
+    out : ndarray, shape (m,)
+        Receives θ after the tick.
+
+    Returns
+    -------
+    float
+        The trajectory clock τ, rescaled if the timing rule moved g, s.
     """
     rule = rule[0]
     n = u_h.shape[0]

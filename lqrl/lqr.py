@@ -23,10 +23,28 @@ def _check(A, B, Q, R):
 
 
 def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Continuous infinite-horizon LQR: K = R⁻¹BᵀS with S from the algebraic Riccati equation.
+    """Continuous infinite-horizon LQR: K = R⁻¹BᵀS with S from the algebraic Riccati equation
+    (scipy's ``solve_continuous_are``), the gains of Eq. 12.
 
-    Returns the gain K (so that u_r = −K(x − ξ), Eq. 12), S (the paper's P) and the closed-loop
-    eigenvalues E.
+    Parameters
+    ----------
+    A : ndarray, shape (2n, 2n)
+        The state matrix of ẋ = Ax + Bu (x = [q; q̇]).
+    B : ndarray, shape (2n, n)
+        The input matrix (torque → acceleration, 1/(kg·m²)).
+    Q : ndarray, shape (2n, 2n)
+        The state weight, symmetric positive semi-definite.
+    R : ndarray, shape (n, n)
+        The input weight, symmetric positive definite.
+
+    Returns
+    -------
+    K : ndarray, shape (n, 2n)
+        The gain, so that u_r = −K (x − ξ) (Eq. 12); N·m/rad and N·m·s/rad.
+    S : ndarray, shape (2n, 2n)
+        The Riccati solution (the paper's P).
+    E : ndarray, shape (2n,)
+        The closed-loop eigenvalues of A − BK, 1/s.
     """
     A, B, Q, R = _check(A, B, Q, R)
     S = linalg.solve_continuous_are(A, B, Q, R)
@@ -35,8 +53,22 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def eq12(K, xi, x, scale, out) -> None:
-    """Eq. 12, u_r = −R⁻¹GᵀP (x − ξ(θ, t)) = −K (x − ξ), into ``out``; the gains times
-    ``scale`` (1 for every strategy but Share, whose gains fall to 0 while the person pushes)."""
+    """Eq. 12, u_r = −R⁻¹GᵀP (x − ξ(θ, t)) = −K (x − ξ), into ``out``.
+
+    Parameters
+    ----------
+    K : ndarray, shape (n, 2n)
+        The LQR gain (``lqr``).
+    xi : ndarray, shape (2n,)
+        The desired state ξ(θ, t) = [q; q̇], rad and rad/s.
+    x : ndarray, shape (2n,)
+        The robot's state, rad and rad/s.
+    scale : float
+        The gains' scale: 1 for every strategy but Share, whose gains fall to 0 while the
+        person pushes.
+    out : ndarray, shape (n,)
+        Receives the robot torque u_r, N·m.
+    """
     out[:] = scale * (K @ (xi - x))
 
 

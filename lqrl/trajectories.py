@@ -24,14 +24,53 @@ class Trajectory(ABC):
 
     @abstractmethod
     def state(self, theta: np.ndarray, t: float) -> np.ndarray:
-        """Desired state ξ(θ, t) = [q; q̇], shape (2n,)."""
+        """The desired state ξ(θ, t) (Eq. 10 for linear regression, Eq. 11 for a DMP).
+
+        Parameters
+        ----------
+        theta : ndarray, shape (m,)
+            The trajectory parameters θ.
+        t : float
+            The trajectory clock, s.
+
+        Returns
+        -------
+        ndarray, shape (2n,)
+            [q; q̇]: joint positions (rad) and velocities (rad/s).
+        """
 
     @abstractmethod
     def jacobian(self, theta: np.ndarray, t: float) -> np.ndarray:
-        """∂ξ/∂θ at (θ, t), shape (2n, m)."""
+        """∂ξ/∂θ at (θ, t), the Jacobian Eq. 9 learns through.
+
+        Parameters
+        ----------
+        theta : ndarray, shape (m,)
+            The trajectory parameters θ.
+        t : float
+            The trajectory clock, s.
+
+        Returns
+        -------
+        ndarray, shape (2n, m)
+            n position rows, then n velocity rows.
+        """
 
     def sample(self, theta: np.ndarray, times: np.ndarray) -> np.ndarray:
-        """ξ(θ, t) for each t in ``times``, shape (len(times), 2n)."""
+        """ξ(θ, t) at many times.
+
+        Parameters
+        ----------
+        theta : ndarray, shape (m,)
+            The trajectory parameters θ.
+        times : ndarray, shape (T,)
+            Trajectory clock values, s.
+
+        Returns
+        -------
+        ndarray, shape (T, 2n)
+            One desired state [q; q̇] per time.
+        """
         theta = np.asarray(theta, dtype=float)
         return np.array([self.state(theta, float(t)) for t in np.asarray(times)])
 

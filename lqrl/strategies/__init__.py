@@ -16,7 +16,31 @@ STRATEGIES: dict[str, type[Strategy]] = {
 
 
 def make_strategy(name: str, family, theta0, gain, **options) -> Strategy:
-    """Build a strategy by its name ("lqrl", "share", "deform", "replan", "impedance")."""
+    """Build a strategy by its name.
+
+    Parameters
+    ----------
+    name : {"lqrl", "share", "deform", "replan", "impedance"}
+        LQR+L (Eq. 9 + Eq. 12), the baselines Share, Deform and Replan, or plain impedance.
+    family : Trajectory
+        The trajectory family ξ(θ, t) the strategy tracks (and LQR+L learns).
+    theta0 : array_like, shape (m,)
+        The initial parameters θ0.
+    gain : ndarray, shape (n, 2n)
+        The LQR gain K (``lqrl.lqr.lqr``).
+    **options
+        The strategy's own options (e.g. LQR+L's ``rule``, Share's threshold).
+
+    Returns
+    -------
+    Strategy
+        A strategy reset to θ0 at t = 0.
+
+    Raises
+    ------
+    InputError
+        An unknown name, or θ0 or the gain of the wrong size.
+    """
     try:
         cls = STRATEGIES[name]
     except KeyError:

@@ -117,7 +117,26 @@ class Strategy(ABC):
 
     @abstractmethod
     def step(self, t: float, x: np.ndarray, u_h: np.ndarray, dt: float):
-        """One control tick: returns (u_r, desired state)."""
+        """One control tick.
+
+        Parameters
+        ----------
+        t : float
+            The trial's time, s.
+        x : ndarray, shape (2n,)
+            The robot's state [q; q̇], rad and rad/s.
+        u_h : ndarray, shape (n,)
+            The human torque, N·m (as measured: the estimator's, or a torque sensor's).
+        dt : float
+            The control period, s.
+
+        Returns
+        -------
+        u_r : ndarray, shape (n,)
+            The robot torque, N·m (for the gravity-compensated robot, Eq. 1).
+        xi : ndarray, shape (2n,)
+            The desired state the strategy tracked this tick.
+        """
 
     def kernel_state(self) -> KernelState | None:
         """This strategy's kernel and state for a compiled loop
