@@ -55,9 +55,11 @@ class StudyDesk:
             return True
 
     # -- participants -------------------------------------------------------------------------
-    def register(self, code: str) -> None:
+    def register(self, code: str, demographics: dict[str, str | None] | None = None) -> None:
+        """Register a participant with their answers to the protocol's demographics (field ->
+        choice or "prefer not to say"; a field left out was not asked)."""
         with self.lock:
-            self.session.register(code)
+            self.session.register(code, demographics=demographics)
             self.notices.post("")
             self.listeners.event("session_start", "registered", self._who())
 

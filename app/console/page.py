@@ -3,9 +3,10 @@
 A large e-stop on top, always in view (pinned to the top of the panel however far it is
 scrolled, whatever is opened) and pressed by the Escape key too whenever the console's page has
 the focus (``ESTOP_KEY``); under it the live status (loop rate, lateness, the trial's missed
-ticks, the interaction indicator, faults in plain words) and tabs for the session (participant,
-plan and progress, start / abort / redo, questionnaire progress, end of session) and θ against
-θ*. The console's scene shows what the participant sees.
+ticks, the interaction indicator, faults in plain words) and tabs for the session (participant:
+a new one's code and a choice for each of the protocol's demographics, ``NOT_ASKED`` until
+set; plan and progress, start / abort / redo, questionnaire progress, end of session) and θ
+against θ*. The console's scene shows what the participant sees.
 
 The page never shows stale state silently: every status update carries a beat number, and a
 script on the page (``page_script``) puts a red bar over the page when no beat came for
@@ -29,8 +30,11 @@ from viser import _messages
 from app.participant.display import Frame
 from hardware.realtime.status import ControllerStatus, State
 from lqrl.errors import Fault, InputError
+from study.protocol import PREFER_NOT
 
 THETA_NAMES = ("a", "b", "c", "d", "e", "f", "g")
+#: a demographic field's choice before one is made: the field is not stored (not asked)
+NOT_ASKED = "—"
 #: the key that presses the e-stop while the console's page has the focus
 ESTOP_KEY = "Escape"
 #: the page shows that it is stale when no status update came for this long
@@ -266,6 +270,12 @@ class Console:
                 h["pick"] = gui.add_dropdown("Registered", ["—"], initial_value="—")
                 h["open"] = gui.add_button("Open this participant")
                 h["code"] = gui.add_text("New code", "", hint="pseudonymous code, no names")
+                h["demographics"] = {
+                    d.name: gui.add_dropdown(d.label, [NOT_ASKED, *d.choices, PREFER_NOT],
+                                             initial_value=NOT_ASKED,
+                                             hint="asked at registration: leave at "
+                                                  f"{NOT_ASKED} when not asked")
+                    for d in self.desk.protocol.demographics}
                 h["register"] = gui.add_button("Register new participant")
             h["open"].on_click(lambda _e: self._act(self.desk.select, h["pick"].value))
             h["register"].on_click(lambda _e: self._act(self._register))
@@ -304,8 +314,12 @@ class Console:
 
     def _register(self) -> None:
         code = self.h["code"].value.strip()
-        self.desk.register(code)
+        fields = self.h["demographics"]
+        self.desk.register(code, {name: box.value for name, box in fields.items()
+                                  if box.value != NOT_ASKED})
         self.h["code"].value = ""
+        for box in fields.values():
+            box.value = NOT_ASKED
 
     def _act(self, fn, *args) -> None:
         """Run a button's action; a person's mistake, or a fault of the controller or the robot,

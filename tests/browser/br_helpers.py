@@ -283,12 +283,19 @@ def open_page(browser, url: str, timeout: float = PATIENCE):
 _CODES = itertools.count(1)
 
 
-def register(console, code: str | None = None) -> str:
+def register(console, code: str | None = None, choices: dict[str, str] | None = None) -> str:
     """Register a participant from the console and wait until it is theirs; returns the code.
     Without ``code`` a fresh one (the shared ``served`` keeps every earlier test's
-    participants: a code is registered once)."""
+    participants: a code is registered once). ``choices``: a demographic field's label -> the
+    option to pick in its dropdown (the others are left unasked)."""
     code = code or f"B{os.getpid()}x{next(_CODES)}"
     field(console, "New code").fill(code)
+    for label, option in (choices or {}).items():
+        box = console.get_by_role("combobox", name=label, exact=True)
+        box.click()
+        console.get_by_role("option", name=option, exact=True).click()
+        assert wait_until(lambda box=box, option=option: box.input_value() == option,
+                          PATIENCE), f"{label}: {option!r} was not chosen"
     press(console.get_by_role("button", name="Register new participant"))
     console.get_by_text(f"Participant: {code}").wait_for()
     return code
