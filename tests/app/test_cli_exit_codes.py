@@ -1,5 +1,6 @@
 """Exit codes that mean what they say (issue 24.4): the person's mistake is one line and exit 2,
-a fault of the controller process, the robot or the machine one line naming it and exit 1."""
+a fault of the controller process, the robot or the machine one line naming it and exit 1.
+The serve ones run it as a subprocess (slow)."""
 
 from __future__ import annotations
 
@@ -50,6 +51,7 @@ def _serve(tmp_path, *more, patch: str = ""):
         cwd=ROOT, capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow  # serve as a subprocess
 def test_a_controller_that_does_not_start_in_time_is_a_fault_exit_1(tmp_path):
     # the real controller process, given no time to start: what a stuck start-up looks like
     patch = textwrap.dedent("""
@@ -63,6 +65,7 @@ def test_a_controller_that_does_not_start_in_time_is_a_fault_exit_1(tmp_path):
                                 "time"], r.stderr
 
 
+@pytest.mark.slow  # serve as a subprocess
 def test_a_bad_protocol_is_the_persons_mistake_exit_2(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("this is = = not TOML\n")
