@@ -1,7 +1,8 @@
 """The simulated person: how a participant pushes the robot.
 
 - ``models``: the people (ideal, actual, intermittent, realistic, virtual-spring), each a
-  ``Participant`` returning the human torque u_h from what the person sees (x, ξ(θ), ξ(θ*));
+  ``Participant`` returning the human torque u_h from what the person sees (x, ξ(θ), ξ(θ*)),
+  and ``make_participant``, the one place one is made by name ("none", "spring", "realistic");
 - ``population``: ``Traits`` and ``POPULATION``, each trait with its source or reason;
 - ``kernel``: the realistic person's compiled push (``realistic_torque``), tested equal to
   ``models.realistic_push``.

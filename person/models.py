@@ -26,7 +26,7 @@ from person.kernel import (
     Need,
     realistic_torque,
 )
-from person.population import Traits
+from person.population import Traits, population
 
 
 class Participant(ABC):
@@ -293,3 +293,35 @@ class VirtualSpringParticipant(Participant):
         held = ~np.isnan(h)
         pull = self.k * (np.where(held, h, x[:n]) - x[:n]) - self.b * x[n:]
         return np.where(held, np.clip(pull, -self.max_torque, self.max_torque), 0.0)
+
+
+def make_participant(kind: str, *, seed: int, dt: float, person: tuple = ()):
+    """The simulated person by name (serve's controller child and the simulated studies both
+    call it).
+
+    Parameters
+    ----------
+    kind : str
+        "none" (a real person, or nobody: None), "spring" (``VirtualSpringParticipant``, the
+        browser's drag) or "realistic" (``RealisticParticipant``, whose individual differences
+        come from ``seed``).
+    seed : int
+        The realistic person's traits and noise.
+    dt : float
+        The control period, s.
+    person : tuple
+        Changes to the population the realistic person is drawn from, ((trait, (median, σ)),
+        ...) (``person.population.population``; empty: ``POPULATION`` as it is).
+
+    Returns
+    -------
+    Participant or None
+    """
+    if kind == "none":
+        return None
+    if kind == "spring":
+        return VirtualSpringParticipant()
+    if kind == "realistic":
+        traits = Traits.sample(seed, population(dict(person)))
+        return RealisticParticipant(seed, traits=traits, dt=dt)
+    raise InputError(f"unknown participant {kind!r}; choose 'spring', 'realistic' or 'none'")

@@ -2,7 +2,7 @@
 
 Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin, measured as in a
 real session: u_h from the twin's current sense through the Butterworth filter and deadband of
-``hardware.control.estimator`` (``make_robot``); every trial of their plan (familiarisation and
+``hardware.control.estimator`` (``ROBOTS``); every trial of their plan (familiarisation and
 recorded, at the protocol's 1 kHz) runs through the one controller tick
 (``hardware.control.controller.run_trial``, via ``study.session.InProcessRunner``);
 each participant is one Dask task (``run_pool_participant``, on ``study.engine.Engine``), seeded
@@ -28,11 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from hardware.control.trial import FAMILIES, TrialSpec
-from hardware.robots.sim import LinearJoints
-from hardware.robots.twin import OpenWristTwin
+from hardware.robots.factory import make_robot
 from lqrl.errors import InputError
-from person.models import RealisticParticipant
-from person.population import Traits, population
+from person.models import make_participant
+from person.population import population
 from study.answers import Experience, experience, synthetic_answers
 from study.counterbalance import make_plan
 from study.engine import Engine
@@ -59,7 +58,12 @@ def trial_seed(p_seed: int, step: int) -> int:
 # --- one simulated participant: a task (in a worker) ------------------------------------------
 
 
-ROBOTS = ("twin", "linear")
+#: the simulated robots (``hardware.robots.factory.make_robot``) and their options: the OpenWrist
+#: twin (default), measuring u_h as a real session does — the motors' current sense with its
+#: seeded noise, then the protocol's estimator (Butterworth filter and deadband,
+#: ``hardware.control.estimator``, made by the twin's ``make_estimator`` inside the controller)
+#: — or the protocol's linearised plant ("linear", ~3x faster, a perfect torque sensor)
+ROBOTS = {"twin": {"sensor": "current"}, "linear": {}}
 
 
 @dataclass(frozen=True)
@@ -119,26 +123,6 @@ def pool_jobs(protocol: Protocol, participants: int, seed: int, robot: str = "tw
     return jobs
 
 
-def make_participant(p_seed: int, dt: float, person: tuple = ()):
-    """The simulated person of one participant: ``RealisticParticipant``, whose individual
-    differences (delay, stiffness, strength, when they let go, noise) come from the seed, drawn
-    from ``POPULATION`` or from it changed by ``person`` ((trait, (median, σ)), ``PoolJob``)."""
-    pop = population(dict(person))
-    return RealisticParticipant(p_seed, traits=Traits.sample(p_seed, pop), dt=dt)
-
-
-def make_robot(robot: str, plant: tuple, seed: int):
-    """The simulated robot of one trial: the OpenWrist twin (default), measuring u_h as a real
-    session does — the motors' current sense with its seeded noise, then the protocol's
-    estimator (Butterworth filter and deadband, ``hardware.control.estimator``, made by the twin's
-    ``make_estimator`` inside the controller) — or the protocol's linearised plant ("linear",
-    ~3x faster, a perfect torque sensor)."""
-    inertia, damping, dt = plant
-    if robot == "twin":
-        return OpenWristTwin(seed=seed, dt=dt, sensor="current")
-    return LinearJoints(inertia, damping, dt=dt)
-
-
 def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
     """Task: the job's trials, in plan order, through the one controller tick.
 
@@ -148,12 +132,18 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
     trial they had hold of the handle), and ``cpu_s`` (the trial's CPU
     seconds in the worker: what it costs, whatever else the machine runs).
     """
+    inertia, damping, dt = job.plant
     out = []
     for trial in job.trials:
         start = time.process_time()
-        person = make_participant(job.seed, trial.spec.dt, job.person)
-        runner = InProcessRunner(lambda t=trial: make_robot(job.robot, job.plant, t.seed),
-                                 person, seed_for=lambda _spec, t=trial: t.seed)
+        # the person's differences (delay, stiffness, strength, when they let go, noise) come
+        # from the participant's seed, drawn from ``POPULATION`` changed by ``job.person``
+        person = make_participant("realistic", seed=job.seed, dt=trial.spec.dt,
+                                  person=job.person)
+        runner = InProcessRunner(
+            lambda t=trial: make_robot(job.robot, seed=t.seed, dt=dt, options=ROBOTS[job.robot],
+                                       plant=(inertia, damping)),
+            person, seed_for=lambda _spec, t=trial: t.seed)
         runner.start_trial(trial.spec)
         samples = runner.drain()
         strength = float(np.mean(person.traits.strength))

@@ -74,45 +74,19 @@ class LoopConfig:
     parent: int = 0  # the parent's pid: the child stops when it is gone
 
 
-def make_robot(cfg: LoopConfig):
-    if cfg.robot == "twin":
-        from hardware.robots.twin import OpenWristTwin
-
-        return OpenWristTwin(seed=cfg.seed, dt=cfg.period, **cfg.robot_options)
-    if cfg.robot == "openwrist":
-        from hardware.robots.openwrist import OpenWrist
-
-        robot = OpenWrist(**cfg.robot_options)
-        robot.open()
-        if not robot.calibrated:  # no offsets given: find them at the hard stops
-            robot.calibrate()
-        return robot
-    raise InputError(f"unknown robot {cfg.robot!r}; choose 'twin' or 'openwrist'")
-
-
-def make_participant(cfg: LoopConfig):
-    from person.models import RealisticParticipant, VirtualSpringParticipant
-
-    if cfg.participant == "none":
-        return None
-    if cfg.participant == "spring":
-        return VirtualSpringParticipant()
-    if cfg.participant == "realistic":
-        return RealisticParticipant(seed=cfg.seed, dt=cfg.period)
-    raise InputError(
-        f"unknown participant {cfg.participant!r}; choose 'spring', 'realistic' or 'none'")
-
-
 class Loop:
     """The child's loop: one ``Controller.tick`` per period (see the module docstring)."""
 
     def __init__(self, cfg: LoopConfig, conn, status: Status, ring: Ring, timing: Ring):
+        from hardware.robots.factory import make_robot
         from hardware.safety.supervisor import Supervisor
+        from person.models import make_participant
 
         self.cfg, self.conn, self.status, self.ring, self.timing = cfg, conn, status, ring, timing
         self.period = cfg.period
-        self.robot = make_robot(cfg)
-        self.participant = make_participant(cfg)
+        self.robot = make_robot(cfg.robot, seed=cfg.seed, dt=cfg.period,
+                                options=cfg.robot_options)
+        self.participant = make_participant(cfg.participant, seed=cfg.seed, dt=cfg.period)
         self.sup = Supervisor(self.robot, clock=time.monotonic, **cfg.safety_options)
         #: a simulated robot's time pauses over a stall (see the module docstring)
         self.simulated = isinstance(self.robot, SimulatedRobot)

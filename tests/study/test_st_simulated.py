@@ -233,13 +233,17 @@ def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_dea
 
     from hardware.control.controller import run_trial
     from hardware.control.estimator import DEADBAND, HumanTorqueEstimator
+    from hardware.robots.factory import make_robot
     from person.models import RealisticParticipant
     from person.population import Traits
-    from study.simulated import make_robot
+    from study.simulated import ROBOTS
 
     protocol = load_protocol()
-    plant = (protocol.inertia, protocol.damping, protocol.dt)
-    robot = make_robot("twin", plant, 1)
+
+    def twin():  # the simulated study's robot
+        return make_robot("twin", seed=1, dt=protocol.dt, options=ROBOTS["twin"])
+
+    robot = twin()
     assert robot.sensor == "current"
     estimator = robot.make_estimator()
     assert isinstance(estimator, HumanTorqueEstimator)
@@ -248,11 +252,11 @@ def test_a_simulated_study_measures_u_h_through_the_current_sense_filter_and_dea
                                noise_rel=0.0)
     spec = dataclasses.replace(protocol.trial_spec("lqrl", "global"), duration=3.0, ramp=0.5)
     s = run_trial(robot, spec, RealisticParticipant(traits=weak))
-    nobody = run_trial(make_robot("twin", plant, 1), spec, None)
+    nobody = run_trial(twin(), spec, None)
     # a 0.1 N·m push is inside the deadband: measured exactly as no one, nothing learned
     np.testing.assert_array_equal(s["u_h"], nobody["u_h"])
     assert np.all(s["theta"] == s["theta"][0])
-    strong = run_trial(make_robot("twin", plant, 1), spec, RealisticParticipant(seed=4))
+    strong = run_trial(twin(), spec, RealisticParticipant(seed=4))
     assert np.any(strong["theta"][-1] != strong["theta"][0])
 
 
@@ -264,12 +268,13 @@ def test_share_counts_the_time_it_has_ceded_the_robot_as_interaction():
     from analysis.metrics import interaction_time
     from hardware.control.controller import run_trial
     from hardware.control.samples import CEDED
+    from hardware.robots.factory import make_robot
     from person.models import RealisticParticipant
-    from study.simulated import make_robot
+    from study.simulated import ROBOTS
 
     protocol = load_protocol()
     spec = dataclasses.replace(protocol.trial_spec("share", "global"), duration=6.0, ramp=0.5)
-    s = run_trial(make_robot("twin", (protocol.inertia, protocol.damping, protocol.dt), 2),
+    s = run_trial(make_robot("twin", seed=2, dt=protocol.dt, options=ROBOTS["twin"]),
                   spec, RealisticParticipant(seed=5))
     ceded = (s["flags"] & CEDED) != 0
     measured = np.linalg.norm(s["u_h"], axis=1) > protocol.interaction_threshold
