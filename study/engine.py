@@ -30,6 +30,9 @@ worker inside a compiled trial holds the GIL for seconds and distributed's own w
 parent's pipe (``AsyncProcess``) cannot run then; so nothing is left behind (no worker, and
 their semaphores in /dev/shm are then released by their resource trackers). On a cluster
 started elsewhere a task already running finishes on its worker and its result is dropped.
+
+What this needs of distributed beyond its public API (the scheduler's identity, closing the
+nannies, parsing an address) is in ``study.dask_adapter``, with its contract tests.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from concurrent.futures import CancelledError
 from typing import Any
 
 from lqrl.errors import Fault, InputError
+from study import dask_adapter
 
 ADDRESS_VARIABLE = "DASK_SCHEDULER_ADDRESS"
 CONNECT_TIMEOUT = 10.0  # s for a scheduler given by address to answer
@@ -94,16 +98,12 @@ def usable_cores() -> int:
 def check_address(address: str, origin: str | None = "--scheduler") -> str:
     """``address`` if it names a Dask scheduler lqrl-study can connect to, else InputError
     naming ``origin`` (the option or variable it came from) and what is expected."""
-    from distributed.comm.addressing import parse_address, parse_host_port
-    from distributed.security import Security
-
     origin = f"{origin}: " if origin else ""
     expected = f"{origin}expected tcp://HOST:PORT (a Dask scheduler), got {address!r}"
     if not isinstance(address, str) or "://" not in address or not address.isprintable():
         raise InputError(expected)
     try:
-        scheme, location = parse_address(address, strict=True)
-        host, port = parse_host_port(location)
+        scheme, host, port = dask_adapter.split_address(address)
     except (TypeError, ValueError):
         raise InputError(expected) from None
     if scheme not in SCHEMES:
@@ -111,7 +111,7 @@ def check_address(address: str, origin: str | None = "--scheduler") -> str:
                          f"expected tcp://HOST:PORT, got {address!r}")
     if not host or not 0 < port < 65536:
         raise InputError(expected)
-    if scheme == "tls" and Security().get_connection_args("client")["ssl_context"] is None:
+    if scheme == "tls" and not dask_adapter.has_tls():
         raise InputError(f"{origin}{address} needs a TLS configuration (Dask's "
                          "distributed.comm.tls settings: ca-file, client cert and key); "
                          "without one use tcp://")
@@ -226,20 +226,13 @@ class Engine:
         worker processes after ``STOP_GRACE`` s (a plain close waits 4 s for running tasks)."""
         self.client.cancel(self._futures, force=True)
         if self.cluster is not None:
-            nannies = list(self.cluster.workers.values())
-
-            async def close_nannies():  # closing (not killing): a nanny would restart it
-                await asyncio.gather(*(n.close(timeout=STOP_GRACE) for n in nannies),
-                                     return_exceptions=True)
-
-            self.cluster.sync(close_nannies)
+            dask_adapter.close_workers(self.cluster, STOP_GRACE)
         self.close()
 
     def _workers_now(self) -> int | None:
         """How many workers the scheduler has now (None: it did not answer within ``WATCH``)."""
         try:
-            return int(self.client.sync(self.client.scheduler.identity, n_workers=0,
-                                        callback_timeout=WATCH)["n_workers"])
+            return dask_adapter.worker_count(self.client, WATCH)
         except (OSError, TimeoutError, CancelledError, RuntimeError):
             return None
 
@@ -248,7 +241,8 @@ class Engine:
     def info(self) -> dict:
         """``{"scheduler": address, "workers": N}``: the engine a run used, for its report."""
         workers = self.client.scheduler_info()["workers"]
-        return {"scheduler": self.client.scheduler.address, "workers": len(workers)}
+        return {"scheduler": dask_adapter.scheduler_address(self.client),
+                "workers": len(workers)}
 
     def map(self, fn: Callable[[Any], Any], items: Iterable, keys: Iterable | None = None,
             on_done: Callable[[int, int], None] | None = None) -> Iterator[tuple[Any, Any]]:
@@ -352,25 +346,14 @@ def _run_apart(make_coroutine: Callable[[], Any]) -> Any:
 def _probe(address: str) -> None:
     """A Fault unless a Dask scheduler answers at ``address`` within ``CONNECT_TIMEOUT``: one
     connection, one ``identity`` request, its reply, all under one deadline."""
-    from distributed.comm import connect
-    from distributed.security import Security
-
-    async def identity() -> dict:
-        comm = await connect(address, timeout=CONNECT_TIMEOUT,
-                             **Security().get_connection_args("client"))
-        try:
-            await comm.write({"op": "identity", "reply": True})
-            return await comm.read()
-        finally:
-            comm.abort()
-
     try:
-        reply = _run_apart(lambda: asyncio.wait_for(identity(), CONNECT_TIMEOUT))
+        reply = _run_apart(lambda: asyncio.wait_for(
+            dask_adapter.ask_identity(address, CONNECT_TIMEOUT), CONNECT_TIMEOUT))
     except (OSError, TimeoutError) as exc:
         raise Fault(f"cannot reach the Dask scheduler at {address} within "
                     f"{CONNECT_TIMEOUT:.0f} s (is `dask scheduler` running there?)"
                     + (f": {exc}" if str(exc) else "")) from None
     except Exception as exc:  # whatever else a stranger at that port answers with
         raise Fault(f"no Dask scheduler answers at {address}: {type(exc).__name__}") from None
-    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+    if not dask_adapter.is_scheduler(reply):
         raise Fault(f"no Dask scheduler answers at {address} (something else listens there)")

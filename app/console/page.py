@@ -25,9 +25,9 @@ import math
 import threading
 
 import numpy as np
-from viser import _messages
 
 from app.participant.display import Frame
+from app.web import viser_adapter
 from hardware.realtime.status import ControllerStatus, State
 from lqrl.errors import Fault, InputError
 from study.protocol import PREFER_NOT
@@ -249,10 +249,10 @@ class Console:
                                     hint="stop the robot now (safe state)")
         h["estop"].on_click(lambda _e: self._act(self.desk.estop))
         # make the e-stop large: viser buttons have one size, so style this one by its id
-        gui.add_html(f"<style>[id='{h['estop']._impl.uuid}']{{height:4.2em !important;"
+        estop_id = viser_adapter.element_id(h["estop"])
+        gui.add_html(f"<style>[id='{estop_id}']{{height:4.2em !important;"
                      "font-size:1.35em !important;font-weight:700 !important}</style>")
-        client._websock_connection.queue_message(_messages.RunJavascriptMessage(
-            source=page_script(h["estop"]._impl.uuid)))
+        viser_adapter.run_javascript(client, page_script(estop_id))
         h["reenable"] = gui.add_button("Re-enable the robot", color="orange", disabled=True,
                                        hint="leave the safe state (when its cause is gone)")
         h["reenable"].on_click(lambda _e: self._act(self.desk.reenable))

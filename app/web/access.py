@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import hmac
 import http
 import http.cookies
@@ -41,34 +40,31 @@ import secrets
 import socket
 import threading
 import time
-import typing
 from collections.abc import Callable
 from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 
 import msgspec
-from viser import _messages
 
+from app.web import viser_adapter
 from lqrl.errors import InputError
 from study.output_files import CreatedFile
 
 TOKEN_PARAM = "token"
 LOOPBACK_NAMES = frozenset({"127.0.0.1", "localhost"})
 #: the messages viser's client sends (its other message types go from server to client only)
-CLIENT_MESSAGES = frozenset(getattr(_messages, name) for name in (
+CLIENT_MESSAGES = viser_adapter.message_types(
     "ViewerCameraMessage", "TransformControlsUpdateMessage", "TransformControlsDragStartMessage",
     "TransformControlsDragEndMessage", "SceneNodeDragMessage", "SceneNodeClickMessage",
     "ScenePointerMessage", "GuiUpdateMessage", "GuiFormSubmitMessage", "GuiFormDirtyMessage",
     "GuiButtonHoldMessage", "GetRenderResponseMessage", "FileTransferStartUpload",
     "FileTransferPart", "ShareUrlRequest", "ShareUrlDisconnect", "CommandTriggerMessage",
-    "LocalStorageGetItemResponseMessage"))
+    "LocalStorageGetItemResponseMessage")
 #: what the participant page may send: its camera, the twin's drag handle, the questionnaire's
 #: slider values and button (GuiUpdateMessage); nothing that asks the server to do more
-PARTICIPANT_MESSAGES = frozenset({
-    _messages.ViewerCameraMessage, _messages.TransformControlsUpdateMessage,
-    _messages.TransformControlsDragStartMessage, _messages.TransformControlsDragEndMessage,
-    _messages.GuiUpdateMessage,
-})
+PARTICIPANT_MESSAGES = viser_adapter.message_types(
+    "ViewerCameraMessage", "TransformControlsUpdateMessage",
+    "TransformControlsDragStartMessage", "TransformControlsDragEndMessage", "GuiUpdateMessage")
 REPEAT_QUIET_S = 30.0  # the same log line again within this is not printed (a page retrying)
 QUIET_LINES = 1000  # distinct lines remembered for that; older ones are forgotten first
 
@@ -182,19 +178,16 @@ class Access:
     # -- messages ----------------------------------------------------------------------------
     def _check_messages(self, connection, peer: str) -> None:
         """Drop every message of this connection that ``message_problem`` finds wrong."""
-        receive = connection.recv
 
-        async def recv(*args, **kwargs):
-            while True:
-                raw = await receive(*args, **kwargs)
-                problem = message_problem(raw, self.accepted)
-                if problem is None:
-                    return raw
+        def drop(raw) -> bool:
+            problem = message_problem(raw, self.accepted)
+            if problem is not None:
                 self.log(f"{self.label}: dropped a message from {peer}: {problem}")
+            return problem is not None
 
-        connection.recv = recv
+        viser_adapter.drop_incoming(connection, drop)
 
-    def guard_handlers(self, websock_server) -> None:
+    def guard_handlers(self, server) -> None:
         """An error in handling a well-formed message (say a slider value that is not a
         number) is one log line, for the server's handlers and each client's."""
 
@@ -207,12 +200,7 @@ class Access:
                              f"{client_id}: {type(exc).__name__}: {exc}")
             return guarded
 
-        websock_server._handle_incoming_message = guard(websock_server._handle_incoming_message)
-
-        def on_connect(connection):
-            connection._handle_incoming_message = guard(connection._handle_incoming_message)
-
-        websock_server.on_client_connect(on_connect)
+        viser_adapter.wrap_message_handlers(server, guard)
 
 
 def _is_upgrade(request) -> bool:
@@ -224,28 +212,13 @@ def _peer(connection) -> str:
     return str(address[0]) if address else "?"
 
 
-_SERVING = threading.Lock()
-
-
 @contextlib.contextmanager
 def serving(access: Access):
     """While a viser server starts inside this block, its websockets server takes
-    ``access.wrap`` as ``process_request`` (viser builds that server inside its own thread and
-    offers no parameter for it). Raises RuntimeError afterwards if the hook was not taken:
-    never serve unprotected."""
-    import websockets.asyncio.server as ws_server
-
-    with _SERVING:
-        original = ws_server.serve
-
-        def serve(*args, process_request=None, **kwargs):
-            return original(*args, process_request=access.wrap(process_request), **kwargs)
-
-        ws_server.serve = serve
-        try:
-            yield
-        finally:
-            ws_server.serve = original
+    ``access.wrap`` as ``process_request`` (``viser_adapter.process_request_hook``). Raises
+    RuntimeError afterwards if the hook was not taken: never serve unprotected."""
+    with viser_adapter.process_request_hook(access.wrap):
+        yield
     if not access.installed:
         raise RuntimeError(f"the {access.label}'s access check was not installed (a viser "
                            "version that builds its server differently?); not serving")
@@ -264,12 +237,12 @@ def message_problem(raw, accepted: frozenset[type]) -> str | None:
     if not isinstance(mapping, dict) or not isinstance(mapping.get("type"), str):
         return "no message type"
     name = mapping["type"]
-    cls = _messages.Message._subclass_from_type_string().get(name)
+    cls = viser_adapter.message_class(name)
     if cls is None:
         return f"unknown message type {name[:60]!r}"
     if cls not in accepted:
         return f"{name} is not accepted from this page"
-    fields = _fields(cls)
+    fields = viser_adapter.message_fields(cls)
     extra = set(mapping) - set(fields) - {"type"}
     if extra:
         return f"{name} with unknown field {sorted(extra)[0][:60]!r}"
@@ -284,18 +257,9 @@ def message_problem(raw, accepted: frozenset[type]) -> str | None:
             return f"{name}.{field}: {exc}"
     if not _finite(mapping):
         return f"{name} with a number that is not finite"
-    if cls is _messages.GuiUpdateMessage and set(mapping["updates"]) != {"value"}:
+    if name == "GuiUpdateMessage" and set(mapping["updates"]) != {"value"}:
         return "GuiUpdateMessage may only set a value"
     return None
-
-
-@functools.cache
-def _fields(cls) -> dict[str, tuple[object, bool]]:
-    """{field: (type, required)} of a message class's fields a client may send."""
-    hints = typing.get_type_hints(cls)
-    return {f.name: (hints[f.name], f.default is dataclasses.MISSING
-                     and f.default_factory is dataclasses.MISSING)
-            for f in dataclasses.fields(cls) if f.init}
 
 
 def _finite(value) -> bool:

@@ -14,7 +14,9 @@ message queued from any thread, sets its ``asyncio.Event`` directly and then onc
 runs in the instant between the sender's ``Event.wait()`` finding the flag clear and adding its
 waiter, the flag is set with nobody woken, the threadsafe ``set`` is then a no-op, and that
 page's sender sleeps forever while messages pile up — the console froze silently (issue 23:
-6,167 messages queued, 4,225 sent, the event set while the sender waited).
+6,167 messages queued, 4,225 sent, the event set while the sender waited). What this takes of
+viser's internals (its buffers, their events and cursors, its connections) goes through
+``app.web.viser_adapter``.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from collections.abc import Callable
 
 import viser
 
+from app.web import viser_adapter
 from app.web.access import Access, serving
 from lqrl.errors import InputError
 
@@ -63,12 +66,7 @@ def lock_share_tunnel(server: viser.ViserServer) -> None:
     Hiding the button is not enough: any client can send the request message, so its handler
     is removed and ``request_share_url`` made a no-op.
     """
-    from viser import _messages
-
-    ws = server._websock_server
-    for msg in (_messages.ShareUrlRequest, _messages.ShareUrlDisconnect):
-        with contextlib.suppress(AssertionError, KeyError, ValueError):
-            ws.unregister_handler(msg)
+    viser_adapter.drop_handlers(server, "ShareUrlRequest", "ShareUrlDisconnect")
     server.request_share_url = lambda *a, **k: None  # type: ignore[method-assign]
 
 
@@ -93,32 +91,10 @@ class LoopEvent(asyncio.Event):
             self._owner.call_soon_threadsafe(functools.partial(asyncio.Event.set, self))
 
 
-def _use_loop_event(buffer) -> None:
-    """Give a viser message buffer a ``LoopEvent`` (on its loop's thread, before or while its
-    sender waits: a sender waiting on the old event is woken and waits on the new one)."""
-    old = buffer.message_event
-    if isinstance(old, LoopEvent):
-        return
-    new = LoopEvent(buffer.event_loop)
-    if old.is_set():
-        new.set()
-    buffer.message_event = new
-    old.set()
-
-
 def make_thread_safe(server: viser.ViserServer) -> None:
     """Every message buffer of ``server`` (its broadcast buffer now, each page's as it connects)
     gets a ``LoopEvent``: GUI and scene updates may then come from any of the app's threads."""
-    ws = server._websock_server
-    loop = ws._background_event_loop
-
-    async def broadcast() -> None:
-        _use_loop_event(ws._broadcast_buffer)
-
-    asyncio.run_coroutine_threadsafe(broadcast(), loop).result(timeout=30)
-    # a websocket-level callback runs on the loop, after the page's buffer is made and before
-    # its sender starts
-    ws.on_client_connect(lambda connection: _use_loop_event(connection._state.message_buffer))
+    viser_adapter.use_event_class(server, LoopEvent)
 
 
 #: what is queued for a page and not taken for this long is late: the page shows stale state
@@ -142,8 +118,8 @@ class SendWatch:
     PERIOD_S = 0.5
 
     def __init__(self, server: viser.ViserServer, label: str, log: Callable[[str], None]):
-        self._ws = server._websock_server
-        self._loop = self._ws._background_event_loop
+        self._server = server
+        self._loop = viser_adapter.event_loop(server)
         self.label = label
         self.log = log
         self.late = self.dropped = 0
@@ -166,22 +142,17 @@ class SendWatch:
         if not self._stopped:
             self._handle = self._loop.call_later(self.PERIOD_S, self._check)
 
-    def _buffers(self):
-        broadcast = self._ws._broadcast_buffer
-        for client_id, state in list(self._ws._client_state_from_id.items()):
-            yield client_id, "own", state.message_buffer
-            yield client_id, "broadcast", broadcast
-
     def _check(self) -> None:
         now = time.monotonic()
         seen = set()
-        for client_id, kind, buffer in self._buffers():
+        for client_id, kind, buffer in viser_adapter.page_buffers(self._server):
             key = (client_id, kind)
-            cursor = buffer.generator_cursors.get(client_id)
-            if cursor is None or buffer.done:
+            cursor = viser_adapter.taken(buffer, client_id)
+            if cursor is None:
                 continue
             seen.add(key)
-            pending = buffer.message_counter - 1 > cursor
+            last = viser_adapter.queued(buffer)
+            pending = last > cursor
             last_cursor, since = self._since.get(key, (cursor, now))
             if cursor != last_cursor or not pending:
                 since = now
@@ -195,19 +166,14 @@ class SendWatch:
                 self._woken[key] = now
                 self.late += 1
                 self.log(f"{self.label}: page {client_id} got nothing for {now - since:.1f} s "
-                         f"with {buffer.message_counter - 1 - cursor} updates waiting; "
-                         "waking its sender")
-                event = buffer.message_event
-                event.clear()
-                event.set()
+                         f"with {last - cursor} updates waiting; waking its sender")
+                viser_adapter.wake_sender(buffer)
             elif now - self._woken[key] > DROP_S:
                 del self._woken[key]
                 self.dropped += 1
                 self.log(f"{self.label}: page {client_id} still takes nothing; closing its "
                          "connection (the page reconnects and gets the current state)")
-                connection = self._ws._live_connections.get(client_id)
-                if connection is not None:
-                    self._loop.create_task(connection.close())
+                viser_adapter.close_page(self._server, client_id)
         for key in set(self._since) - seen:
             self._since.pop(key, None)
             self._woken.pop(key, None)
@@ -221,7 +187,7 @@ def bind(host: str, port: int, flag: str, *, label: str, access: Access) -> vise
     # redirected: viser's own banner (serve prints its own addresses)
     with contextlib.redirect_stdout(io.StringIO()), serving(access):
         server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
-    access.guard_handlers(server._websock_server)
+    access.guard_handlers(server)
     if server.get_port() != port:  # taken between the check and the bind: viser moved
         server.stop()
         raise InputError(f"port {port} on {host} was taken while starting; choose another "

@@ -217,6 +217,17 @@ def become_client(ws) -> bytes:
     return first
 
 
+def decode(frame: bytes) -> list[dict]:
+    """The messages of one viser websocket frame (two lengths, zstd-compressed msgpack)."""
+    import msgspec
+    import zstandard
+
+    inner = int.from_bytes(frame[:8], "little")
+    size = int.from_bytes(frame[8:16], "little")
+    body = zstandard.ZstdDecompressor().decompress(frame[16:16 + size], max_output_size=inner)
+    return msgspec.msgpack.decode(body)["messages"]
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago (bound to port 0, then released)."""
     with socket.socket() as s:

@@ -34,8 +34,9 @@ from app_helpers import (
 from websockets.exceptions import InvalidStatus
 
 from app.cli.serve import Served
-from app.web.access import CLIENT_MESSAGES, _fields, console_access, participant_access
+from app.web.access import CLIENT_MESSAGES, console_access, participant_access
 from app.web.servers import bind
+from app.web.viser_adapter import message_fields
 
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "a-test-token"
@@ -133,7 +134,7 @@ def test_the_console_drops_what_only_a_server_sends_and_checks_every_client_mess
     assert console.logs == ["console: dropped a message from 127.0.0.1: RunJavascriptMessage is "
                             "not accepted from this page"]
     for cls in CLIENT_MESSAGES:  # every type a page may send has fields that can be checked
-        for hint, _ in _fields(cls).values():
+        for hint, _ in message_fields(cls).values():
             assert _checkable(msgspec.inspect.type_info(hint)), (cls, hint)
 
 

@@ -20,10 +20,8 @@ import sys
 import threading
 import time
 
-import msgspec
 import pytest
-import zstandard
-from app_helpers import become_client, free_port, raw_page
+from app_helpers import become_client, decode, free_port, raw_page
 
 from app.web.access import console_access
 from app.web.servers import STALE_S, bind
@@ -32,14 +30,6 @@ STRESS_S = float(os.environ.get("LQRL_STRESS_S", "10"))
 #: an update not on the page this long after it was queued is lost (the lost wake-up is
 #: forever); the app's own watchdog notices at STALE_S, which the stress test also checks
 LOST_S = 8.0
-
-
-def decode(frame: bytes) -> list[dict]:
-    """The messages of one viser websocket frame (two lengths, zstd-compressed msgpack)."""
-    inner = int.from_bytes(frame[:8], "little")
-    size = int.from_bytes(frame[8:16], "little")
-    body = zstandard.ZstdDecompressor().decompress(frame[16:16 + size], max_output_size=inner)
-    return msgspec.msgpack.decode(body)["messages"]
 
 
 class Page:
