@@ -46,6 +46,11 @@ FLAGS = [
     "--disable-component-update", "--disable-sync", "--no-first-run",
 ]
 ROOT = Path(__file__).resolve().parents[2]
+#: the pages' size: a laptop's window, wide enough for viser's desktop layout (the panel beside
+#: the scene). Software WebGL draws every frame on the CPU, so the pixels cost: with a console
+#: and a participant page open and idle, Chromium took 72 % of a core at 1280 x 800 and 35 %
+#: at 1024 x 640 (measured here, 2-vCPU VM), CPU the 1 kHz loop and the other tests need
+VIEWPORT = {"width": 1024, "height": 640}
 #: s, the longest any one wait of these tests may take: what the page or serve is waited for
 #: comes in well under a second on a quiet machine, but a GUI round trip took over 60 s with
 #: the 2 shared cores at a load of 25-30 (several engineers' tests, each 1 kHz loop spinning)
@@ -80,7 +85,7 @@ def browser():
         with sync_playwright() as pw:
             context = pw.chromium.launch_persistent_context(
                 profile, executable_path=CHROMIUM, headless=True, args=FLAGS,
-                viewport={"width": 1280, "height": 800},
+                viewport=VIEWPORT,
             )
             context.set_default_timeout(PATIENCE * 1000)  # every Playwright wait
             try:
