@@ -148,7 +148,7 @@ def fault_text(raw: np.ndarray) -> str | None:
     return data[: data.index(0) if 0 in data else len(data)].decode("utf-8", "replace") or None
 
 
-@dataclasses.dataclass(frozen=True, slots=True)
+@dataclasses.dataclass(frozen=True, slots=True, eq=False)  # not compared: it holds arrays
 class ControllerStatus:
     """The controller's status as a runner reports it (``ControllerProcess.status()``, the
     in-process runner's, the app's tee): read by the app and the session manager a few tens of
