@@ -190,7 +190,8 @@ class Console:
     Its buttons call ``desk`` (app.console.desk.StudyDesk); what it shows comes from ``model``
     (app.console.model.ConsoleModel); ``presence`` (app.console.presence.ConsolePresence) says
     which tab has the controls; ``show_learned(on)`` is the participant side's switch for the
-    learned trajectory; ``review`` (app.console.review_view.ReviewView), when given, is the Review tab.
+    learned trajectory; ``review`` (app.console.review_view.ReviewView), when given, is the Review
+    tab.
     """
 
     def __init__(self, server, *, desk, model, presence, show_learned, review=None,
