@@ -10,7 +10,7 @@ Where things are:
 - ``stats``: Section 7.5's tests, tidy DataFrames in and out (pingouin);
 - ``pipeline``: the whole study's analysis (``analyze`` -> ``StudyResults``), Fig. 7's curves;
 - ``figures``, ``report``: Fig. 7, Fig. 8, Table 1 and the report folder (results.json);
-- ``simulations``, ``simulation_figures``: Section 6's summaries, tables and figures;
-- ``power``, ``power_anova``, ``power_output``: the power analysis;
+- ``section6``: Section 6's summaries, tables and figures (``summary``, ``figures``);
+- ``power``: the power analysis (``estimate``, ``anova``, ``output``);
 - ``labels``: how things are named for people.
 """

@@ -7,7 +7,7 @@ R is not installed here, so Superpower is not re-run).
 
 Measured: the whole command end to end in a fresh process (start-up, imports, 5000 datasets
 and every test analyze reports on each, the outputs), the in-process seconds per dataset of
-``analysis.power.power_analysis``, and for scale the seconds per dataset of running
+``analysis.power.estimate.power_analysis``, and for scale the seconds per dataset of running
 ``analysis.stats.analyze_measure`` (pingouin) once per dataset. ``--write`` records the result
 in benchmarks/results/power.md.
 """
@@ -54,8 +54,7 @@ def end_to_end(design: Path, out: Path) -> tuple[float, float]:
 
 def per_dataset(design: Path, runs: int) -> list[float]:
     """In-process seconds per dataset of power_analysis (imports done), ``runs`` times."""
-    from analysis import power
-
+    from analysis.power import estimate as power
     source = power.design_source(design)
     out = []
     for seed in range(runs):
@@ -69,8 +68,8 @@ def pingouin_per_dataset(design: Path, k: int = 20) -> float:
     import numpy as np
     import pandas as pd
 
-    from analysis import power, stats
-
+    from analysis import stats
+    from analysis.power import estimate as power
     source = power.design_source(design)
     Y = source.draw(np.random.default_rng(0), k, 12)["cost"]
     frames = [pd.DataFrame([{"participant": i, "task": t, "strategy": s, "cost": Y[j, i, a, b]}

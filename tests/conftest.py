@@ -56,7 +56,7 @@ def pytest_collection_modifyitems(items):
 DASK = str(Path(sys.executable).with_name("dask"))
 #: modules imported on the shared cluster's workers once, before the first test uses them (what
 #: the first task on a fresh worker would otherwise import: ~7 s of every local cluster's start)
-WARM = ("study.simulated", "analysis.power", "hardware.control.compiled_tick")
+WARM = ("study.simulated", "analysis.power.estimate", "hardware.control.compiled_tick")
 
 
 @pytest.fixture(scope="session")

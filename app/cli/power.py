@@ -48,8 +48,8 @@ def _out_dir(args) -> Path:
 
 
 def _table(res: dict, measure: str) -> Table:
-    from analysis import labels, power_output
-
+    from analysis import labels
+    from analysis.power import output as power_output
     t = Table(title=f"{labels.MEASURE.get(measure, measure)}: power (± Monte Carlo SE) by N",
               title_justify="left", show_edge=False, pad_edge=False)
     t.add_column("test", justify="left", no_wrap=True)
@@ -93,8 +93,8 @@ def _engine(args):
 
 def run(args) -> int:
     _check_flags(args)
-    from analysis import power, power_output
-
+    from analysis.power import estimate as power
+    from analysis.power import output as power_output
     power.check_settings(args.participants, args.sims, args.alpha, args.target,
                          args.correction)
     out = _out_dir(args)

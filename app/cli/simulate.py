@@ -1,6 +1,6 @@
 """``lqrl-study simulate best-case|observation-model|hypothesis-space``: the paper's Section 6.
 
-Runs the scenario and summarises it (``analysis.simulations``), writes its figures (PNG), table
+Runs the scenario and summarises it (``analysis.section6.summary``), writes its figures (PNG), table
 (CSV) and summary (JSON) to the output folder (default data/simulations/), and prints the table,
 or with ``--json`` only one JSON object.
 """
@@ -11,9 +11,9 @@ import json
 
 import pandas as pd
 
-from analysis import simulations
 from analysis.figures import render
-from analysis.simulations import FIGURES
+from analysis.section6 import summary as simulations
+from analysis.section6.summary import FIGURES
 from study.output_files import OutputFolder
 
 

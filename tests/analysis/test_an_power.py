@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from an_synthetic import write_study
 
-from analysis import power
 from analysis.load import load_study
+from analysis.power import estimate as power
 from lqrl.errors import InputError
 
 

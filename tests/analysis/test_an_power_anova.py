@@ -7,8 +7,9 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from analysis import power, stats
-from analysis.power_anova import holm, measure_tests
+from analysis import stats
+from analysis.power import estimate as power
+from analysis.power.anova import holm, measure_tests
 
 STRATEGIES = ["lqrl", "share", "deform"]
 TASKS = ["global", "local", "timing"]
@@ -117,7 +118,7 @@ def _cs_design(means, sd=1.0, r=0.5):
 
 def _exact_f_power(means, sd, r, n, effect, alpha=0.05):
     """Noncentral F under compound symmetry: λ = N ‖C μ‖² / (σ² (1 − ρ))."""
-    from analysis.power_anova import contrasts
+    from analysis.power.anova import contrasts
 
     cs, ct = contrasts(3), contrasts(3)
     C = {"strategy": np.kron(np.full((1, 3), 3 ** -0.5), cs),

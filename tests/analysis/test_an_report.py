@@ -206,7 +206,6 @@ def test_fig8_marks_exactly_the_significant_pairs(study_dir):
 
 def test_parallel_and_serial_measures_agree(study_dir, monkeypatch):
     from analysis import load
-
     parallel = load_study(study_dir).trials  # 45 trials: over the worker processes
     monkeypatch.setattr(load, "PARALLEL_FROM", 10_000)
     serial = load_study(study_dir).trials

@@ -1,4 +1,4 @@
-"""Section 6's summaries (analysis.simulations) on runs whose numbers are known."""
+"""Section 6's summaries (analysis.section6.summary) on runs whose numbers are known."""
 
 from types import SimpleNamespace
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from an_synthetic import synthetic_samples
 
-from analysis import cost, simulations
+from analysis import cost
+from analysis.section6 import summary as simulations
 from study.scenarios.common import Q_ARM, R_ARM
 
 

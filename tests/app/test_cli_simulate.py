@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from analysis import simulations
+from analysis.section6 import summary as simulations
 from app.cli import main as cli
 from lqrl.errors import InputError
 from study.scenarios import best_case, hypothesis_space

@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from analysis.power import design_source
+from analysis.power.estimate import design_source
 from hardware.control.trial import build_strategy
 from hardware.robots.wrist_model import WristModel
 from lqrl.errors import InputError

@@ -126,7 +126,7 @@ def simulate(scenario: str, seed: int = 0, **small) -> tuple[pd.DataFrame, dict]
     """Run ``scenario``; returns (its summary, its figures by file stem). ``small`` shortens
     runs (tests): best-case ``duration``; observation-model ``people``; hypothesis-space
     ``weights``."""
-    from analysis import simulation_figures as figures  # matplotlib: only when drawing
+    from analysis.section6 import figures  # matplotlib: only when drawing
 
     if scenario == "best-case":
         runs = best_case.run(seed=seed, **small)

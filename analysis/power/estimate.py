@@ -2,7 +2,7 @@
 
 For each number of participants N, ``sims`` datasets are drawn from a source of effects and
 every test that ``lqrl-study analyze`` reports is run on each of them by the vectorised code of
-``analysis.power_anova`` (tested equal to ``analysis.stats``); a test's power is the fraction of
+``analysis.power.anova`` (tested equal to ``analysis.stats``); a test's power is the fraction of
 datasets in which ``analyze`` would report it significant, with its Monte Carlo standard error
 √(p̂ (1 − p̂) / K).
 
@@ -45,7 +45,7 @@ from pydantic import AfterValidator, Field, ValidationInfo, model_validator
 
 from analysis import metrics, stats
 from analysis.pipeline import ANOVA_MEASURES
-from analysis.power_anova import MeasureTests, measure_tests
+from analysis.power.anova import MeasureTests, measure_tests
 from lqrl import config
 from lqrl.config import Refused, Table, either, shown
 from lqrl.errors import InputError

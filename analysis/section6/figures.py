@@ -1,5 +1,5 @@
 """Section 6's figures, from the scenarios' runs (``study.scenarios``) and their summaries
-(``analysis.simulations``): the paper's style, one panel per quantity, strategies by colour.
+(``analysis.section6.summary``): the paper's style, one panel per quantity, strategies by colour.
 
 Angles are the 2-DoF arm's joint angles (rad); hand positions come from its forward kinematics
 (``hardware.robots.arm.PlanarArm``, the arm the scenarios simulate).
