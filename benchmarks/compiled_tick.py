@@ -1,6 +1,6 @@
-"""Issue 25's A/B: the compiled trial loop (``hardware.control.compiled_tick``) against a checkout
-of the
-code before it (the Python tick), in one run, alternating, on the same machine.
+"""A/B of simulated studies: this checkout against another (issue 25: the compiled trial loop,
+``hardware.control.compiled_tick``, against the code before it, the Python tick; any change
+against the commit before it), in one run, alternating, on the same machine.
 
     git -C . worktree add ../ab-base <commit before the compiled loop>
     .venv/bin/python -m benchmarks.compiled_tick --base ../ab-base [--runs 2] [--write]
@@ -60,12 +60,18 @@ def _python(tree: Path, *args: str) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _cli_module(tree: Path) -> str:
+    """The command line's module in ``tree``: app/cli/main.py since the rooms by job, app/cli.py
+    before (an A/B against an older checkout runs that one)."""
+    return "app.cli.main" if (tree / "app" / "cli" / "main.py").exists() else "app.cli"
+
+
 def study(tree: Path, data: Path) -> dict:
     """One simulated study by ``tree``'s code into ``data`` (emptied first)."""
     shutil.rmtree(data, ignore_errors=True)
     data.mkdir(parents=True)
     start = time.perf_counter()
-    report = _python(tree, "-m", "app.cli.main", *STUDY, "--data", str(data))
+    report = _python(tree, "-m", _cli_module(tree), *STUDY, "--data", str(data))
     return report | {"end_to_end_s": time.perf_counter() - start}
 
 
@@ -77,7 +83,7 @@ def same_trials(a: Path, b: Path) -> tuple[int, int]:
     """(trials whose samples are the same bit for bit, trials) of two study files."""
     from study.store import Store
 
-    with Store(a) as sa, Store(b) as sb:
+    with Store(a, readonly=True) as sa, Store(b, readonly=True) as sb:
         ta, tb = sa.trials(), sb.trials()
         assert len(ta) == len(tb), "the studies hold different numbers of trials"
         same = sum(sa.samples(int(i)).tobytes() == sb.samples(int(j)).tobytes()
