@@ -4,6 +4,7 @@ nanny, as ``study.engine`` starts them). A failure names the adapter: an upgrade
 what it relies on."""
 
 import asyncio
+import concurrent.futures
 import logging
 import time
 
@@ -48,7 +49,11 @@ def cluster():
 def test_a_scheduler_answers_identity_and_counts_its_workers(cluster):
     cluster, client = cluster
     address = cluster.scheduler_address
-    reply = asyncio.run(asyncio.wait_for(dask_adapter.ask_identity(address, 10.0), 10.0))
+    # on a thread of its own: this test's thread may hold a running loop (Playwright's sync API
+    # leaves one set after a browser test in the same xdist worker), where asyncio.run refuses
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        reply = pool.submit(asyncio.run, asyncio.wait_for(
+            dask_adapter.ask_identity(address, 10.0), 10.0)).result()
     relied(dask_adapter.is_scheduler(reply),
            "comm.connect and the identity op: a dict whose type is 'Scheduler'")
     relied(not dask_adapter.is_scheduler({"type": "Worker"}), "the identity reply's type")
