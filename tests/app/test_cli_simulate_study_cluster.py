@@ -68,10 +68,16 @@ def test_a_caller_with_a_running_event_loop_reaches_the_cluster(cluster, tiny_to
     and connects: asyncio.run would refuse there."""
     import asyncio
 
-    async def cell() -> int:
-        return main(["simulate", "study", "--participants", "1", "--seed", "5", "--json",
-                     "--protocol", str(tiny_toml), "--data", str(tmp_path),
-                     "--scheduler", cluster])
+    argv = ["simulate", "study", "--participants", "1", "--seed", "5", "--json",
+            "--protocol", str(tiny_toml), "--data", str(tmp_path), "--scheduler", cluster]
 
-    assert asyncio.run(cell()) == 0
+    async def cell() -> int:
+        return main(argv)
+
+    try:  # a browser test before this one in the same xdist worker left its loop running here
+        asyncio.get_running_loop()
+        code = main(argv)  # the same condition already (main must run on the main thread)
+    except RuntimeError:
+        code = asyncio.run(cell())
+    assert code == 0
     assert json.loads(capsys.readouterr().out)["engine"] == {"scheduler": cluster, "workers": 2}
