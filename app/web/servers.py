@@ -197,4 +197,13 @@ def bind(host: str, port: int, flag: str, *, label: str, access: Access) -> vise
     server.send_watch = SendWatch(server, access.label, access.log)  # type: ignore[attr-defined]
     server.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large")
     server.gui.main_panel.dock_right()
+    # the pages draw flat plots (lines, dots, labels seen from above): lit by the plain
+    # default lights, with no shadows and no image-based lighting. viser's default HDRI
+    # environment map is prefiltered on the page's GPU after each load; in a software-rendered
+    # browser (a lab PC without a GPU, CI) that blocked the page's main thread for ~7.5 s, every
+    # click and update waiting behind it (measured: 0.01 s page round trips without it)
+    server.scene.configure_environment_map(hdri=None)
+    server.scene.configure_default_lights(enabled=False)
+    server.scene.add_light_ambient("/lights/ambient", intensity=1.2)
+    server.scene.add_light_directional("/lights/key", intensity=2.0, position=(0.0, 0.0, 3.0))
     return server

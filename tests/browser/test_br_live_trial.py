@@ -256,8 +256,13 @@ def test_a_drag_on_the_handle_changes_theta_under_lqrl(browser, served_live):
     samples, theta0 = _samples(served_live, trial_id)
     pushed = (samples["flags"] & INTERACTING) != 0
     assert pushed.any(), "the drag did not push the robot"
-    first_push = np.argmax(pushed)
-    assert np.allclose(samples["theta"][:first_push], theta0), "θ moved before any push"
+    # θ̇ = α (∂ξ/∂θ)ᵀ Λ u_h: no tick without a push moves θ. Checked tick by tick on the
+    # estimator's u_h, not on the INTERACTING flag: a push that grows through the soft
+    # deadband is learned from before ‖u_h‖ reaches the interaction threshold
+    theta, still = samples["theta"], np.all(samples["u_h"] == 0.0, axis=1)
+    assert np.array_equal(theta[0], theta0) or not still[0], "θ moved before any push"
+    assert np.array_equal(theta[1:][still[1:]], theta[:-1][still[1:]]), \
+        "θ moved on a tick without a push"
     assert samples["u_h"][pushed, 0].mean() > 0, "dragging right should pull PS positive"
     # the PS arrow alone pushes PS alone (issue 23, item 3): FE and RU get no push
     with Store(served_live.data / "lqrl-study.sqlite") as store:
