@@ -30,7 +30,7 @@ SLOW_MODULES = {
     # whole commands on a simulated study (a Dask cluster, analyze's statistics and figures,
     # serve or the CLI as a subprocess, the BIDS validator): 5-45 s a module
     "study/test_st_output_files.py", "study/test_st_engine_faults.py",
-    "app/test_cli_export_bids.py", "app/test_cli_data_folder.py",
+    "app/test_cli_export_bids.py", "app/test_cli_analyze_bids.py", "app/test_cli_data_folder.py",
     "analysis/test_an_report.py", "analysis/test_an_report_polish.py",
     "analysis/test_an_damaged.py", "analysis/test_an_paper_findings.py",
 }

@@ -42,6 +42,12 @@ def short_protocol(folder: Path, *, strategies=("lqrl",), duration=1.0, ramp=0.2
     return path
 
 
+#: s, the bound of a wait for something that is expected to happen: it comes in well under a
+#: second on a quiet machine, and the wait ends as soon as it does; the bound is only for a
+#: machine loaded past what anyone runs tests on (issue 22: 3-20 s bounds were missed under load)
+PATIENCE = 120.0
+
+
 def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:
     """Whether ``predicate()`` became true within ``timeout`` s (checked every ``interval``)."""
     deadline = time.monotonic() + timeout

@@ -23,6 +23,7 @@ import msgspec
 import msgspec.inspect
 import pytest
 from app_helpers import (
+    PATIENCE,
     ThreadProcess,
     become_client,
     free_port,
@@ -121,7 +122,7 @@ def test_the_console_page_with_its_token_gets_gui_messages_and_can_press(console
     with raw_page(console.port, **kw) as ws:
         become_client(ws)
         console.press(ws)
-        assert wait_for(lambda: console.pressed == 1, 10)
+        assert wait_for(lambda: console.pressed == 1, PATIENCE)
     assert console.logs == []
 
 
@@ -130,7 +131,7 @@ def test_the_console_drops_what_only_a_server_sends_and_checks_every_client_mess
         become_client(ws)
         send(ws, {"type": "RunJavascriptMessage", "source": "alert(1)"})
         console.press(ws)
-        assert wait_for(lambda: console.pressed == 1, 10)
+        assert wait_for(lambda: console.pressed == 1, PATIENCE)
     assert console.logs == ["console: dropped a message from 127.0.0.1: RunJavascriptMessage is "
                             "not accepted from this page"]
     for cls in CLIENT_MESSAGES:  # every type a page may send has fields that can be checked
@@ -207,7 +208,7 @@ def test_the_display_needs_no_token_but_refuses_foreign_origins_and_hosts(displa
     with raw_page(display.port, origin=display.origin) as ws:
         become_client(ws)
         send(ws, display.drag([0.1, 0.2, 0.0]))
-        assert wait_for(lambda: display.moves == [(0.1, 0.2, 0.0)], 10)
+        assert wait_for(lambda: display.moves == [(0.1, 0.2, 0.0)], PATIENCE)
 
 
 def test_junk_from_the_participant_page_is_dropped_with_one_line_and_never_reaches_a_handler(
@@ -232,7 +233,7 @@ def test_junk_from_the_participant_page_is_dropped_with_one_line_and_never_reach
         ws.send(b"\xc1 not msgpack")
         ws.send("a text frame")
         send(ws, display.drag([0.3, 0.1, 0.0]))  # the connection survives the junk
-        assert wait_for(lambda: display.moves == [(0.3, 0.1, 0.0)], 10), display.logs
+        assert wait_for(lambda: display.moves == [(0.3, 0.1, 0.0)], PATIENCE), display.logs
     assert len(display.logs) == len(junk) + 2
     for line, (_, why) in zip(display.logs, junk, strict=False):
         assert line.startswith("participant display: dropped a message from 127.0.0.1: ")
@@ -246,9 +247,9 @@ def test_an_error_handling_a_well_formed_message_is_one_log_line(display):
         become_client(ws)
         send(ws, {"type": "GuiUpdateMessage", "uuid": display.slider._impl.uuid,
                   "updates": {"value": "seven"}})  # viser casts it with int(): ValueError
-        assert wait_for(lambda: display.logs, 10)
+        assert wait_for(lambda: display.logs, PATIENCE)
         send(ws, display.drag([0.2, 0.2, 0.0]))
-        assert wait_for(lambda: display.moves == [(0.2, 0.2, 0.0)], 10)
+        assert wait_for(lambda: display.moves == [(0.2, 0.2, 0.0)], PATIENCE)
     assert display.logs == ["participant display: dropped a GuiUpdateMessage from client 0: "
                             "ValueError: invalid literal for int() with base 10: 'seven'"]
 
@@ -279,10 +280,10 @@ def test_a_foreign_page_cannot_register_a_participant_or_press_the_estop_of_serv
         # the console's own page (the printed URL) has every control: e-stop pressed
         with raw_page(port, origin=origin, query=f"?token={served.token}") as ws:
             become_client(ws)
-            assert wait_for(lambda: "estop" in served.console.h, 10)
+            assert wait_for(lambda: "estop" in served.console.h, PATIENCE)
             send(ws, {"type": "GuiUpdateMessage", "uuid": served.console.h["estop"]._impl.uuid,
                       "updates": {"value": True}})
-            assert wait_for(lambda: "estop" in made[-1].calls, 10)
+            assert wait_for(lambda: "estop" in made[-1].calls, PATIENCE)
     finally:
         served.close()
 

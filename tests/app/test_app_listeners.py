@@ -3,7 +3,7 @@ never stops the recording."""
 
 import numpy as np
 import pytest
-from app_helpers import ThreadProcess, wait_for
+from app_helpers import PATIENCE, ThreadProcess, wait_for
 
 from app.runtime.keeper import ControllerKeeper
 from app.runtime.rooms import StudyApp
@@ -55,7 +55,7 @@ def built(tmp_path, protocol_file):
 
 
 def _finish(app):
-    assert wait_for(lambda: app.desk.session.state != "running", 5)
+    assert wait_for(lambda: app.desk.session.state != "running", PATIENCE)
 
 
 def test_listeners_get_every_stored_batch_and_the_trial_events(built):
@@ -82,17 +82,17 @@ def test_an_abort_an_estop_and_the_fault_are_heard_with_their_reasons(built):
     app, ear, _, made = built
     app.desk.register("P02")
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, PATIENCE)
     app.desk.abort()
     assert ear.kinds()[-2:] == ["abort", "trial_end"]
     assert ear.events[-2][1] == "aborted by the experimenter"
     assert ear.events[-1][2]["status"] == "aborted"
     assert ear.events[-1][2]["reason"] == "aborted by the experimenter"
     app.desk.start_next()
-    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, 3)
+    assert wait_for(lambda: app.keeper.tee.status().t > 0.1, PATIENCE)
     made[-1].fault = "motor current over its limit"
     app.desk.estop()
-    assert wait_for(lambda: "fault" in ear.kinds(), 3)
+    assert wait_for(lambda: "fault" in ear.kinds(), PATIENCE)
     kinds = ear.kinds()
     at = kinds.index("estop")
     assert kinds[at - 2:at] == ["abort", "trial_end"]  # the trial it stopped, then the e-stop

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pylsl
 import pytest
-from app_helpers import free_port, short_protocol, wait_for
+from app_helpers import PATIENCE, free_port, short_protocol, wait_for
 
 from app.cli.serve import Served, _process_factory
 from app.lab.lsl import MARKERS_STREAM, SAMPLES_STREAM, rows, use_loopback_only
@@ -80,7 +80,7 @@ def test_serve_lsl_streams_every_stored_sample_on_its_tick_and_the_trials_as_mar
         _watch(app, polls, 30.0)
         assert app.desk.session.state != "running"
         app.desk.start_next()  # trial 2: aborted
-        assert wait_for(lambda: app.desk.session.progress()["samples"] > 200, 20)
+        assert wait_for(lambda: app.desk.session.progress()["samples"] > 200, PATIENCE)
         app.desk.abort()
         samples.pull(time.monotonic() + 2.0)
         markers.pull(time.monotonic() + 0.5)

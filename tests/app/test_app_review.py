@@ -5,7 +5,7 @@ while a trial runs."""
 
 import numpy as np
 import pytest
-from app_helpers import ThreadProcess, free_port, wait_for
+from app_helpers import PATIENCE, ThreadProcess, free_port, wait_for
 
 from analysis import metrics
 from app.console.review import load_review, trial_choices
@@ -39,9 +39,9 @@ def study(tmp_path, protocol_file):
     app.start()
     app.desk.register("P01")
     app.desk.start_next()
-    assert wait_for(lambda: not app.desk.running(), 5)
+    assert wait_for(lambda: not app.desk.running(), PATIENCE)
     app.desk.start_next()
-    assert wait_for(lambda: app.desk.session.progress()["samples"] > 50, 5)
+    assert wait_for(lambda: app.desk.session.progress()["samples"] > 50, PATIENCE)
     app.desk.abort()
     yield app
     app.shutdown("test over")
@@ -100,7 +100,7 @@ def test_the_review_panel_scrubs_and_plays_in_its_own_scene(server, study):
     assert view.scene.learned.visible
     h["time"].value = 0.0
     view.play()
-    assert wait_for(lambda: h["time"].value >= view.review.duration - 1e-9, 5)
+    assert wait_for(lambda: h["time"].value >= view.review.duration - 1e-9, PATIENCE)
     assert view.scene.robot.position == pytest.approx(plane(samples["q"][-1]), abs=1e-6)
     view.back_to_live()
     assert live.visible and not view.scene.visible
@@ -123,7 +123,7 @@ def test_review_is_off_while_a_trial_runs(server, study):
     before = view.scene.robot.position
     view.show(0.9)
     assert view.scene.robot.position == pytest.approx(before)
-    assert wait_for(lambda: not study.desk.running(), 5)
+    assert wait_for(lambda: not study.desk.running(), PATIENCE)
     view.set_busy(False)
     view.set_participants(["P01"])  # the console's refresh after the trial
     assert not view.h["load"].disabled

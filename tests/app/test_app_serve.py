@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from app_helpers import free_port, short_protocol, wait_for
+from app_helpers import PATIENCE, free_port, short_protocol, wait_for
 
 from app.cli.serve import Served, _process_factory
 
@@ -57,7 +57,7 @@ def test_stopping_serve_mid_trial_stores_the_trial_marked_and_leaves_the_robot_s
     try:
         served.app.desk.register("P01")
         served.app.desk.start_next()
-        assert wait_for(lambda: served.app.desk.session.progress()["samples"] > 300, 20)
+        assert wait_for(lambda: served.app.desk.session.progress()["samples"] > 300, PATIENCE)
     finally:
         served.close("serve stopped (Ctrl-C)")
     assert not process.status().alive  # the loop is gone: the robot was disabled on exit
@@ -86,16 +86,16 @@ def test_the_controller_process_dying_mid_trial_is_marked_and_the_study_resumes(
     try:
         app.desk.register("P01")
         app.desk.start_next()
-        assert wait_for(lambda: app.desk.session.progress()["samples"] > 200, 20)
+        assert wait_for(lambda: app.desk.session.progress()["samples"] > 200, PATIENCE)
         dead = app.keeper.tee.process
         os.kill(dead._proc.pid, signal.SIGKILL)
-        assert wait_for(lambda: app.keeper.tee.process is not dead, 20)
+        assert wait_for(lambda: app.keeper.tee.process is not dead, PATIENCE)
         assert list(app.store.trials()["status"]) == ["aborted"]
         assert "stopped unexpectedly" in app.model.session_view()["next"]
         assert "controller_restart" in set(app.store.events()["kind"])
-        assert wait_for(lambda: app.keeper.tee.status().alive, 10)
+        assert wait_for(lambda: app.keeper.tee.status().alive, PATIENCE)
         app.desk.start_next()  # the redo runs on the new controller
-        assert wait_for(lambda: app.desk.session.progress()["samples"] > 100, 20)
+        assert wait_for(lambda: app.desk.session.progress()["samples"] > 100, PATIENCE)
     finally:
         served.close()
 

@@ -21,7 +21,7 @@ import threading
 import time
 
 import pytest
-from app_helpers import become_client, decode, free_port, raw_page
+from app_helpers import PATIENCE, become_client, decode, free_port, raw_page
 
 from app.web.access import console_access
 from app.web.servers import STALE_S, bind
@@ -119,7 +119,7 @@ def test_an_update_from_a_thread_as_the_pages_sender_goes_to_sleep_is_sent(conso
     try:
         ((client_id, handles),) = server.test_handles.items()
         html = handles[0]
-        assert page.wait_for(html._impl.uuid, f"{client_id}/0: 0", 30)
+        assert page.wait_for(html._impl.uuid, f"{client_id}/0: 0", PATIENCE)
         buffer = server._websock_server._client_state_from_id[client_id].message_buffer
         loop = buffer.event_loop
         original = loop.create_future
@@ -142,7 +142,7 @@ def test_an_update_from_a_thread_as_the_pages_sender_goes_to_sleep_is_sent(conso
         # send): it sends this, then goes to sleep again — through the patched path
         html.content = "poke"
         assert fired.wait(30), "the page's sender never went to sleep"
-        assert page.wait_for(html._impl.uuid, "after", 10), \
+        assert page.wait_for(html._impl.uuid, "after", PATIENCE), \
             "an update queued as the sender went to sleep was never sent"
         assert server.send_watch.late == 0, \
             f"the update was sent only once the watchdog woke the sender: {server.test_lines}"
@@ -220,7 +220,7 @@ def test_a_page_whose_sender_is_stuck_is_reported_and_gets_its_updates(console_s
     try:
         ((client_id, handles),) = server.test_handles.items()
         html = handles[0]
-        assert page.wait_for(html._impl.uuid, f"{client_id}/0: 0", 30)
+        assert page.wait_for(html._impl.uuid, f"{client_id}/0: 0", PATIENCE)
         buffer = server._websock_server._client_state_from_id[client_id].message_buffer
 
         async def jam() -> bool:

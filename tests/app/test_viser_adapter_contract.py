@@ -12,7 +12,7 @@ import msgspec
 import pytest
 import viser
 import websockets
-from app_helpers import CAMERA, become_client, decode, free_port, raw_page, send, wait_for
+from app_helpers import CAMERA, PATIENCE, become_client, decode, free_port, raw_page, send, wait_for
 from websockets.exceptions import ConnectionClosed
 
 from app.web import viser_adapter
@@ -76,7 +76,7 @@ class Served:
     def page(self):
         ws = raw_page(self.port, origin=None)
         become_client(ws)
-        relied(wait_for(lambda: len(self.clients) == 1, 30),
+        relied(wait_for(lambda: len(self.clients) == 1, PATIENCE),
                "server.on_client_connect after the page's camera message")
         return ws
 
@@ -127,7 +127,7 @@ def test_a_handle_id_presses_it_and_handlers_are_wrapped(served):
     with served.page() as ws:
         send(ws, {"type": "GuiUpdateMessage", "uuid": element, "updates": {"value": True}})
         relied(pressed.wait(30), "_impl.uuid being the id viser's messages address it by")
-        relied(wait_for(lambda: served.handled.count("GuiUpdateMessage") == 2, 30),
+        relied(wait_for(lambda: served.handled.count("GuiUpdateMessage") == 2, PATIENCE),
                "_handle_incoming_message (an async method) on the websocket server and on "
                "each client connection, both called for a page's message")
     relied(inspect.iscoroutinefunction(type(served.server._websock_server)
@@ -145,7 +145,7 @@ def test_drop_incoming_keeps_a_message_from_viser():
             send(ws, {"type": "GuiUpdateMessage", "uuid": viser_adapter.element_id(button),
                       "updates": {"value": True}})
             send(ws, CAMERA)
-            relied(wait_for(lambda: s.handled.count("ViewerCameraMessage") >= 4, 30),
+            relied(wait_for(lambda: s.handled.count("ViewerCameraMessage") >= 4, PATIENCE),
                    "viser's consumer reading each message with connection.recv()")
             relied(not pressed.is_set() and "GuiUpdateMessage" not in s.handled,
                    "connection.recv() replaced on the connection being what viser reads")
@@ -166,7 +166,7 @@ def test_run_javascript_sends_the_script_to_that_page(served):
             return {"type": "RunJavascriptMessage", "source": "window.contract = 1;"} in [
                 {k: m.get(k) for k in ("type", "source")} for m in decode(frame)]
 
-        relied(wait_for(got, 30),
+        relied(wait_for(got, PATIENCE),
                "ClientHandle._websock_connection.queue_message sending to that page")
 
 
@@ -216,7 +216,7 @@ def test_buffers_cursors_events_and_closing_a_page(served):
                 return True
             return False
 
-        relied(wait_for(closed, 30), "_live_connections (client id → its websocket)")
+        relied(wait_for(closed, PATIENCE), "_live_connections (client id → its websocket)")
     served.stop()
     relied(viser_adapter.taken(broadcast, client.client_id) is None,
            "a stopped server's buffers done")
