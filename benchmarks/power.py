@@ -55,6 +55,7 @@ def end_to_end(design: Path, out: Path) -> tuple[float, float]:
 def per_dataset(design: Path, runs: int) -> list[float]:
     """In-process seconds per dataset of power_analysis (imports done), ``runs`` times."""
     from analysis.power import estimate as power
+
     source = power.design_source(design)
     out = []
     for seed in range(runs):
@@ -70,6 +71,7 @@ def pingouin_per_dataset(design: Path, k: int = 20) -> float:
 
     from analysis import stats
     from analysis.power import estimate as power
+
     source = power.design_source(design)
     Y = source.draw(np.random.default_rng(0), k, 12)["cost"]
     frames = [pd.DataFrame([{"participant": i, "task": t, "strategy": s, "cost": Y[j, i, a, b]}

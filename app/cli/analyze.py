@@ -119,6 +119,7 @@ def _paper_table(cmp) -> Table:
 def _print_notes(console: Console, posthoc: pd.DataFrame, by: str) -> None:
     """The pairs of a post hoc table that have no test, and why (their t is "–")."""
     from analysis import report
+
     for n in report.posthoc_notes(posthoc, by):
         console.print(f"[dim]note: {n}[/dim]")
 
@@ -137,6 +138,7 @@ def summary(console: Console, study, res, written: dict[str, Path],
     """The terminal summary of ``pipeline.analyze``'s results; ``brief``: only the warnings
     and where the report is."""
     from analysis import pipeline, stats
+
     if study.synthetic:
         console.print("[bold yellow]SYNTHETIC DATA[/bold yellow]: a simulated study — these "
                       "numbers test the pipeline, they are not evidence about people.")
@@ -212,6 +214,7 @@ def run(args) -> int:
         study = load_study(data_dir, progress=progress, while_waiting=_warm_imports,
                            skip_damaged=args.skip_damaged)
     from analysis import pipeline, report
+
     report.report_folder(out, force)  # checked before the statistics and figures are made
     res = pipeline.analyze(study, paper=bool(getattr(args, "paper", False)))
     written = report.write_report(study, res, out, force)

@@ -254,6 +254,7 @@ class _Writer:
     def _measures(self, sub: str, row, stem: str, samples: np.ndarray) -> dict:
         """One recorded trial's measures, as ``analyze`` computes them (``analysis.metrics``)."""
         from analysis import metrics
+
         p = self.protocol
         m = metrics.trial_measures(samples, Q=p.Q, R=p.R, threshold=p.interaction_threshold,
                                    theta_star=p.tasks[row.task].theta_star)
@@ -265,6 +266,7 @@ class _Writer:
         """derivatives/lqrl-study: every complete recorded trial's measures, and the analysis
         (``analyze``'s results.json) when the study has enough participants for it."""
         from analysis import metrics
+
         root = self.root / bids.DERIVATIVE
         root.mkdir(parents=True)
         desc = {"Name": f"lqrl-study measures and analysis: {self.protocol.name}",

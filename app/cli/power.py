@@ -50,6 +50,7 @@ def _out_dir(args) -> Path:
 def _table(res: dict, measure: str) -> Table:
     from analysis import labels
     from analysis.power import output as power_output
+
     t = Table(title=f"{labels.MEASURE.get(measure, measure)}: power (± Monte Carlo SE) by N",
               title_justify="left", show_edge=False, pad_edge=False)
     t.add_column("test", justify="left", no_wrap=True)
@@ -95,6 +96,7 @@ def run(args) -> int:
     _check_flags(args)
     from analysis.power import estimate as power
     from analysis.power import output as power_output
+
     power.check_settings(args.participants, args.sims, args.alpha, args.target,
                          args.correction)
     out = _out_dir(args)

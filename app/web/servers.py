@@ -197,8 +197,9 @@ def bind(host: str, port: int, flag: str, *, label: str, access: Access) -> vise
     server.send_watch = SendWatch(server, access.label, access.log)  # type: ignore[attr-defined]
     server.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large")
     server.gui.main_panel.dock_right()
-    # the pages draw flat plots (lines, dots, labels seen from above): lit by the plain
-    # default lights, with no shadows and no image-based lighting. viser's default HDRI
+    # the pages draw flat plots (lines, dots, labels seen from above): lit by an ambient light
+    # and a key light on the camera's side, with no shadows and no image-based lighting (the
+    # dots show their legend's flat colours). viser's default HDRI
     # environment map is prefiltered on the page's GPU after each load; in a software-rendered
     # browser (a lab PC without a GPU, CI) that blocked the page's main thread for ~7.5 s, every
     # click and update waiting behind it (measured: 0.01 s page round trips without it)
