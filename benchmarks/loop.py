@@ -1,5 +1,6 @@
 """What ``lqrl-study bench --loop`` measures: the 1 kHz controller with the twin, in its own
-process, (a) bare and (b) while a viser server in this process streams the state at 50 Hz to
+process, idle between trials (its wait all sleep, no spin: docs/design.md §3), then in a trial
+(a) bare and (b) while a viser server in this process streams the state at 50 Hz to
 a connected client and, when the caller gives a listener, (c) while every drained batch also
 goes to that listener (``serve --lsl``'s outlets, with an inlet reading them) — in the same
 run — and the twin's speed unpaced.
@@ -18,6 +19,7 @@ import platform
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -172,6 +174,27 @@ def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict
     }
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """CPU seconds (user + system) the process has used so far (Linux's /proc; else None)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _idle(proc: ControllerProcess, seconds: float) -> dict:
+    """Between trials, the robot holding its pose: the loop's timing over its last ticks and
+    the share of a core the controller process takes."""
+    time.sleep(1.0)  # past the start-up's first ticks
+    c0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+    time.sleep(seconds)
+    c1, t1 = _cpu_seconds(proc.pid), time.monotonic()
+    st = proc.status()
+    return {**st.timing(), "cpu_pct_of_a_core": (None if c0 is None or c1 is None
+                                                 else 100.0 * (c1 - c0) / (t1 - t0))}
+
+
 def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -> dict:
     """The loop's rate, lateness and misses, bare, with the viser server streaming and, given
     ``listener(proc)`` (it returns an object with ``samples``, ``close()`` and a ``stats()``
@@ -182,6 +205,7 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
     proc.start()
     server = stop_client = None
     try:
+        idle = _idle(proc, seconds)
         drainer = _Streamer(proc, stream_hz)
         drainer.start()
         bare = _phase(proc, drainer, seconds)
@@ -221,7 +245,7 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
                 server.stop()
         proc.stop()
     p99_ratio = with_ui["late_p99_us"] / max(bare["late_p99_us"], 1e-3)
-    out = {"bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
+    out = {"idle": idle, "bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
            "priority": priority, "stream_hz": stream_hz}
     if listener is not None:
         out["with_listener"] = with_listener

@@ -1,4 +1,4 @@
-"""``lqrl-study bench --loop``: the 1 kHz controller with the twin, bare, with the UI
+"""``lqrl-study bench --loop``: the 1 kHz controller with the twin, idle, bare, with the UI
 streaming and with ``serve --lsl``'s outlets fed (an inlet reading them, as LabRecorder would),
 and the twin's unpaced speed."""
 
@@ -90,13 +90,17 @@ def run(args) -> int:
     for h in ("condition", "rate (Hz)", "p50 late (µs)", "p99 late (µs)", "max late (µs)",
               "missed"):
         table.add_column(h, justify="left" if h == "condition" else "right")
-    for name in ("bare", "with_ui", "with_listener"):
+    for name in ("idle", "bare", "with_ui", "with_listener"):
         v = loop[name]
         label = "with LSL" if name == "with_listener" else name.replace("_", " ")
         table.add_row(label, f"{v['rate_hz']:.3f}", f"{v['late_p50_us']:.1f}",
                       f"{v['late_p99_us']:.1f}", f"{v['late_max_us']:.0f}", str(v["missed"]))
     console = Console()
     console.print(table)
+    cpu = loop["idle"]["cpu_pct_of_a_core"]
+    if cpu is not None:
+        console.print(f"idle between trials: the controller takes {cpu:.0f} % of a core "
+                      "(it sleeps its whole wait there; in a trial it spins the last 0.3 ms)")
     lsl = loop["with_listener"]
     console.print(f"LSL: {lsl['lsl_pushed']} samples pushed, {lsl['lsl_received']} received by "
                   f"an inlet, time stamps at most {lsl['lsl_stamp_error_max_us']:.1f} µs from "

@@ -4,9 +4,11 @@ spawns (docs/design.md §3): it owns the robot and runs
 ``hardware.control.controller.Controller.tick`` — the
 one tick — every period.
 
-- timing: hybrid wait — sleep until ``spin`` s before the deadline, then spin; the tick gets the
-  measured dt; a tick starting more than half a period late is LATE (a missed deadline) and
-  counted, and when the loop falls a whole period behind it re-anchors instead of bursting;
+- timing: hybrid wait in a trial — sleep until ``spin`` s before the deadline, then spin;
+  between trials (holding a pose) sleep the whole wait: ticks ~0.1 ms later, a third of the
+  CPU of an idle serve (docs/design.md §3); the tick gets the measured dt; a tick starting
+  more than half a period late is LATE (a missed deadline) and counted, and when the loop
+  falls a whole period behind it re-anchors instead of bursting;
 - stalls: a gap between ticks longer than a physical robot allows (``Robot.stall_limit``,
   10 ms) is counted (``stalls``, ``stall_max``) and flags the next sample STALLED; on a
   simulated robot its time pauses over the gap — the twin and the trial clock advance one
@@ -204,10 +206,12 @@ class Loop:
         beat[0] = mono()
         f.life[0] = Life.TICKING
         while not self.stop:
-            # -- hybrid wait: sleep most of the period, spin the rest
+            # -- hybrid wait in a trial: sleep most of the period, spin the rest; between
+            # trials sleep all of it (a pose held ~0.1 ms late needs no busy core)
             remaining = next_t - mono()
-            if remaining > spin:
-                sleep(remaining - spin)
+            wake = spin if self.mode == "trial" else 0.0
+            if remaining > wake:
+                sleep(remaining - wake)
             while mono() < next_t:
                 pass  # spin the last stretch: sleep() overshoots by more than a tick allows
             start = mono()

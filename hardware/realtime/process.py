@@ -310,6 +310,11 @@ class ControllerProcess:
         """Samples the reader was too slow to take (overwritten in the ring)."""
         return 0 if self._mem is None else self._mem.ring.lost
 
+    @property
+    def pid(self) -> int | None:
+        """The controller process's id once started (None before)."""
+        return None if self._proc is None else self._proc.pid
+
     def status(self) -> ControllerStatus:
         """The loop's state, timing and live pose (``ControllerStatus``, every field measured;
         before ``start()`` and after ``stop()``: idle and not alive). ``origin`` is the

@@ -16,6 +16,10 @@ def test_loop_benchmark_reports_both_conditions_from_one_run(monkeypatch, capsys
             assert key in out["loop"][name]
         assert out["loop"][name]["ticks"] > 100
     assert out["loop"]["with_ui"]["frames_per_s"] > 0
+    idle = out["loop"]["idle"]  # between trials, before the first: timing and the CPU share
+    for key in ("rate_hz", "late_p50_us", "late_p99_us", "late_max_us", "missed"):
+        assert key in idle
+    assert idle["rate_hz"] > 0 and idle["cpu_pct_of_a_core"] > 0
     lsl = out["loop"]["with_listener"]  # serve --lsl's outlets, read by an inlet
     assert lsl["lsl_received"] == lsl["lsl_pushed"] > 100
     assert lsl["lsl_stamp_error_max_us"] < 1.0
