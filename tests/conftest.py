@@ -40,6 +40,15 @@ SLOW_TESTS = {
     "app/test_cli_power.py::test_simulate_runs_its_pool_on_the_engine_and_reports_it",
     "hardware/test_hw_twin.py::test_integration_matches_a_tight_ode_solution",
 }
+#: modules whose module-scoped fixture costs seconds (a simulated study, a local Dask engine, a
+#: controller process), kept on one xdist worker each so the fixture is built once a run, not
+#: once per worker that happens to draw one of their tests (``--dist loadgroup``); modules of
+#: one group share what they build (test_cli_analyze_bids takes test_cli_export_bids' study)
+SHARED_SETUP = {
+    "app/test_cli_export_bids.py": "bids-study", "app/test_cli_analyze_bids.py": "bids-study",
+    "study/test_st_output_files.py": "output-files", "study/test_st_engine.py": "local-engine",
+    "hardware/test_hw_realtime.py": "realtime-process", "study/test_st_simulated.py": "simulated",
+}
 
 
 def pytest_collection_modifyitems(items):
@@ -50,6 +59,8 @@ def pytest_collection_modifyitems(items):
         module = path.relative_to(HERE).as_posix()
         if module in SLOW_MODULES or f"{module}::{item.originalname}" in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+        if module in SHARED_SETUP:
+            item.add_marker(pytest.mark.xdist_group(SHARED_SETUP[module]))
 
 
 # -- one Dask cluster for the run --------------------------------------------------------------

@@ -42,6 +42,23 @@ def short_protocol(folder: Path, *, strategies=("lqrl",), duration=1.0, ramp=0.2
     return path
 
 
+AUTHORS = "A. Researcher; B. Researcher"  # the credits of the tests' BIDS exports
+
+
+class SerialEngine:
+    """``study.engine.Engine``'s map, in this process: the tests' simulated studies are small."""
+
+    info = {"workers": 1, "scheduler": "this process"}
+
+    def map(self, fn, items, keys=None, on_done=None):
+        items = list(items)
+        keys = list(range(len(items))) if keys is None else list(keys)
+        for done, (key, item) in enumerate(zip(keys, items, strict=True)):
+            if on_done is not None:
+                on_done(done, len(items))
+            yield key, fn(item)
+
+
 #: s, the bound of a wait for something that is expected to happen: it comes in well under a
 #: second on a quiet machine, and the wait ends as soon as it does; the bound is only for a
 #: machine loaded past what anyone runs tests on (issue 22: 3-20 s bounds were missed under load)

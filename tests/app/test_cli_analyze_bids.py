@@ -6,7 +6,12 @@ from __future__ import annotations
 
 import json
 
-from test_cli_export_bids import VALIDATOR, errors_and_unexplained, simulated, validate  # noqa: F401
+from test_cli_export_bids import (  # noqa: F401 - the fixtures
+    VALIDATOR,
+    errors_and_unexplained,
+    simulated,
+    validate,
+)
 
 from app.cli.main import main
 from study import bids

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import os
-import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,8 +20,7 @@ from app_helpers import free_port, short_protocol
 from app.cli import export_bids
 from app.cli.main import main
 from study.codebook import codebook, samples_table
-from study.protocol import PAPER, load_protocol
-from study.simulated import simulate_study
+from study.protocol import load_protocol
 from study.store import Store
 
 HERE = Path(__file__).resolve().parent
@@ -31,20 +30,6 @@ DOCS = ROOT / "docs" / "sharing.md"
 
 pytestmark = pytest.mark.skipif(not VALIDATOR.exists(),
                                 reason="needs bids-validator-deno (the test extras)")
-
-
-class SerialEngine:
-    """``study.engine.Engine``'s map, in this process: the tests' simulated studies are small."""
-
-    info = {"workers": 1, "scheduler": "this process"}
-
-    def map(self, fn, items, keys=None, on_done=None):
-        items = list(items)
-        keys = list(range(len(items))) if keys is None else list(keys)
-        for done, (key, item) in enumerate(zip(keys, items, strict=True)):
-            if on_done is not None:
-                on_done(done, len(items))
-            yield key, fn(item)
 
 
 def validate(folder: Path) -> list[dict]:
@@ -62,22 +47,12 @@ def errors_and_unexplained(issues: list[dict]) -> tuple[list[dict], set[str]]:
     return errors, {w for w in warned if f"`{w}`" not in docs}
 
 
-AUTHORS = "A. Researcher; B. Researcher"
-
-
 @pytest.fixture(scope="module")
-def simulated(tmp_path_factory):
-    """A simulated study of 3 participants (familiarisation and recorded trials of 1 s on the
-    linearised joints, the questionnaire), exported as BIDS."""
-    root = tmp_path_factory.mktemp("bids-sim")
-    text = PAPER.read_text()
-    text = re.sub(r"(?m)^duration = .*$", "duration = 1.0", text)
-    text = re.sub(r"(?m)^ramp = 5\.0.*$", "ramp = 0.2", text)
-    (root / "short.toml").write_text(text)
-    simulate_study(root / "data", participants=3, seed=4, protocol=load_protocol(
-        root / "short.toml"), progress=False, robot="linear", engine=SerialEngine())
-    assert main(["export", str(root / "data"), "--bids", str(root / "bids"),
-                 "--authors", AUTHORS, "--license", "CC0-1.0"]) == 0
+def simulated(bids_study, tmp_path_factory):
+    """The run's simulated BIDS study (``bids_study``, tests/app/conftest.py), copied for a module
+    (its tests add reports and exports to it)."""
+    root = tmp_path_factory.mktemp("bids-copy")
+    shutil.copytree(bids_study, root, symlinks=True, dirs_exist_ok=True)
     return root
 
 
