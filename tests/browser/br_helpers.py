@@ -64,6 +64,10 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.browser)
             item.add_marker(pytest.mark.slow)
             item.add_marker(pytest.mark.xdist_group("browser"))
+    # the tests on the "live" serve last, in the order pytest-randomly gave them (a stable sort
+    # on top of its shuffle): the run then starts each shared serve once, never short, live,
+    # short again (a serve's start and its pages' first load: 10-20 s on a loaded machine)
+    items.sort(key=lambda item: "served_live" in getattr(item, "fixturenames", ()))
 
 
 def _need_browser() -> None:
@@ -239,8 +243,8 @@ def served(_serves, tmp_path_factory):
 @pytest.fixture
 def served_live(_serves, tmp_path_factory):
     """The run's shared serve on the "live" protocol: a trial runs until the test ends it
-    (``live_trial``). Tests that take it are kept in one module, so the run switches serves
-    at most twice."""
+    (``live_trial``). Tests that take it are kept in one module and run after the others
+    (``pytest_collection_modifyitems``), so the run switches serves once."""
     return _serve_of("live", _serves, tmp_path_factory)
 
 
