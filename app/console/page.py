@@ -20,6 +20,7 @@ console is open.
 
 from __future__ import annotations
 
+import contextlib
 import html
 import math
 import threading
@@ -205,6 +206,7 @@ class Console:
         self.twin = twin
         self._lock = threading.RLock()
         self.h: dict = {}  # the active client's handles
+        self._client = None  # that client
         self._last_plan = None
         self._beat = 0
         server.gui.set_panel_label("lqrl-study — experimenter console")
@@ -231,7 +233,7 @@ class Console:
         promoted = self.presence.disconnect(client)
         if was_active:
             with self._lock:
-                self.h = {}
+                self.h, self._client = {}, None
             if self.review is not None:
                 self.review.forget()
         if promoted is not None:
@@ -305,7 +307,7 @@ class Console:
             with tabs.add_tab("Review"):
                 self.review.build(gui)
         with self._lock:
-            self.h = h
+            self.h, self._client = h, client
         self.refresh_session()
 
     def _beat_mark(self) -> str:
@@ -334,17 +336,31 @@ class Console:
         self.refresh_session()
 
     def say(self, text: str) -> None:
-        h = self.h
-        if "message" in h:
-            h["message"].content = _box([text], 4.3)
+        with self._controls() as h:
+            if "message" in h:
+                h["message"].content = _box([text], 4.3)
+
+    @contextlib.contextmanager
+    def _controls(self):
+        """The active page's handles (``{}`` when there is none), in a scope where a write that
+        comes just after that page left is dropped quietly: an update racing the tab's close
+        (``viser_adapter.writes_after_leaving``)."""
+        with self._lock:
+            h, client = self.h, self._client
+        if not h:
+            yield h
+            return
+        with viser_adapter.writes_after_leaving(client):
+            yield h
 
     # -- updates ------------------------------------------------------------------------------
     def refresh_session(self) -> None:
         """Participant, plan, buttons, questionnaires: from the app's view of the session."""
-        with self._lock:
-            h = self.h
-        if not h:
-            return
+        with self._controls() as h:
+            if h:
+                self._show_session(h)
+
+    def _show_session(self, h: dict) -> None:
         view = self.model.session_view()
         codes = view["participants"] or ["—"]
         h["pick"].options = codes
@@ -368,10 +384,12 @@ class Console:
 
     def update(self, frame: Frame | None, status: ControllerStatus, display_stats: dict) -> None:
         """Live status (from the publisher, a few times a second, with its own numbers)."""
-        with self._lock:
-            h = self.h
-        if not h:
-            return
+        with self._controls() as h:
+            if h:
+                self._show_status(h, frame, status, display_stats)
+
+    def _show_status(self, h: dict, frame: Frame | None, status: ControllerStatus,
+                     display_stats: dict) -> None:
         trial = self.model.trial_info()
         h["status"].content = status_text(status, frame, trial.get("duration"),
                                           display_stats) + self._beat_mark()

@@ -20,7 +20,9 @@ What it relies on, and what breaks if that changes:
   Escape key for the e-stop, no stale-page bar).
 - a GUI handle's ``_impl.uuid`` (a str, the id of its element on the page;
   ``element_id``). Changed: the e-stop is neither large nor pressed by Escape.
-- ``ClientHandle._websock_connection.queue_message`` (``run_javascript``).
+- ``ClientHandle._websock_connection.queue_message`` (``run_javascript``) and
+  ``.get_message_buffer().sanctioned_dead_writes()`` (``writes_after_leaving``). Changed:
+  a console tab closed during a status update prints viser's warning in serve's terminal.
 - ``ViserServer._websock_server`` (the ``WebsockServer``): its ``_background_event_loop``
   (``event_loop``), ``_broadcast_buffer``, ``_client_state_from_id`` (client id → state with
   its ``message_buffer``), ``_live_connections`` (client id → websockets connection),
@@ -84,6 +86,13 @@ def element_id(handle) -> str:
 def run_javascript(client: viser.ClientHandle, source: str) -> None:
     """Run ``source`` once on this client's page."""
     client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=source))
+
+
+def writes_after_leaving(client: viser.ClientHandle):
+    """A scope for updates to ``client``'s controls that may come just after its page left (a
+    periodic update racing the tab's close): viser drops them, as it drops any write to a
+    closed page, without warning of a write to a closed connection (which is no fault here)."""
+    return client._websock_connection.get_message_buffer().sanctioned_dead_writes()
 
 
 # -- the server's handlers -----------------------------------------------------------------------

@@ -7,6 +7,7 @@ import contextlib
 import inspect
 import io
 import threading
+import warnings
 
 import msgspec
 import pytest
@@ -228,3 +229,23 @@ def test_drop_handlers_removes_the_share_tunnel_handlers(served):
     relied(share <= set(handlers), "the server's handlers of the share-tunnel messages")
     viser_adapter.drop_handlers(served.server, "ShareUrlRequest", "ShareUrlDisconnect")
     relied(not share & set(handlers), "WebsockServer.unregister_handler(message class)")
+
+
+def test_writes_after_a_page_left_are_dropped_quietly_only_in_the_scope(served):
+    left = threading.Event()
+    served.server.on_client_disconnect(lambda _client: left.set())
+    with served.page():
+        (client,) = served.clients
+        note = client.gui.add_markdown("before")
+    relied(left.wait(PATIENCE), "server.on_client_disconnect when a page closes")
+    with warnings.catch_warnings(record=True) as inside:
+        warnings.simplefilter("always")
+        with viser_adapter.writes_after_leaving(client):
+            note.content = "after, in the scope"
+    relied(not inside, "get_message_buffer().sanctioned_dead_writes() silencing its warning: "
+           f"{[str(w.message) for w in inside]}")
+    with warnings.catch_warnings(record=True) as outside:
+        warnings.simplefilter("always")
+        note.content = "after, outside it"
+    relied(any("closed connection" in str(w.message) for w in outside),
+           "viser warning of a write to a closed page outside the scope (what the scope is for)")
