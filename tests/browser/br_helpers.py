@@ -409,7 +409,12 @@ def make_ready(console) -> None:
     if not reenable.is_enabled():
         return
     reenable.click(force=True)
-    if wait_until(lambda: not reenable.is_enabled(), PATIENCE / 6):
+    # the loop answers within a tick: the robot leaves its safe state, or the status line says
+    # why it cannot (a twin left in its safe state is soon pulled beyond its soft limits by
+    # gravity); waiting out a refusal cost the next test 30 s
+    refused = console.get_by_text("cannot re-enable")
+    wait_until(lambda: not reenable.is_enabled() or refused.count() > 0, PATIENCE / 6)
+    if not reenable.is_enabled():
         return
     for _ in range(3):  # a fresh twin can stall again while the machine is this busy
         press(restart)
