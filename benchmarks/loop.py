@@ -19,9 +19,9 @@ import platform
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
+import psutil
 
 from hardware.control.controller import run_trial
 from hardware.control.motion import HOLD_GAIN
@@ -174,13 +174,10 @@ def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict
     }
 
 
-def _cpu_seconds(pid: int) -> float | None:
-    """CPU seconds (user + system) the process has used so far (Linux's /proc; else None)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+def _cpu_seconds(pid: int) -> float:
+    """CPU seconds (user + system) the process has used so far."""
+    times = psutil.Process(pid).cpu_times()
+    return times.user + times.system
 
 
 def _idle(proc: ControllerProcess, seconds: float) -> dict:
@@ -191,8 +188,7 @@ def _idle(proc: ControllerProcess, seconds: float) -> dict:
     time.sleep(seconds)
     c1, t1 = _cpu_seconds(proc.pid), time.monotonic()
     st = proc.status()
-    return {**st.timing(), "cpu_pct_of_a_core": (None if c0 is None or c1 is None
-                                                 else 100.0 * (c1 - c0) / (t1 - t0))}
+    return {**st.timing(), "cpu_pct_of_a_core": 100.0 * (c1 - c0) / (t1 - t0)}
 
 
 def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -> dict:

@@ -97,10 +97,9 @@ def run(args) -> int:
                       f"{v['late_p99_us']:.1f}", f"{v['late_max_us']:.0f}", str(v["missed"]))
     console = Console()
     console.print(table)
-    cpu = loop["idle"]["cpu_pct_of_a_core"]
-    if cpu is not None:
-        console.print(f"idle between trials: the controller takes {cpu:.0f} % of a core "
-                      "(it sleeps its whole wait there; in a trial it spins the last 0.3 ms)")
+    console.print(f"idle between trials: the controller takes "
+                  f"{loop['idle']['cpu_pct_of_a_core']:.0f} % of a core "
+                  "(it sleeps its whole wait there; in a trial it spins the last 0.3 ms)")
     lsl = loop["with_listener"]
     console.print(f"LSL: {lsl['lsl_pushed']} samples pushed, {lsl['lsl_received']} received by "
                   f"an inlet, time stamps at most {lsl['lsl_stamp_error_max_us']:.1f} µs from "

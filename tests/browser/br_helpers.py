@@ -114,7 +114,7 @@ def wait_http(url: str, timeout: float, proc: subprocess.Popen | None = None) ->
                 if r.status == 200:
                     return
         except OSError:
-            pass
+            pass  # not answering yet: asked again below until the deadline
         if proc is not None and proc.poll() is not None:
             raise RuntimeError(f"serve exited early with code {proc.returncode}")
         if time.monotonic() > deadline:
