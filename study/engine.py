@@ -57,6 +57,27 @@ WORKER_TIMEOUT = 30.0  # s to wait for that scheduler's first worker, or for one
 WATCH = 1.0  # s between checks that the cluster still has workers while tasks run
 STOP_GRACE = 0.5  # s a stopped local worker has to end its task before it is terminated
 SCHEMES = ("tcp", "tls")  # the transports lqrl-study connects by
+#: distributed's background work that a cluster of simulations does not use, turned down on the
+#: local cluster (its scheduler here, its workers through their nannies): the workers'
+#: statistical profiler (a thread that takes the GIL every 10 ms to sample the task's stack,
+#: for the dashboard's profile, which lqrl-study never shows), the event loop's health check
+#: every 20 ms (its "unresponsive" warning is kept, checked each second) and the memory and
+#: system monitors (every 0.1 and 0.5 s). Measured idle (benchmarks/results/suite.md): a
+#: scheduler 2.0 → 0.6 % of a core, a worker 3.1 → 0.4 %, its nanny 1.7 → 0.1 %. A cluster
+#: started elsewhere may be given the same as environment variables (``quiet_environment``).
+QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
+
+def quiet_environment() -> dict[str, str]:
+    """``QUIET`` as the environment variables that set it for ``dask scheduler`` / ``dask
+    worker`` (Dask's DASK_SECTION__KEY spelling)."""
+    return {"DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+            for key, value in QUIET.items()}
 
 
 def die_with_parent() -> None:
@@ -163,6 +184,7 @@ class Engine:
         self.close()
 
     def _start_local(self) -> None:
+        import dask
         from distributed import Client, LocalCluster
 
         cores = usable_cores()
@@ -178,12 +200,13 @@ class Engine:
             terms: list = []
             old_term = signal.signal(signal.SIGTERM, lambda *a: terms.append(a))
         try:
-            self.cluster = LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                dashboard_address=None, silence_logs=logging.CRITICAL,
-                # the scheduler's HTTP server (health, metrics) runs even without a dashboard,
-                # on 8787 by default: keep it on loopback, on a free port
-                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+            with dask.config.set(QUIET):
+                self.cluster = LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                    dashboard_address=None, silence_logs=logging.CRITICAL,
+                    # the scheduler's HTTP server (health, metrics) runs even without a
+                    # dashboard, on 8787 by default: keep it on loopback, on a free port
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
             self.client = Client(self.cluster)
             self.client.register_plugin(_die_with_parent_plugin())  # also on workers started later
         finally:

@@ -77,13 +77,17 @@ def dask_cluster(tmp_path_factory):
     warmed. A test that uses it pays neither a local cluster's start nor its imports."""
     from distributed import Client
 
+    from study.engine import quiet_environment
+
     root = tmp_path_factory.mktemp("dask")
     info = root / "scheduler.json"
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL,
              "start_new_session": True, "cwd": root}
     # a test process killed -9 leaves no cluster behind for long: the scheduler ends after
-    # 30 min without a client, the workers soon after their scheduler
-    env = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__IDLE_TIMEOUT": "30 minutes"}
+    # 30 min without a client, the workers soon after their scheduler; without distributed's
+    # background work (the engine's QUIET: ~9 % of a core less for this cluster, all run long)
+    env = {**os.environ, **quiet_environment(),
+           "DASK_DISTRIBUTED__SCHEDULER__IDLE_TIMEOUT": "30 minutes"}
     env.pop("DASK_SCHEDULER_ADDRESS", None)
     procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0",
                                "--no-dashboard", "--scheduler-file", str(info)],

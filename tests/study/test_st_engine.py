@@ -5,12 +5,13 @@ Ctrl-C and kill -9 of a whole run are in tests/app/test_cli_simulate_study.py.
 
 import math
 import operator
+from pathlib import Path
 
 import pytest
 
 from lqrl.errors import Fault, InputError
 from study import engine as engine_module
-from study.engine import Engine
+from study.engine import QUIET, Engine, quiet_environment
 from study.simulated import pool_jobs, run_pool_participant
 
 
@@ -23,6 +24,30 @@ def engine():
 def test_a_local_engine_reports_its_scheduler_and_workers(engine):
     assert engine.info["workers"] == 2
     assert engine.info["scheduler"].startswith("tcp://127.0.0.1:")  # loopback only
+
+
+def _quiet_settings():
+    import dask
+
+    return {key: dask.config.get(key) for key in QUIET}
+
+
+def test_the_local_cluster_runs_without_distributeds_background_work(engine):
+    """The workers run with their profiler off and their monitors slowed (``QUIET``), and
+    the settings do not stay in this process's configuration after the cluster's start."""
+    for settings in engine.client.run(_quiet_settings).values():
+        assert settings == QUIET
+    assert _quiet_settings()["distributed.worker.profile.enabled"] is True  # Dask's default
+
+
+def test_quiet_environment_spells_the_settings_as_dask_reads_them():
+    import dask
+
+    read = dask.config.collect_env(quiet_environment())  # what `dask worker` would load
+    assert {key: dask.config.get(key, config=read) for key in QUIET} == QUIET
+    guide = (Path(__file__).resolve().parents[2] / "docs/guide/planning.md").read_text()
+    for name, value in quiet_environment().items():  # the guide's export line says the same
+        assert f"{name}={value}" in guide
 
 
 def test_map_yields_every_key_with_its_result_and_counts_finished_tasks(engine):
