@@ -1,6 +1,6 @@
 """The 1 kHz loop of ``serve``, in the child process that
 ``hardware.realtime.process.ControllerProcess``
-spawns (docs/design.md §3): it owns the robot and runs
+starts (docs/design.md §3): it owns the robot and runs
 ``hardware.control.controller.Controller.tick`` — the
 one tick — every period.
 
@@ -23,8 +23,11 @@ one tick — every period.
   trip ends it at once. Between trials the robot holds its pose.
 
 The child ignores SIGINT (the terminal's Ctrl-C is its parent's to handle: the parent stops it
-with "stop") and stops by itself when its parent is gone, checked once a second against the
-parent's pid it was given (a parent that died during the child's start-up counts too).
+with "stop") and stops by itself when its parent is gone: its end of the command pipe then
+reads end-of-file, seen on the first tick after the parent died (also if the parent died
+during the child's start-up, before the loop ran), and, once a second, its parent process
+(serve, or the fork server it was forked from, which ends with serve) is checked to be the one
+it started under.
 """
 
 from __future__ import annotations
@@ -73,7 +76,6 @@ class LoopConfig:
     robot_options: dict = field(default_factory=dict)
     priority: bool = True
     safety_options: dict = field(default_factory=dict)
-    parent: int = 0  # the parent's pid: the child stops when it is gone
 
 
 class Loop:
@@ -195,7 +197,7 @@ class Loop:
         live_q, live_qd, live_uh = f.q, f.qd, f.u_h
         conn, ring, timing = self.conn, self.ring, self.timing
         mono, sleep = time.monotonic, time.sleep
-        parent = self.cfg.parent
+        parent = os.getppid()  # serve, or the fork server (see the module docstring)
         stall_gap, pause = Robot.stall_limit, self.simulated
         next_t = mono() + period
         prev = next_t - period
@@ -293,7 +295,7 @@ class Loop:
                 missed_n[0] += skipped
                 next_t += skipped * period
             if k % 1000 == 0:
-                if os.getppid() != parent:  # the app is gone (also if it died during start-up)
+                if os.getppid() != parent:  # re-parented: serve or its fork server is gone
                     break
                 gc.collect(0)
 
@@ -323,15 +325,19 @@ def _kind(exc: BaseException) -> FaultKind:
 
 
 def child_main(cfg: LoopConfig, conn, status_name: str, ring_name: str, ring_capacity: int,
-               timing_name: str) -> None:
-    """The child process: attach to the shared memory, build the loop, run it, and on the way
-    out — whatever ended it — say why and close (disable) the robot."""
+               timing_name: str, stdout: int, stderr: int) -> None:
+    """The child process: write to the parent's ``stdout``/``stderr`` (descriptors it was
+    given), attach to the shared memory, build the loop, run it, and on the way out —
+    whatever ended it — say why and close (disable) the robot."""
     from multiprocessing import shared_memory
 
-    # spawned with SIGINT blocked (``hardware.realtime.process``); ignored too, so nothing can
-    # unblock
-    # it: the terminal's Ctrl-C is the parent's to handle, and the parent stops this process
+    # started with SIGINT blocked (``hardware.realtime.process``); ignored too, so nothing can
+    # unblock it: the terminal's Ctrl-C is the parent's to handle, and the parent stops this
+    # process
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for fd, target in ((stdout, 1), (stderr, 2)):
+        os.dup2(fd, target)
+        os.close(fd)
     shm = shared_memory.SharedMemory(name=status_name)
     status = Status(shm.buf)
     f = status.f

@@ -1,5 +1,6 @@
 """The parent side of the 1 kHz controller of ``serve`` (docs/design.md §3): ``ControllerProcess``,
-the API the app and the session manager use. It spawns the child that runs the loop
+the API the app and the session manager use. It starts the child that runs the loop (forked
+from a fork server, ``_context``)
 (``hardware.realtime.loop``) and talks to it through shared memory — the sample ring
 (``hardware.realtime.ring``)
 that ``drain()`` empties, the status block (``hardware.realtime.status``) and a ring of per-tick
@@ -13,8 +14,10 @@ the safe state holds until ``reenable()``. ``stop()`` always leaves the robot sa
 on the OpenWrist the Q8-USB watchdog also cuts the amplifiers if the process dies).
 
 The parent owns the child's life. The child ignores the terminal's SIGINT from its first
-instruction — it is spawned with SIGINT blocked (a blocked mask survives fork and exec, and
-Python leaves a blocked signal alone) and then sets it to SIG_IGN — so Ctrl-C reaches only the
+instruction — it is started with SIGINT blocked (a blocked mask survives fork and exec, and
+Python leaves a blocked signal alone: the fork server is started by the first controller's
+start, inside that block, so it and every child forked from it have SIGINT blocked) and then
+sets it to SIG_IGN — so Ctrl-C reaches only the
 parent, which stops the child with a "stop" command; the child also stops when its parent is
 gone. The shared memory is owned by one object (``_Shared``) whose lock every access in the
 parent holds: it is unmapped only once no thread is inside, and a thread that comes later finds
@@ -111,10 +114,46 @@ class _Shared:
             pass  # already removed (the child's exit, or an earlier close)
 
 
+#: what the fork server imports once, before it forks the first controller: the loop and what
+#: it builds for the twin (its robot, supervisor, people, controller and strategies' kernels)
+PRELOAD = ["hardware.realtime.loop", "hardware.robots.factory", "hardware.safety.supervisor",
+           "person.models", "hardware.control.controller", "hardware.control.motion"]
+
+
+def _context():
+    """The way the child is started: forked from a fork server where the platform has one
+    (Linux, macOS), else spawned. The fork server is one clean process, started with the first
+    controller (and SIGINT blocked, ``_start``), that imports ``PRELOAD`` once; each
+    controller is then a fork of it, in milliseconds and without the 1.5 s of imports a
+    spawned interpreter pays (a recorder's restart, a test's next controller). Like a spawned
+    child it holds nothing of serve's (no threads, no sockets, none of its memory)."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)  # read once, when the fork server starts
+    return ctx
+
+
+class _Fd:
+    """One of this process's file descriptors, given to the child as its own when it starts
+    (``multiprocessing.reduction.DupFd``, which both ways of starting it carry)."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+
+    def __reduce__(self):
+        return _Fd._received, (mp.reduction.DupFd(self.fd),)
+
+    @staticmethod
+    def _received(dup) -> int:
+        return dup.detach()
+
+
 def _spawn(proc) -> None:
     """Start the child with SIGINT blocked in this thread for the moment of the fork: the child
-    inherits the blocked mask across exec, so a Ctrl-C while it is still bootstrapping (before
-    any of its code runs) cannot interrupt it either. Works from any thread (the recorder
+    (and the fork server, which the first start launches) inherits the blocked mask across
+    fork and exec, so a Ctrl-C while it is still bootstrapping (before any of its code runs)
+    cannot interrupt it either. Works from any thread (the recorder
     restarts controllers), unlike ``signal.signal``."""
     before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
@@ -172,7 +211,9 @@ class ControllerProcess:
 
     # -- life ------------------------------------------------------------------------------
     def start(self, timeout: float = 60.0) -> None:
-        """Spawn the loop and wait until it ticks. If it cannot, the child's reason is raised as
+        """Start the loop's process and wait until it ticks. Its standard output and error are
+        this process's as they are now (as a spawned child's would be, also when it is forked
+        from a fork server started earlier). If it cannot, the child's reason is raised as
         whose it is: ``RobotFault`` (the robot or its card), ``InputError`` (a bad option) or
         ``ControllerFault`` (the process crashed, or did not start in time).
 
@@ -183,15 +224,14 @@ class ControllerProcess:
             return
         if self._cancel is not None and self._cancel.is_set():
             raise ControllerFault("the controller was not started: serve is stopping")
-        ctx = mp.get_context("spawn")
+        ctx = _context()
         mem = self._mem = _Shared(row_width(N_JOINTS, N_PARAMS), self._capacity)
-        self.cfg.parent = os.getpid()
         reader, writer = ctx.Pipe(duplex=False)
         self._conn = writer
         self._proc = ctx.Process(
             target=child_main, name="lqrl-controller",
             args=(self.cfg, reader, mem.shm.name, mem.ring.name, self._capacity,
-                  mem.timing.name), daemon=True)
+                  mem.timing.name, _Fd(1), _Fd(2)), daemon=True)
         self._finalizer = weakref.finalize(self, _cleanup, self._proc, self._conn,
                                            self._send_lock, mem)
         _spawn(self._proc)
@@ -367,7 +407,7 @@ def _cleanup(proc, conn, send_lock, mem: _Shared) -> bool:
             pass  # the pipe is closed: the child is gone or going; the join below settles it
     with mem as m:
         booting = m is not None and m.status.f.life[0] == Life.BOOTING  # it reads no command
-    if proc.pid is not None:  # it was spawned
+    if proc.pid is not None:  # it was started
         if not booting:
             proc.join(3.0)
         if proc.is_alive():  # still starting, or it does not answer: end it (on the OpenWrist,

@@ -89,19 +89,33 @@ class Terminal:
         return self.out.decode("utf-8", "replace")
 
     def children(self) -> list[int]:
-        """serve's controller processes (multiprocessing spawns, not its resource tracker)."""
-        out = []
-        for entry in os.listdir("/proc"):
-            if not entry.isdigit():
-                continue
-            try:
-                stat = Path(f"/proc/{entry}/stat").read_text()
-                cmd = Path(f"/proc/{entry}/cmdline").read_bytes()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == self.pid and b"spawn_main" in cmd:
-                out.append(int(entry))
-        return out
+        """serve's controller processes: forked by its fork server, or spawned by serve
+        itself where the platform has no fork server (not its resource tracker)."""
+        procs = _processes()
+        servers = set(self.fork_servers(procs))
+        return [pid for pid, (ppid, cmd) in procs.items()
+                if ppid in servers or (ppid == self.pid and b"spawn_main" in cmd)]
+
+    def fork_servers(self, procs: dict | None = None) -> list[int]:
+        """serve's multiprocessing fork server (none before its first controller)."""
+        procs = _processes() if procs is None else procs
+        return [pid for pid, (ppid, cmd) in procs.items()
+                if ppid == self.pid and b"multiprocessing.forkserver" in cmd]
+
+
+def _processes() -> dict[int, tuple[int, bytes]]:
+    """Every process now: pid → (parent's pid, command line)."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+            cmd = Path(f"/proc/{entry}/cmdline").read_bytes()
+        except OSError:
+            continue
+        out[int(entry)] = (int(stat.rsplit(")", 1)[1].split()[1]), cmd)
+    return out
 
 
 def _gone(pid: int) -> bool:
@@ -116,12 +130,16 @@ def _args(data: Path, *extra):
             "--participant-port", str(free_port()), *extra]
 
 
-def _check_stopped(term: Terminal, controllers: list[int], code: int = 0):
+def _check_stopped(term: Terminal, processes: list[int], code: int = 0):
     """Exited with ``code`` (``wait_exit`` bounds how long it took), cleanly, its controller
-    processes gone with it."""
+    and fork server ``processes`` gone with it (the fork server ends at once after serve: it
+    sees its end of serve's pipe close)."""
     assert term.status == code, f"exit {term.status}\n{term.text}"
     assert "Traceback" not in term.text and "KeyboardInterrupt" not in term.text, term.text
-    assert all(_gone(pid) for pid in controllers), "a controller process outlived serve"
+    deadline = time.monotonic() + STOP_WITHIN
+    while not all(_gone(pid) for pid in processes) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert all(_gone(pid) for pid in processes), "a controller process outlived serve"
 
 
 def _events(data: Path):
@@ -134,10 +152,11 @@ def test_ctrl_c_while_idle_stops_serve_and_its_controller(tmp_path):
     term.wait_for(b"Ctrl-C to stop", 120)
     controllers = term.children()
     assert len(controllers) == 1
+    started = controllers + term.fork_servers()
     time.sleep(0.5)
     term.ctrl_c()
     term.wait_exit(STOP_WITHIN)
-    _check_stopped(term, controllers)
+    _check_stopped(term, started)
     assert "stopped: robot safe" in term.text
     events, _ = _events(tmp_path)
     assert "controller_restart" not in set(events["kind"])
@@ -148,7 +167,7 @@ def test_ctrl_c_mid_trial_stores_it_aborted_stopped_by_the_experimenter(tmp_path
     term = Terminal([sys.executable, str(HERE / "serve_driver.py"), "serve",
                      *_args(tmp_path / "data", "--protocol", str(protocol))])
     term.wait_for(b"trial running", 120)
-    controllers = term.children()
+    controllers = term.children() + term.fork_servers()
     term.ctrl_c()
     term.wait_exit(STOP_WITHIN)
     _check_stopped(term, controllers)
@@ -171,8 +190,9 @@ def test_ctrl_c_during_start_up_stops_with_status_130(tmp_path, phase):
     term.wait_for(b"held: ", 120)
     controllers = term.children()
     assert len(controllers) == (1 if phase == "controller" else 0), term.text
+    started = controllers + term.fork_servers()
     term.ctrl_c()
     term.wait_exit(STOP_WITHIN)
-    _check_stopped(term, controllers, code=130)
+    _check_stopped(term, started, code=130)
     assert "interrupted" in term.text
     assert "Ctrl-C to stop" not in term.text, "serve came up after a Ctrl-C during start-up"
