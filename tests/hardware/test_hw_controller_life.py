@@ -6,6 +6,7 @@ time and is counted and recorded, tripping only beyond the twin's own limit.
 Each test runs a controller process for a few seconds. Timing is only reported, never asserted.
 """
 
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -15,6 +16,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
+import pytest
 
 from hardware.control.samples import STALLED
 from hardware.control.trial import TrialSpec
@@ -127,6 +130,25 @@ def _stall(pid: int, seconds: float) -> None:
     os.kill(pid, signal.SIGSTOP)
     time.sleep(seconds)
     os.kill(pid, signal.SIGCONT)
+
+
+@pytest.mark.skipif("forkserver" not in multiprocessing.get_all_start_methods(),
+                    reason="no fork server on this platform: controllers are spawned")
+def test_controllers_are_forked_from_one_fork_server_of_this_process():
+    """The second controller comes from the same fork server as the first (which imported the
+    loop's modules once), a child of this process."""
+    servers = []
+    for _ in range(2):
+        p = ControllerProcess("twin", participant="none", priority=False)
+        p.start()
+        try:
+            server = psutil.Process(p._proc.pid).parent()
+            assert "multiprocessing.forkserver" in " ".join(server.cmdline())
+            assert server.ppid() == os.getpid()
+            servers.append(server.pid)
+        finally:
+            p.stop()
+    assert servers[0] == servers[1]
 
 
 def test_the_stall_limit_is_the_robots():
