@@ -1,35 +1,25 @@
 """The paper's figures and table from the analysis results: Fig. 7, Fig. 8, Table 1.
 
-matplotlib with the Agg backend (no display needed); every figure is saved as PNG and SVG.
+Drawn with matplotlib as ``analysis.plotting`` sets it up (Agg, no display needed); every
+figure is saved as PNG and SVG (``render``).
 """
 
 from __future__ import annotations
 
-import io
 import math
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.transforms import offset_copy
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.transforms import offset_copy  # noqa: E402
-
-from analysis import labels, stats  # noqa: E402
-from analysis.load import fork_workers  # noqa: E402
-from analysis.pipeline import ANOVA_MEASURES, StudyResults, scales_of  # noqa: E402
-from analysis.stats import MeasureAnalysis  # noqa: E402
-
-#: text.parse_math off: every label is drawn as the text it is — task names, questionnaire
-#: items and strategy names are a lab's own text, and a "$" in one would otherwise start
-#: matplotlib's mathtext (a parse error, or the name drawn as math)
-plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False,
-                     "axes.spines.right": False, "svg.hashsalt": "lqrl-study",
-                     "text.parse_math": False})
+from analysis import labels, stats
+from analysis.load import fork_workers
+from analysis.pipeline import ANOVA_MEASURES, StudyResults, scales_of
+from analysis.plotting import plt, render
+from analysis.stats import MeasureAnalysis
 
 
 def _margins(fig: Figure) -> None:
@@ -240,17 +230,6 @@ def table1(rows: list[dict], strategies: list[str], synthetic: bool = False) -> 
     return fig
 
 
-def render(fig: Figure) -> dict[str, bytes]:
-    """The figure as PNG and SVG bytes."""
-    out = {}
-    for fmt, kw in (("png", {"dpi": 150}), ("svg", {})):
-        buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, metadata=_metadata(fmt), **kw)
-        out[fmt] = buf.getvalue()
-    plt.close(fig)
-    return out
-
-
 def _render_job(job: tuple[str, tuple]) -> dict[str, bytes]:
     name, args = job
     return render({"fig7": fig7, "fig8": fig8, "table1": table1}[name](*args))
@@ -268,7 +247,3 @@ def render_all(jobs: dict[str, tuple[str, tuple]]) -> dict[str, dict[str, bytes]
         return {n: _render_job(jobs[n]) for n in names}
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
         return dict(zip(names, pool.map(_render_job, [jobs[n] for n in names]), strict=True))
-
-
-def _metadata(fmt: str) -> dict:
-    return {"Date": None} if fmt == "svg" else {"Software": "lqrl-study (matplotlib)"}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis import figures, labels
+from analysis import labels, plotting
 from analysis.report import dumps, inline_svg
 from study.output_files import OutputFolder
 
@@ -133,7 +133,7 @@ def section_html(res: dict, svg: bytes) -> str:
 
 def build(res: dict) -> dict[str, bytes]:
     """Every output file's bytes (nothing is written)."""
-    rendered = figures.render(curves(res))
+    rendered = plotting.render(curves(res))
     page = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
             "<title>lqrl-study power analysis</title><style>body{font-family:system-ui,"
             "sans-serif;max-width:1180px;margin:2em auto;padding:0 1em}table{border-collapse:"

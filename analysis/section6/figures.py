@@ -12,7 +12,7 @@ import pandas as pd
 
 from analysis import labels
 from analysis.cost import cumulative_cost
-from analysis.figures import plt
+from analysis.plotting import plt
 from hardware.robots.arm import PlanarArm
 from study.scenarios.common import Q_ARM, R_ARM
 from study.scenarios.kitchen import PICK, PLACE, STOVE_RADIUS, USER

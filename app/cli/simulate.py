@@ -11,7 +11,7 @@ import json
 
 import pandas as pd
 
-from analysis.figures import render
+from analysis.plotting import render
 from analysis.section6 import summary as simulations
 from analysis.section6.summary import FIGURES
 from study.output_files import OutputFolder

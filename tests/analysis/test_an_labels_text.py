@@ -4,7 +4,7 @@ draw them as text, so a "$" (e.g. "$x", "$5") is neither a mathtext parse error 
 
 import matplotlib.pyplot as plt
 
-from analysis import figures
+from analysis import plotting
 
 
 def test_a_dollar_in_a_label_is_drawn_as_text():
@@ -12,7 +12,7 @@ def test_a_dollar_in_a_label_is_drawn_as_text():
     ax.bar(["$x", "a $5 task"], [1.0, 2.0])
     ax.set_title("Task $\\foo$")  # mathtext: a parse error (ValueError)
     ax.legend(["It cost me $5 of $effort"])  # mathtext: drawn as math, the $ gone
-    rendered = figures.render(fig)
+    rendered = plotting.render(fig)
     svg = rendered["svg"].decode()
     assert "Task $\\foo$" in svg and "It cost me $5 of $effort" in svg
     assert rendered["png"].startswith(b"\x89PNG")
