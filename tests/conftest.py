@@ -51,6 +51,36 @@ SHARED_SETUP = {
 }
 
 
+#: the numba kernels' modules, in stages: a stage's groups compile at once, each in a process
+#: of its own, and the next stage loads them from the on-disk cache (compiled_tick calls the
+#: others' kernels); cold, the groups take ~11, ~5 and ~7 s of CPU (docs/guide/contributing.md)
+KERNEL_STAGES = ((("lqrl._compiled",),
+                  ("hardware._compiled", "person.kernel", "hardware.control.samples")),
+                 (("hardware.control.compiled_tick",),))
+
+
+def _kernels_cached(module: str) -> bool:
+    """Whether numba's cache (``cache=True``, beside the source) holds kernels of ``module``."""
+    source = HERE.parent / (module.replace(".", "/") + ".py")
+    return any((source.parent / "__pycache__").glob(f"{source.stem}.*.nbi"))
+
+
+def pytest_configure(config):
+    """With xdist, the controlling process fills numba's cache before the workers start if it
+    holds none of a module's kernels (a fresh clone): otherwise every worker compiles them all
+    while it collects, each ~22 s of CPU, at the same moment."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    groups = [group for stage in KERNEL_STAGES for group in stage]
+    if all(_kernels_cached(m) for group in groups for m in group):
+        return
+    for stage in KERNEL_STAGES:
+        procs = [subprocess.Popen([sys.executable, "-c", f"import {', '.join(group)}"],
+                                  cwd=HERE.parent) for group in stage]
+        for proc in procs:
+            proc.wait()  # one that fails leaves its kernels to the workers (and their errors)
+
+
 def pytest_collection_modifyitems(items):
     for item in items:
         path = Path(str(item.fspath)).resolve()
