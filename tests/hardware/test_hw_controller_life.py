@@ -170,7 +170,8 @@ def test_on_the_twin_a_stall_pauses_its_time_is_recorded_and_trips_only_beyond_i
         _stall(p._proc.pid, 0.06)  # 60 ms: beyond the OpenWrist's 10 ms, within the twin's
         time.sleep(0.3)
         st = session.poll()
-        assert st.state is State.RUNNING and session.state == "running", st  # no trip
+        assert st.state is State.RUNNING and session.state == "running", (  # no trip
+            st, store.events().to_dict("records"))  # what ended the trial, if one did
         assert st.stalls > before.stalls and st.stall_max_ms >= 55.0, st
         session.abort_trial("test over")
         trial = int(store.trials()["trial_id"][0])
