@@ -336,8 +336,9 @@ def child_main(cfg: LoopConfig, conn, status_name: str, ring_name: str, ring_cap
     # process
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for fd, target in ((stdout, 1), (stderr, 2)):
-        os.dup2(fd, target)
-        os.close(fd)
+        if fd != target:  # forked: a copy to put in place (spawned: it is already fd 1 / 2)
+            os.dup2(fd, target)
+            os.close(fd)
     shm = shared_memory.SharedMemory(name=status_name)
     status = Status(shm.buf)
     f = status.f

@@ -122,7 +122,7 @@ PRELOAD = ["hardware.realtime.loop", "hardware.robots.factory", "hardware.safety
 def _context():
     """The way the child is started: forked from a fork server where the platform has one
     (Linux, macOS), else spawned. The fork server is one clean process, started with the first
-    controller (and SIGINT blocked, ``_start``), that imports ``PRELOAD`` once; each
+    controller (and SIGINT blocked, ``_spawn``), that imports ``PRELOAD`` once; each
     controller is then a fork of it, in milliseconds and without the 1.5 s of imports a
     spawned interpreter pays (a recorder's restart, a test's next controller). Like a spawned
     child it holds nothing of serve's (no threads, no sockets, none of its memory)."""

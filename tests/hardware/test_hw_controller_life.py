@@ -21,10 +21,12 @@ import pytest
 
 from hardware.control.samples import STALLED
 from hardware.control.trial import TrialSpec
+from hardware.realtime import process as realtime
 from hardware.realtime.process import ControllerProcess
 from hardware.realtime.status import State
 from hardware.robots.openwrist import OpenWrist
 from hardware.robots.twin import OpenWristTwin
+from lqrl.errors import ControllerFault
 from study.protocol import load_protocol
 from study.session import SessionManager
 from study.store import Store
@@ -149,6 +151,21 @@ def test_controllers_are_forked_from_one_fork_server_of_this_process():
         finally:
             p.stop()
     assert servers[0] == servers[1]
+
+
+@pytest.mark.parametrize("way", ["forkserver", "spawn"])
+def test_a_controller_writes_to_this_processs_stderr_however_it_is_started(way, capfd,
+                                                                          monkeypatch):
+    """Its crash's traceback reaches the stderr this process has now (a test's capture here),
+    forked from a fork server started earlier or spawned (platforms without one)."""
+    if way not in multiprocessing.get_all_start_methods():
+        pytest.skip(f"no {way} on this platform")
+    monkeypatch.setattr(realtime, "_context", lambda: multiprocessing.get_context(way))
+    with pytest.raises(ControllerFault, match="controller crashed"):
+        ControllerProcess("twin", participant="none", priority=False,
+                          robot_options={"wheels": 4}).start()
+    err = capfd.readouterr().err
+    assert "Traceback" in err and "wheels" in err, err
 
 
 def test_the_stall_limit_is_the_robots():
