@@ -427,9 +427,13 @@ def start_trial(console, served, start_label) -> None:
     """Take the robot out of a safe state, start the next trial and wait until it is stored."""
     before = len(trials(served))
     make_ready(console)
-    press(console.get_by_role("button", name=start_label))
-    assert wait_until(lambda: len(trials(served)) > before, PATIENCE, 0.3), \
-        "the trial did not start"
+    start = console.get_by_role("button", name=start_label)
+    for _ in range(3):  # a click on a page still settling in software WebGL can be lost (once
+        # in ~20 runs: no trial after 180 s); a second start while one runs is refused
+        press(start)
+        if wait_until(lambda: len(trials(served)) > before, PATIENCE / 3, 0.3):
+            return
+    raise AssertionError("the trial did not start")
 
 
 def live_trial(console, served, start_label: str, watch, attempts: int = 4):
