@@ -18,18 +18,20 @@ once: distributed cancels every future), or no worker left for ``WORKER_TIMEOUT`
 wait (checked every ``WATCH`` s). A local cluster gets at most one worker per core this process
 may run on (``usable_cores``); asking for more says so in one line.
 
-Stopping. The terminal's Ctrl-C goes to the whole foreground process group, workers included;
-a worker interrupted mid-task prints tracebacks. So SIGINT is blocked while the local cluster
-starts, and the worker processes inherit that mask (it survives fork and exec): only this
-process sees Ctrl-C. A Ctrl-C or SIGTERM that came during the start is delivered as soon as
-the cluster is up. Ctrl-C inside ``map`` cancels the futures, closes the cluster (its nannies
-end the worker processes) and raises ``EngineStopped``. If this process is killed outright
-(SIGKILL), each local worker is killed with it: on Linux every worker process asks the kernel
-for SIGKILL when its parent dies (``die_with_parent``, ``prctl(PR_SET_PDEATHSIG)``), since a
-worker inside a compiled trial holds the GIL for seconds and distributed's own watch of the
-parent's pipe (``AsyncProcess``) cannot run then; so nothing is left behind (no worker, and
-their semaphores in /dev/shm are then released by their resource trackers). On a cluster
-started elsewhere a task already running finishes on its worker and its result is dropped.
+Stopping. The terminal's Ctrl-C goes to the whole foreground process group, workers included; a
+worker interrupted mid-task prints tracebacks. So SIGINT is blocked while the local cluster
+starts (``hardware.realtime.sigint``), and the worker processes inherit that mask (it survives
+fork and exec): only this process sees Ctrl-C. Nor do local workers log
+(``silence_distributed``): the person sees the engine's one line. A Ctrl-C or SIGTERM that came
+during the start is delivered as soon as the cluster is up. Ctrl-C inside ``map`` cancels the
+futures, closes the cluster (its nannies end the worker processes) and raises
+``EngineStopped``. If this process is killed outright (SIGKILL), each local worker is killed
+with it: on Linux every worker process asks the kernel for SIGKILL when its parent dies
+(``die_with_parent``, ``prctl(PR_SET_PDEATHSIG)``), since a worker inside a compiled trial
+holds the GIL for seconds and distributed's own watch of the parent's pipe (``AsyncProcess``)
+cannot run then; so nothing is left behind (no worker, and their semaphores in /dev/shm are
+then released by their resource trackers). On a cluster started elsewhere a task already
+running finishes on its worker and its result is dropped.
 
 What this needs of distributed beyond its public API (the scheduler's identity, closing the
 nannies, parsing an address) is in ``study.dask_adapter``, with its contract tests.
@@ -48,6 +50,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import CancelledError
 from typing import Any
 
+from hardware.realtime.sigint import sigint_blocked
 from lqrl.errors import Fault, InputError
 from study import dask_adapter
 
@@ -94,18 +97,31 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _die_with_parent_plugin():
+def silence_distributed(below: int = logging.CRITICAL + 1) -> None:
+    """No record under level ``below`` from distributed's loggers in this process (default:
+    none at all). The engine says what happened in one line; a local worker's stderr is the
+    person's terminal too, and a worker closed mid-task (Ctrl-C) can race distributed's own
+    shutdown and log a traceback ("Failed to Serialize ... Event loop is closed") even at
+    CRITICAL. What a task raises still reaches the caller, through its future."""
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(below)
+
+
+def _local_worker_plugin():
     from distributed.diagnostics.plugin import WorkerPlugin
 
-    class DieWithParent(WorkerPlugin):
-        """Runs ``die_with_parent`` in each local worker process as it joins."""
+    class LocalWorker(WorkerPlugin):
+        """In each local worker process as it joins: ``die_with_parent`` and
+        ``silence_distributed``."""
 
-        name = "lqrl-study-die-with-parent"
+        name = "lqrl-study-local-worker"
 
         def setup(self, worker) -> None:
             die_with_parent()
+            silence_distributed()
 
-    return DieWithParent()
+    return LocalWorker()
 
 
 def usable_cores() -> int:
@@ -193,25 +209,24 @@ class Engine:
             print(f"lqrl-study: {self.workers} workers asked for, but this machine runs "
                   f"{cores} at once; starting {cores}", file=sys.stderr, flush=True)
         main = threading.current_thread() is threading.main_thread()
-        if main:  # the workers (and the cluster's own threads) inherit the blocked SIGINT;
-            # SIGTERM waits too (a recording handler: exec resets it in the workers), since a
-            # cluster stopped half-built fails its own close
-            old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        if main:  # SIGTERM waits too (a recording handler: exec resets it in the workers),
+            # since a cluster stopped half-built fails its own close
             terms: list = []
             old_term = signal.signal(signal.SIGTERM, lambda *a: terms.append(a))
-        try:
-            with dask.config.set(QUIET):
+        try:  # the workers (and the cluster's own threads) inherit the blocked SIGINT; a
+            # Ctrl-C pressed meanwhile is delivered when the block ends, as KeyboardInterrupt
+            with sigint_blocked(), dask.config.set(QUIET):
                 self.cluster = LocalCluster(
                     n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                     dashboard_address=None, silence_logs=logging.CRITICAL,
                     # the scheduler's HTTP server (health, metrics) runs even without a
                     # dashboard, on 8787 by default: keep it on loopback, on a free port
                     scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
-            self.client = Client(self.cluster)
-            self.client.register_plugin(_die_with_parent_plugin())  # also on workers started later
+                self.client = Client(self.cluster)
+                # also on workers started later
+                self.client.register_plugin(_local_worker_plugin())
         finally:
-            if main:  # a Ctrl-C pressed meanwhile is delivered here, as KeyboardInterrupt
-                signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+            if main:
                 signal.signal(signal.SIGTERM, old_term)
                 if terms and callable(old_term):
                     old_term(*terms[0])
@@ -221,7 +236,7 @@ class Engine:
     def _connect(self, address: str) -> None:
         from distributed import Client
 
-        _quiet_distributed()
+        silence_distributed(logging.CRITICAL)  # tracebacks of a lost connection: one line here
         _probe(address)  # distributed's own connect waits forever on a listener that is silent
         try:
             self.client = Client(address, timeout=CONNECT_TIMEOUT)
@@ -335,14 +350,6 @@ class Engine:
                         f"worker for {WORKER_TIMEOUT:.0f} s (the last one was lost) while "
                         "tasks waited; nothing was written")
         return alone_since
-
-
-def _quiet_distributed() -> None:
-    """distributed's loggers print tracebacks of a lost connection on stderr; the engine says
-    what happened in one line instead."""
-    for name in ["distributed", *logging.root.manager.loggerDict]:
-        if name == "distributed" or name.startswith("distributed."):
-            logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _run_apart(make_coroutine: Callable[[], Any]) -> Any:

@@ -1,6 +1,7 @@
 """The 1 kHz loop of ``serve`` in its own process: ``process`` (``ControllerProcess``, the
-parent's side), ``loop`` (the child's loop), ``status`` (the status block they share) and
-``ring`` (the shared-memory ring of samples).
+parent's side), ``loop`` (the child's loop), ``status`` (the status block they share),
+``ring`` (the shared-memory ring of samples) and ``sigint`` (children started out of Ctrl-C's
+reach).
 
 May import: ``hardware.control``, ``hardware.robots``, ``hardware.safety``, ``person``,
 ``lqrl``.

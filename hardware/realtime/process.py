@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import signal
 import threading
 import time
 import weakref
@@ -39,6 +38,7 @@ from hardware.control.samples import from_rows, row_width
 from hardware.control.trial import TrialSpec, build_family, build_strategy
 from hardware.realtime.loop import LoopConfig, child_main
 from hardware.realtime.ring import Ring
+from hardware.realtime.sigint import sigint_blocked
 from hardware.realtime.status import (
     HALTED,
     N_JOINTS,
@@ -149,16 +149,13 @@ class _Fd:
 
 
 def _spawn(proc) -> None:
-    """Start the child with SIGINT blocked in this thread for the moment of the fork: the child
-    (and the fork server, which the first start launches) inherits the blocked mask across
-    fork and exec, so a Ctrl-C while it is still bootstrapping (before any of its code runs)
-    cannot interrupt it either. Works from any thread (the recorder
-    restarts controllers), unlike ``signal.signal``."""
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
+    """Start the child with SIGINT blocked (``hardware.realtime.sigint``) for the moment of the
+    fork: the child (and the fork server, which the first start launches) inherits the blocked
+    mask across fork and exec, so a Ctrl-C while it is still bootstrapping (before any of its
+    code runs) cannot interrupt it either. Works from any thread (the recorder restarts
+    controllers), unlike ``signal.signal``."""
+    with sigint_blocked():
         proc.start()
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 class ControllerProcess:

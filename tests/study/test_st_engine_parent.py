@@ -1,9 +1,13 @@
 """A local Dask worker dies with the process that started it (study.engine.die_with_parent):
 a killed ``simulate study`` or ``power`` leaves no worker running its compiled trial, which
-holds the GIL for seconds so distributed's own watch of the parent cannot run."""
+holds the GIL for seconds so distributed's own watch of the parent cannot run; and it never
+sees the terminal's Ctrl-C, which is its parent's to handle."""
 
 import ctypes
+import json
+import logging
 import signal
+import subprocess
 import sys
 
 import pytest
@@ -19,9 +23,46 @@ def _parent_death_signal(_item) -> int:
     return value.value
 
 
-def test_each_local_worker_asks_to_be_killed_with_its_parent():
+def _logs_critical(_item) -> bool:
+    return logging.getLogger("distributed.protocol.core").isEnabledFor(logging.CRITICAL)
+
+
+def test_each_local_worker_asks_to_be_killed_with_its_parent_and_logs_nothing():
     """Read in each worker's main thread (the setting is the thread's; ``client.run`` runs
-    there, a task runs in the worker's pool thread)."""
+    there, a task runs in the worker's pool thread). Its log would be on the person's
+    terminal: nothing from distributed's loggers, not even CRITICAL (CI, stop 34: a worker
+    closed by Ctrl-C logged "Failed to Serialize" tracebacks)."""
     with Engine(workers=2) as engine:
-        results = engine.client.run(_parent_death_signal, 0)
-    assert list(results.values()) == [signal.SIGKILL] * 2
+        deaths = engine.client.run(_parent_death_signal, 0)
+        logs = engine.client.run(_logs_critical, 0)
+    assert list(deaths.values()) == [signal.SIGKILL] * 2
+    assert list(logs.values()) == [False, False]
+    assert _logs_critical(0)  # this process's own loggers are left alone
+
+
+START_AND_READ_MASKS = """
+import json, os
+from study.engine import Engine
+
+def masks(_item):  # every thread of this worker process: is SIGINT (bit 1 of SigBlk) blocked?
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{tid}/status") as f:
+            line = next(l for l in f if l.startswith("SigBlk:"))
+        out[tid] = bool(int(line.split()[1], 16) & 1 << (signal.SIGINT - 1))
+    return out
+
+import signal
+with Engine(workers=1) as engine:
+    print(json.dumps(list(engine.client.run(masks, 0).values())))
+"""
+
+
+def test_the_workers_of_a_fresh_process_have_sigint_blocked_in_every_thread():
+    """In a fresh process, where starting the cluster also starts multiprocessing's resource
+    tracker, whose start unblocks SIGINT in its caller (hardware.realtime.sigint): a worker
+    that can take Ctrl-C prints tracebacks over the run's one line (CI, stop 34)."""
+    done = subprocess.run([sys.executable, "-c", START_AND_READ_MASKS], capture_output=True,
+                          text=True, timeout=120, check=True)
+    (threads,) = json.loads(done.stdout)
+    assert threads and all(threads.values()), threads
