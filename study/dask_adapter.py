@@ -24,11 +24,22 @@ What it relies on, and what breaks if that changes:
 - ``LocalCluster.workers`` (name → its ``Nanny``), ``Nanny.close(timeout=...)`` (a coroutine)
   and ``LocalCluster.sync(coroutine function)`` run on the cluster's loop (``close_workers``).
   Changed: Ctrl-C waits for the running tasks (4 s) or leaves workers behind.
+- ``distributed.utils.get_mp_context()``, called by a nanny to start its worker, replaces the
+  fork server's preload list with its own the first time it is called with the
+  ``distributed.worker.multiprocessing-method`` "forkserver", once per process
+  (``fork_workers``; tested in a fresh process by tests/study/test_st_engine_parent.py).
+  Changed: the workers are still forked, but import the tasks' modules themselves, or the
+  controllers' fork server loses its preload.
 """
 
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Iterable
+
+from hardware.realtime.children import fork_context, has_fork_server
+
+METHOD = "distributed.worker.multiprocessing-method"
 
 
 def split_address(address: str) -> tuple[str, str, int]:
@@ -92,3 +103,18 @@ def close_workers(cluster, timeout: float) -> None:
                              return_exceptions=True)
 
     cluster.sync(close_nannies)
+
+
+def fork_workers(preload: Iterable[str]) -> dict:
+    """The Dask configuration under which a local cluster's nannies fork their workers from this
+    process's fork server (``hardware.realtime.children``), which imports distributed and
+    ``preload`` when it starts; {} (spawned workers) where the platform has no fork server."""
+    if not has_fork_server():
+        return {}
+    import dask
+    from distributed.utils import get_mp_context
+
+    with dask.config.set({METHOD: "forkserver"}):
+        get_mp_context()  # distributed sets its preload list now, not over ours later
+    fork_context(["distributed", *preload])
+    return {METHOD: "forkserver"}

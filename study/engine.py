@@ -7,6 +7,10 @@ thread each (K defaults to the core count); ``Engine(scheduler="tcp://HOST:PORT"
 yields ``(key, result)`` as tasks finish. Tasks carry their inputs and return results; whoever
 calls ``map`` does any writing. Each worker process lives for the whole engine, so its numba
 kernels are compiled (or loaded from their on-disk cache) once per worker, not once per task.
+A local worker is forked from this process's fork server (``hardware.realtime.children``),
+which imports distributed and the tasks' modules (``Engine(..., preload=[module names])``)
+once for every worker this process starts: 0.2 s of CPU a worker instead of a spawned
+interpreter's 2 s (benchmarks/results/suite.md).
 
 Addresses and faults. An address is checked before anything starts (``check_address``: a
 ``tcp://HOST:PORT``, or ``tls://HOST:PORT`` when Dask's configuration holds a TLS context);
@@ -20,7 +24,7 @@ may run on (``usable_cores``); asking for more says so in one line.
 
 Stopping. The terminal's Ctrl-C goes to the whole foreground process group, workers included; a
 worker interrupted mid-task prints tracebacks. So SIGINT is blocked while the local cluster
-starts (``hardware.realtime.sigint``), and the worker processes inherit that mask (it survives
+starts (``hardware.realtime.children``), and the worker processes inherit that mask (it survives
 fork and exec): only this process sees Ctrl-C. Nor do local workers log
 (``silence_distributed``): the person sees the engine's one line. A Ctrl-C or SIGTERM that came
 during the start is delivered as soon as the cluster is up. Ctrl-C inside ``map`` cancels the
@@ -50,7 +54,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import CancelledError
 from typing import Any
 
-from hardware.realtime.sigint import sigint_blocked
+from hardware.realtime.children import sigint_blocked
 from lqrl.errors import Fault, InputError
 from study import dask_adapter
 
@@ -162,13 +166,15 @@ class EngineStopped(KeyboardInterrupt):
 class Engine:
     """A Dask client on a local cluster (default) or on a scheduler given by address."""
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+    def __init__(self, workers: int | None = None, scheduler: str | None = None,
+                 preload: Iterable[str] = ()):
         if workers is not None and workers < 1:
             raise InputError(f"workers must be >= 1, got {workers}")
         if workers is not None and scheduler:
             raise InputError("--workers sets the size of a local cluster; a scheduler given "
                              "by address has the workers started for it")
         self.workers = workers
+        self.preload = tuple(preload)  # the tasks' modules, imported once by the fork server
         if scheduler:
             self.scheduler = check_address(scheduler)
         elif workers is None and os.environ.get(ADDRESS_VARIABLE):  # --workers: local
@@ -215,7 +221,8 @@ class Engine:
             old_term = signal.signal(signal.SIGTERM, lambda *a: terms.append(a))
         try:  # the workers (and the cluster's own threads) inherit the blocked SIGINT; a
             # Ctrl-C pressed meanwhile is delivered when the block ends, as KeyboardInterrupt
-            with sigint_blocked(), dask.config.set(QUIET):
+            forked = dask_adapter.fork_workers(self.preload)
+            with sigint_blocked(), dask.config.set({**QUIET, **forked}):
                 self.cluster = LocalCluster(
                     n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                     dashboard_address=None, silence_logs=logging.CRITICAL,

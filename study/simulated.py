@@ -215,7 +215,7 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
     target = study_path(data_dir, seed)
     check_target(target, force)
     if engine is None:
-        with Engine(workers=workers, scheduler=scheduler) as own:
+        with Engine(workers=workers, scheduler=scheduler, preload=[__name__]) as own:
             return _write_study(target, protocol, jobs, own, progress) | {"seed": seed}
     return _write_study(target, protocol, jobs, engine, progress) | {"seed": seed}
 

@@ -88,7 +88,8 @@ def _engine(args):
     if args.simulate or args.workers is not None or args.scheduler is not None:
         from study.engine import Engine
 
-        return Engine(workers=args.workers, scheduler=args.scheduler)
+        return Engine(workers=args.workers, scheduler=args.scheduler,
+                      preload=["analysis.power.estimate"])
     return None
 
 

@@ -23,7 +23,8 @@ def run(args) -> int:
     with FolderLock.acquire(args.data, "lqrl-study simulate study"):  # it writes into --data
         force = getattr(args, "force", False)
         check_target(study_path(args.data, args.seed), force)  # before any cluster starts
-        with Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None)) as engine:
+        with Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None),
+                    preload=["study.simulated"]) as engine:
             info = engine.info
             print(f"lqrl-study: simulating on Dask, scheduler {info['scheduler']}, "
                   f"{info['workers']} workers", file=sys.stderr, flush=True)

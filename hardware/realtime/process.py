@@ -36,9 +36,9 @@ import numpy as np
 
 from hardware.control.samples import from_rows, row_width
 from hardware.control.trial import TrialSpec, build_family, build_strategy
+from hardware.realtime.children import fork_context, sigint_blocked
 from hardware.realtime.loop import LoopConfig, child_main
 from hardware.realtime.ring import Ring
-from hardware.realtime.sigint import sigint_blocked
 from hardware.realtime.status import (
     HALTED,
     N_JOINTS,
@@ -120,17 +120,11 @@ PRELOAD = ["hardware.realtime.loop", "hardware.robots.factory", "hardware.safety
 
 
 def _context():
-    """The way the child is started: forked from a fork server where the platform has one
-    (Linux, macOS), else spawned. The fork server is one clean process, started with the first
-    controller (and SIGINT blocked, ``_spawn``), that imports ``PRELOAD`` once; each
-    controller is then a fork of it, in milliseconds and without the 1.5 s of imports a
-    spawned interpreter pays (a recorder's restart, a test's next controller). Like a spawned
-    child it holds nothing of serve's (no threads, no sockets, none of its memory)."""
-    if "forkserver" not in mp.get_all_start_methods():
-        return mp.get_context("spawn")
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(PRELOAD)  # read once, when the fork server starts
-    return ctx
+    """The way the child is started: forked from the process's fork server, which imports
+    ``PRELOAD`` once, where the platform has one, else spawned
+    (``hardware.realtime.children.fork_context``): a recorder's restart or a test's next
+    controller then starts in milliseconds, without the 1.5 s of imports of a spawned one."""
+    return fork_context(PRELOAD)
 
 
 class _Fd:
@@ -149,7 +143,7 @@ class _Fd:
 
 
 def _spawn(proc) -> None:
-    """Start the child with SIGINT blocked (``hardware.realtime.sigint``) for the moment of the
+    """Start the child with SIGINT blocked (``hardware.realtime.children``) for the moment of the
     fork: the child (and the fork server, which the first start launches) inherits the blocked
     mask across fork and exec, so a Ctrl-C while it is still bootstrapping (before any of its
     code runs) cannot interrupt it either. Works from any thread (the recorder restarts

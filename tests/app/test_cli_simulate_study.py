@@ -1,10 +1,12 @@
 """`lqrl-study simulate study` as a person runs it: stopped by Ctrl-C, SIGTERM or kill -9.
 
-The run is the paper's whole protocol, 2 participants on 2 local Dask workers: long enough
-(~16 s of CPU per participant) to be interrupted while both workers are in a task.
+The run is the paper's whole protocol, 4 participants on 2 local Dask workers (two tasks of
+~2 s of CPU each per worker), interrupted as soon as both workers are in a task: the test asks
+the run's own scheduler (the address it printed) which tasks its workers are processing.
 """
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,8 +19,7 @@ import pytest
 pytestmark = pytest.mark.slow
 
 CLI = [str(Path(sys.executable).with_name("lqrl-study")), "simulate", "study",
-       "--participants", "2", "--workers", "2", "--json"]
-IN_TASK_CPU_S = 4.0  # a worker past its start-up (~1.5 s of CPU) is running its task
+       "--participants", "4", "--workers", "2", "--json"]
 #: the promise of "stops promptly", with room for any loaded machine (quiet: about 1 s, see
 #: benchmarks/stopping.py); the figure itself is a benchmark's, not a test's
 STOP_WITHIN = 120.0  # s
@@ -32,28 +33,25 @@ def _foreground_ctrl_c() -> None:
 
 def _start(data: Path) -> tuple[subprocess.Popen, list[psutil.Process]]:
     """Start a run in its own session (as a terminal's foreground job); return it and its
-    worker processes once both are busy with a task."""
+    processes (workers, fork server) once both workers are processing a task."""
+    from distributed import Client
+
     proc = subprocess.Popen(CLI + ["--data", str(data)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=_foreground_ctrl_c)
     line = proc.stderr.readline()  # the engine's line: the cluster is up
-    assert "simulating on Dask" in line, line + proc.stderr.read()
-    parent = psutil.Process(proc.pid)
+    found = re.search(r"scheduler (\S+), 2 workers", line)
+    assert found, line + proc.stderr.read()
     deadline = time.monotonic() + 300  # a loaded 2-core machine takes minutes to get there
-    while time.monotonic() < deadline:
-        kids = parent.children(recursive=True)
-        if sum(_cpu(k) >= IN_TASK_CPU_S for k in kids) >= 2:
-            return proc, kids
-        time.sleep(0.2)
-    pytest.fail("the workers never got into their tasks")
-
-
-def _cpu(process: psutil.Process) -> float:
-    try:
-        times = process.cpu_times()
-    except psutil.NoSuchProcess:
-        return 0.0
-    return times.user + times.system
+    with Client(found[1], timeout=60) as client:
+        while True:
+            busy = client.processing()
+            if len(busy) == 2 and all(busy.values()):
+                break
+            assert proc.poll() is None, "the run ended before both workers were in a task"
+            assert time.monotonic() < deadline, "the workers never got into their tasks"
+            time.sleep(0.05)
+    return proc, psutil.Process(proc.pid).children(recursive=True)
 
 
 def _alive(processes):

@@ -40,29 +40,36 @@ def test_each_local_worker_asks_to_be_killed_with_its_parent_and_logs_nothing():
     assert _logs_critical(0)  # this process's own loggers are left alone
 
 
-START_AND_READ_MASKS = """
-import json, os
+FRESH_PROCESS = """
+import json, os, signal, sys
+import psutil
 from study.engine import Engine
 
-def masks(_item):  # every thread of this worker process: is SIGINT (bit 1 of SigBlk) blocked?
-    out = {}
+def worker(_item):
+    masks = {}  # every thread of this worker process: is SIGINT (bit 1 of SigBlk) blocked?
     for tid in os.listdir("/proc/self/task"):
         with open(f"/proc/self/task/{tid}/status") as f:
             line = next(l for l in f if l.startswith("SigBlk:"))
-        out[tid] = bool(int(line.split()[1], 16) & 1 << (signal.SIGINT - 1))
-    return out
+        masks[tid] = bool(int(line.split()[1], 16) & 1 << (signal.SIGINT - 1))
+    parent = " ".join(psutil.Process().parent().cmdline())
+    return {"masks": masks, "preloaded": "colorsys" in sys.modules,
+            "forked": "multiprocessing.forkserver" in parent}
 
-import signal
-with Engine(workers=1) as engine:
-    print(json.dumps(list(engine.client.run(masks, 0).values())))
+with Engine(workers=1, preload=["colorsys"]) as engine:
+    print(json.dumps(list(engine.client.run(worker, 0).values())))
 """
 
 
-def test_the_workers_of_a_fresh_process_have_sigint_blocked_in_every_thread():
-    """In a fresh process, where starting the cluster also starts multiprocessing's resource
-    tracker, whose start unblocks SIGINT in its caller (hardware.realtime.sigint): a worker
-    that can take Ctrl-C prints tracebacks over the run's one line (CI, stop 34)."""
-    done = subprocess.run([sys.executable, "-c", START_AND_READ_MASKS], capture_output=True,
+def test_the_workers_of_a_fresh_process_are_forked_with_sigint_blocked_and_the_preload():
+    """In a fresh process (its fork server not started yet by anything else; nothing imported
+    colorsys): the worker is a fork of the fork server, which imported the engine's preload
+    (study.dask_adapter.fork_workers: distributed does not replace the list), and every one of
+    its threads has SIGINT blocked although starting the cluster also started
+    multiprocessing's resource tracker, whose start unblocks SIGINT in its caller
+    (hardware.realtime.children): a worker that can take Ctrl-C prints tracebacks over the
+    run's one line (CI, stop 34)."""
+    done = subprocess.run([sys.executable, "-c", FRESH_PROCESS], capture_output=True,
                           text=True, timeout=120, check=True)
-    (threads,) = json.loads(done.stdout)
-    assert threads and all(threads.values()), threads
+    (worker,) = json.loads(done.stdout)
+    assert worker["masks"] and all(worker["masks"].values()), worker
+    assert worker["forked"] and worker["preloaded"], worker
