@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from app.cli.export import samples_frame, staging, write_staged
+from app.cli.export import samples_frame, staging, write_samples_tsv, write_staged
 from lqrl.errors import InputError
 from study import bids
 from study.codebook import ROBOT_NAMES, Codebook, codebook, protocol_names
@@ -337,9 +337,7 @@ class _Writer:
 
     def _trial_files(self, folder: Path, stem: str, row, frame: pd.DataFrame,
                      events: pd.DataFrame, estops: pd.DataFrame, events_stem: str) -> None:
-        data = np.column_stack([frame[c].to_numpy(dtype=float) for c in frame.columns])
-        fmt = ["%d" if frame[c].dtype.kind in "iub" else "%.17g" for c in frame.columns]
-        np.savetxt(folder / f"{stem}_motion.tsv", data, fmt=fmt, delimiter="\t")
+        write_samples_tsv(frame, folder / f"{stem}_motion.tsv")
         columns = {c.name: c for c in self.book.tables["samples"]}
         channels = pd.DataFrame([{
             "name": name, "component": "n/a", "type": columns[name].bids_type,

@@ -13,12 +13,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from app_helpers import free_port, short_protocol
 
 from app.cli import export_bids
 from app.cli.main import main
+from study.bids import BidsStudy
 from study.codebook import codebook, samples_table
 from study.protocol import load_protocol
 from study.store import Store
@@ -130,6 +132,25 @@ def test_the_dataset_says_what_it_is_and_carries_the_codebook(simulated):
     assert len(measures) == 3 * len(protocol.strategies) * len(protocol.recorded_tasks)
     book = codebook(protocol).to_json()
     assert meanings["cost"] == book["measures"]["cost"]
+
+
+def test_the_motion_files_read_back_bit_for_bit(simulated):
+    """Every sample of the study file, read back from its BIDS motion file, is the same float64
+    (the writer's shortest exact text, pandas' reader), NaN where it was NaN; the lateness
+    (float32 s in the file, µs in the dataset) to float32 precision."""
+    (path,) = (simulated / "data").glob("*.sqlite")
+    with Store(path) as store, BidsStudy(simulated / "bids") as shared:
+        ids = [int(i) for i in store.trials()["trial_id"]]
+        assert ids
+        for trial in ids:
+            mine, theirs = store.samples(trial), shared.samples(trial)
+            assert mine.dtype.names == theirs.dtype.names
+            for name in mine.dtype.names:
+                a, b = mine[name], theirs[name]
+                if name == "late":
+                    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-12)
+                else:
+                    np.testing.assert_array_equal(a, b, strict=True)
 
 
 def test_refuses_a_folder_it_did_not_write_unless_forced_and_reruns_into_its_own(
