@@ -9,7 +9,7 @@ import numpy as np
 from scipy import linalg
 
 from lqrl import _compiled
-from lqrl.errors import InputError
+from lqrl.errors import InputError, one_line
 
 
 def _check(A, B, Q, R):
@@ -20,6 +20,21 @@ def _check(A, B, Q, R):
     if np.any(np.linalg.eigvalsh((R + R.T) / 2) <= 0):
         raise InputError("lqr: R must be positive definite")
     return A, B, Q, R
+
+
+def _riccati(solve, *args) -> np.ndarray:
+    """``solve(*args)`` (scipy's Riccati solver) or InputError when it has no finite solution:
+    with weights too large for float64 scipy overflows, warns on the way ("invalid value
+    encountered in cast", on a person's stderr before the one line) and then fails."""
+    with np.errstate(all="ignore"):
+        try:
+            S = solve(*args)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise InputError(f"lqr: no finite Riccati solution for these weights "
+                             f"({one_line(str(exc))})") from None
+    if not np.all(np.isfinite(S)):
+        raise InputError("lqr: no finite Riccati solution for these weights")
+    return S
 
 
 def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,7 +62,7 @@ def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         The closed-loop eigenvalues of A − BK, 1/s.
     """
     A, B, Q, R = _check(A, B, Q, R)
-    S = linalg.solve_continuous_are(A, B, Q, R)
+    S = _riccati(linalg.solve_continuous_are, A, B, Q, R)
     K = np.linalg.solve(R, B.T @ S)
     return K, S, np.linalg.eigvals(A - B @ K)
 
@@ -79,7 +94,7 @@ KERNELS = {eq12: _compiled.eq12}
 def dlqr(Ad, Bd, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Discrete infinite-horizon LQR: K = (R + BᵀSB)⁻¹BᵀSA."""
     Ad, Bd, Q, R = _check(Ad, Bd, Q, R)
-    S = linalg.solve_discrete_are(Ad, Bd, Q, R)
+    S = _riccati(linalg.solve_discrete_are, Ad, Bd, Q, R)
     K = np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
     return K, S, np.linalg.eigvals(Ad - Bd @ K)
 

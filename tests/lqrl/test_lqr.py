@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 
@@ -38,3 +40,18 @@ def test_finite_horizon_gains_converge_to_infinite_horizon_far_from_the_end():
 def test_bad_shapes_are_an_input_error():
     with pytest.raises(InputError):
         lqr(np.eye(2), np.ones((2, 1)), np.eye(3), [[1.0]])
+
+
+@pytest.mark.parametrize("solve", ["continuous", "discrete"])
+def test_weights_too_large_for_float64_are_an_input_error_without_a_warning(solve):
+    """scipy's Riccati solvers overflow on such weights and warn before they fail: the person
+    gets the one line, not a RuntimeWarning above it (seen with a junk protocol)."""
+    A, B = joint_space_model([0.01, 0.005, 0.002])
+    Q, R = np.eye(6) * 1e200, np.eye(3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(InputError, match="no finite Riccati solution"):
+            if solve == "continuous":
+                lqr(A, B, Q, R)
+            else:
+                dlqr(*discretize(A, B, 1e-3), Q, R)
