@@ -426,14 +426,15 @@ def make_ready(console) -> None:
 def start_trial(console, served, start_label) -> None:
     """Take the robot out of a safe state, start the next trial and wait until it is stored."""
     before = len(trials(served))
-    make_ready(console)
     start = console.get_by_role("button", name=start_label)
     for _ in range(3):  # a click on a page still settling in software WebGL can be lost (once
         # in ~20 runs: no trial after 180 s); a second start while one runs is refused
+        make_ready(console)  # each time: a stall may trip the supervisor, which refuses starts
         press(start)
         if wait_until(lambda: len(trials(served)) > before, PATIENCE / 3, 0.3):
             return
-    raise AssertionError("the trial did not start")
+    said = console.locator("body").inner_text()[-600:]
+    raise AssertionError(f"the trial did not start; the console's page ends with: {said!r}")
 
 
 def live_trial(console, served, start_label: str, watch, attempts: int = 4):
