@@ -9,8 +9,9 @@ calls ``map`` does any writing. Each worker process lives for the whole engine, 
 kernels are compiled (or loaded from their on-disk cache) once per worker, not once per task.
 A local worker is forked from this process's fork server (``hardware.realtime.children``),
 which imports distributed and the tasks' modules (``Engine(..., preload=[module names])``)
-once for every worker this process starts: 0.2 s of CPU a worker instead of a spawned
-interpreter's 2 s (benchmarks/results/suite.md).
+once for every worker this process starts, where a spawned worker imports them itself: a
+2-participant ``simulate study`` on 2 workers takes 12 CPU-s instead of 14
+(benchmarks/results/compiled_tick.md).
 
 Addresses and faults. An address is checked before anything starts (``check_address``: a
 ``tcp://HOST:PORT``, or ``tls://HOST:PORT`` when Dask's configuration holds a TLS context);
@@ -31,7 +32,8 @@ during the start is delivered as soon as the cluster is up. Ctrl-C inside ``map`
 futures, closes the cluster (its nannies end the worker processes) and raises
 ``EngineStopped``. If this process is killed outright (SIGKILL), each local worker is killed
 with it: on Linux every worker process asks the kernel for SIGKILL when its parent dies
-(``die_with_parent``, ``prctl(PR_SET_PDEATHSIG)``), since a worker inside a compiled trial
+(``die_with_parent``, ``prctl(PR_SET_PDEATHSIG)``; a forked worker's parent is the fork server,
+which ends when this process is gone), since a worker inside a compiled trial
 holds the GIL for seconds and distributed's own watch of the parent's pipe (``AsyncProcess``)
 cannot run then; so nothing is left behind (no worker, and their semaphores in /dev/shm are
 then released by their resource trackers). On a cluster started elsewhere a task already

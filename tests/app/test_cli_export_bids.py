@@ -137,7 +137,9 @@ def test_the_dataset_says_what_it_is_and_carries_the_codebook(simulated):
 def test_the_motion_files_read_back_bit_for_bit(simulated):
     """Every sample of the study file, read back from its BIDS motion file, is the same float64
     (the writer's shortest exact text, pandas' reader), NaN where it was NaN; the lateness
-    (float32 s in the file, µs in the dataset) to float32 precision."""
+    (float32 s in the file, µs in the dataset) to float32 precision. Bit for bit holds on any
+    machine: it is a property of the text format (shortest round-trip digits, a correctly
+    rounded parser), not of a CPU's arithmetic."""
     (path,) = (simulated / "data").glob("*.sqlite")
     with Store(path) as store, BidsStudy(simulated / "bids") as shared:
         ids = [int(i) for i in store.trials()["trial_id"]]
