@@ -170,6 +170,8 @@ def _phase(proc: ControllerProcess, streamer: _Streamer, seconds: float) -> dict
         "late_max_us": float(late.max()), "missed": int(after.missed - before),
         "late_ticks": int(np.count_nonzero(s["flags"] & LATE)), "ticks": int(len(t)),
         "seconds": float(t[-1] - t[0]),
+        # a tick's work (its start to its sample out) over the loop's last ≈ 4 s
+        "busy_p50_us": after.busy_p50_us, "busy_p99_us": after.busy_p99_us,
         "fault": after.fault if after.halted else None,
     }
 
@@ -188,7 +190,8 @@ def _idle(proc: ControllerProcess, seconds: float) -> dict:
     time.sleep(seconds)
     c1, t1 = _cpu_seconds(proc.pid), time.monotonic()
     st = proc.status()
-    return {**st.timing(), "cpu_pct_of_a_core": 100.0 * (c1 - c0) / (t1 - t0)}
+    return {**st.timing(), "busy_p50_us": st.busy_p50_us, "busy_p99_us": st.busy_p99_us,
+            "cpu_pct_of_a_core": 100.0 * (c1 - c0) / (t1 - t0)}
 
 
 def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -> dict:
@@ -242,7 +245,10 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
         proc.stop()
     p99_ratio = with_ui["late_p99_us"] / max(bare["late_p99_us"], 1e-3)
     out = {"idle": idle, "bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
-           "priority": priority, "stream_hz": stream_hz}
+           "priority": priority, "stream_hz": stream_hz,
+           # the controller's tick: "compiled" (``hardware.control.compiled_tick``) or, with
+           # LQRL_TICK=python in the environment, the Python tick of record
+           "tick": os.environ.get("LQRL_TICK", "compiled")}
     if listener is not None:
         out["with_listener"] = with_listener
         out["p99_ratio_listener_over_bare"] = (with_listener["late_p99_us"]

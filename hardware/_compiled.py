@@ -291,6 +291,24 @@ def clamp(tau, tau_max, out):
     return Problem.CLAMPED if clamped else Problem.NONE
 
 
+@_of("hardware.safety.checks:follow_limits")
+@njit(types.boolean(types.float64[:, ::1], types.float64[:, ::1], _A, _F), cache=True,
+      boundscheck=True)
+def follow_limits(bounds, soft, q, tol):
+    """``safety_checks.follow_limits`` in place: the rows lo and hi of ``bounds``
+    (``BOUND_ROWS``) follow q inwards, ``soft`` = [q_lo; q_hi] the normal soft limits; returns
+    whether a joint is still outside them."""
+    recovering = False
+    for j in range(q.shape[0]):
+        lo = max(bounds[BOUND.lo, j], q[j] - tol)
+        lo = soft[0, j] if soft[0, j] < lo else lo
+        hi = min(bounds[BOUND.hi, j], q[j] + tol)
+        hi = soft[1, j] if soft[1, j] > hi else hi
+        bounds[BOUND.lo, j], bounds[BOUND.hi, j] = lo, hi
+        recovering = recovering or lo < soft[0, j] or hi > soft[1, j]
+    return recovering
+
+
 # --- the human-torque estimator -------------------------------------------------------------
 
 @_of("hardware.control.estimator:estimate")

@@ -245,6 +245,24 @@ def deform_tick(buffer, start, H, u_h, mu, dt, new_point, K, x, xi, u_r):
     return start
 
 
+@_kernel(types.void(_CONST_VEC, _F64, _OUT))
+def goto_point(H, tau, xi):
+    """``hardware.control.motion.GoTo``'s set point at its clock τ into ξ (6 values): from
+    start to goal (H = [start (3), goal (3), duration]) along the minimum-jerk path
+    10s³ − 15s⁴ + 6s⁵, s = τ/duration, then the goal, held."""
+    duration = H[6]
+    if duration > 0 and tau < duration:
+        s = tau / duration
+        shape = s * s * s * (10 - 15 * s + 6 * s * s)
+        rate = 30 * s * s * ((1 - s) * (1 - s)) / duration
+    else:
+        shape, rate = 1.0, 0.0
+    for j in range(3):
+        d = H[3 + j] - H[j]
+        xi[j] = H[j] + d * shape
+        xi[3 + j] = d * rate
+
+
 _STEP_CLOCKS = {name: i for i, name in enumerate(STEP_CLOCKS.names)}
 _TAU, _NEXT, _START = (_STEP_CLOCKS[k] for k in ("tau", "next", "start"))
 
@@ -281,6 +299,13 @@ def strategy_step(kind, t, x, u_h, dt, K, theta, clocks, params, rule, share, bu
             return -1
         clocks[_START] = start
         clocks[_NEXT] += step_dt
+        clocks[_TAU] = tau + dt
+        return 0
+    if kind == StepKind.GOTO:
+        goto_point(H, tau, xi)
+        theta[:] = 0.0
+        theta[2], theta[3], theta[4], theta[6] = xi[0], xi[1], xi[2], 1.0
+        eq12(K, xi, x, 1.0, u_r)
         clocks[_TAU] = tau + dt
         return 0
     wrist_state(theta0, tau, xi)  # Share and Impedance track ξ(θ0)

@@ -61,6 +61,7 @@ class StepKind(enum.IntEnum):
     SHARE = 2  # ``share.share_tick`` on ξ(θ0)
     DEFORM = 3  # ``deform.deform_tick``
     IMPEDANCE = 4  # Eq. 12 on ξ(θ0)
+    GOTO = 5  # Eq. 12 on a set point moving along a minimum-jerk path (``hardware.control.motion``)
 
 
 #: A strategy's clocks as ``strategy_step`` moves them: its trajectory clock τ, and Deform's

@@ -1,5 +1,6 @@
-"""The simulated person's compiled kernel: ``realistic_torque``, one tick of
-``person.models.RealisticParticipant``'s push, and the layouts of its packed arguments.
+"""The simulated persons' compiled kernels: ``realistic_torque``, one tick of
+``person.models.RealisticParticipant``'s push, and the layouts of its packed arguments;
+``spring_torque``, the browser drag's hand on a spring (``VirtualSpringParticipant``).
 
 Registered (``REFERENCES``) against its equation of record, ``person.models.realistic_push``
 (plain NumPy), and tests/hardware/test_hw_compiled.py runs both on random inputs and asserts
@@ -112,4 +113,26 @@ def realistic_torque(t, x, xi_star, seen, state, clock, p, gains, lag, draws, ou
 
 
 #: kernel name → the equations of record it computes ("module:function")
-REFERENCES: dict[str, tuple[str, ...]] = {"realistic_torque": ("person.models:realistic_push",)}
+#: the rows of ``spring_torque``'s packed argument: the handle (NaN: a joint not held), and
+#: per joint the spring's stiffness and damping and the most the hand pushes
+SPRING_ROWS = ("handle", "k", "b", "max_torque")
+SPRING = indices("SpringRows", SPRING_ROWS)
+
+
+@njit(types.void(_M2, _V, types.float64[::1]), cache=True, boundscheck=True)
+def spring_torque(spring, x, out):
+    """``person.models.spring_push`` of the rows ``SPRING_ROWS`` at x = [q; q̇] into ``out``:
+    clip(k (q_handle − q) − b q̇, ±max_torque) on a held joint, 0 on the others."""
+    n = out.shape[0]
+    for j in range(n):
+        h = spring[SPRING.handle, j]
+        if h != h:
+            out[j] = 0.0
+            continue
+        u = spring[SPRING.k, j] * (h - x[j]) - spring[SPRING.b, j] * x[n + j]
+        top = spring[SPRING.max_torque, j]
+        out[j] = -top if u < -top else (top if u > top else u)
+
+
+REFERENCES: dict[str, tuple[str, ...]] = {"realistic_torque": ("person.models:realistic_push",),
+                                          "spring_torque": ("person.models:spring_push",)}

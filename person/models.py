@@ -22,6 +22,7 @@ from person.kernel import (
     LAG,
     PERSON,
     SEEN,
+    SPRING,
     TRAIT,
     Need,
     realistic_torque,
@@ -249,50 +250,58 @@ class RealisticParticipant(Participant):
         self._state[COUNTER.head] = 0
 
 
+def spring_push(handle, k, b, max_torque, x) -> np.ndarray:
+    """The hand on a spring to the handle: u_h = clip(k (q_handle − q) − b q̇, ±max_torque) on
+    each joint whose handle angle is set, 0 where it is NaN."""
+    n = handle.shape[0]
+    held = ~np.isnan(handle)
+    pull = k * (np.where(held, handle, x[:n]) - x[:n]) - b * x[n:]
+    return np.where(held, np.clip(pull, -max_torque, max_torque), 0.0)
+
+
 class VirtualSpringParticipant(Participant):
     """A hand on a spring to a handle set from outside (the browser drag on the twin).
 
-    u_h = clip(k (q_handle − q) − b q̇, ±max_torque) on each joint whose handle angle is set; 0
-    on a joint whose angle is NaN (the person holds another joint's handle, not this one) and on
-    every joint once released (``set_handle(None)``). ``set_handle`` may be called from another
-    thread between ticks; ``reset`` keeps the handle.
+    u_h = ``spring_push``: on each joint whose handle angle is set; 0 on a joint whose angle is
+    NaN (the person holds another joint's handle, not this one) and on every joint once
+    released (``set_handle(None)``). ``set_handle`` may be called from another thread between
+    ticks (it replaces ``spring``, never writes into the one a tick reads); ``reset`` keeps the
+    handle. ``spring`` is the packed argument of the compiled tick's kernel
+    (``person.kernel.spring_torque``): the rows ``SPRING_ROWS``.
     """
 
     follows_handle = True
 
     def __init__(self, k=8.0, b=0.1, max_torque=3.0, n_joints: int = 3):
-        self.k = np.broadcast_to(np.asarray(k, dtype=float), (n_joints,)).copy()
-        self.b = np.broadcast_to(np.asarray(b, dtype=float), (n_joints,)).copy()
-        self.max_torque = np.broadcast_to(np.asarray(max_torque, float), (n_joints,)).copy()
         self.n = n_joints
-        self._handle: np.ndarray | None = None
+        rows = [np.full(n_joints, np.nan)] + [
+            np.broadcast_to(np.asarray(v, dtype=float), (n_joints,)) for v in (k, b, max_torque)]
+        self.spring = np.array(rows)
 
     def set_handle(self, q) -> None:
         """Where the handle is (rad; NaN for a joint not held), or None when the person lets go."""
+        spring = self.spring.copy()
         if q is None:
-            self._handle = None
-            return
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.n,) or np.any(np.isinf(q)):
-            raise InputError(f"handle position must be {self.n} angles in rad (NaN: not held), "
-                             f"got {q!r}")
-        self._handle = None if np.all(np.isnan(q)) else q.copy()
+            spring[SPRING.handle] = np.nan
+        else:
+            q = np.asarray(q, dtype=float)
+            if q.shape != (self.n,) or np.any(np.isinf(q)):
+                raise InputError(f"handle position must be {self.n} angles in rad (NaN: not "
+                                 f"held), got {q!r}")
+            spring[SPRING.handle] = q
+        self.spring = spring
 
     @property
     def handle(self) -> np.ndarray | None:
-        return None if self._handle is None else self._handle.copy()
+        h = self.spring[SPRING.handle]
+        return None if np.all(np.isnan(h)) else h.copy()
 
     def reset(self, seed: int | None = None) -> None:
         """A new trial does not move the person's hand: the handle stays where it is."""
 
     def torque(self, t, x, xi, xi_star):
-        h = self._handle
-        if h is None:
-            return np.zeros(self.n)
-        n = self.n
-        held = ~np.isnan(h)
-        pull = self.k * (np.where(held, h, x[:n]) - x[:n]) - self.b * x[n:]
-        return np.where(held, np.clip(pull, -self.max_torque, self.max_torque), 0.0)
+        s = self.spring
+        return spring_push(s[SPRING.handle], s[SPRING.k], s[SPRING.b], s[SPRING.max_torque], x)
 
 
 def make_participant(kind: str, *, seed: int, dt: float, person: tuple = ()):

@@ -86,15 +86,16 @@ def run(args) -> int:
 
     loop = results["loop"]
     table = Table(title=f"1 kHz controller loop with the twin ({args.seconds:g} s each, "
-                        f"priority: {loop['priority']})")
+                        f"priority: {loop['priority']}, tick: {loop['tick']})")
     for h in ("condition", "rate (Hz)", "p50 late (µs)", "p99 late (µs)", "max late (µs)",
-              "missed"):
+              "missed", "tick's work p50 / p99 (µs)"):
         table.add_column(h, justify="left" if h == "condition" else "right")
     for name in ("idle", "bare", "with_ui", "with_listener"):
         v = loop[name]
         label = "with LSL" if name == "with_listener" else name.replace("_", " ")
         table.add_row(label, f"{v['rate_hz']:.3f}", f"{v['late_p50_us']:.1f}",
-                      f"{v['late_p99_us']:.1f}", f"{v['late_max_us']:.0f}", str(v["missed"]))
+                      f"{v['late_p99_us']:.1f}", f"{v['late_max_us']:.0f}", str(v["missed"]),
+                      f"{v['busy_p50_us']:.1f} / {v['busy_p99_us']:.1f}")
     console = Console()
     console.print(table)
     console.print(f"idle between trials: the controller takes "

@@ -7,8 +7,9 @@ strategy.step → gravity compensation → safety clamp → write torque → rec
 attached to every run, paced or not (docs/design.md §3: a simulated session is a session).
 
 ``Controller.run`` ticks unpaced, in-process (simulations, tests); ``hardware.realtime.loop`` paces
-the
-same ``tick`` at 1 kHz in its own process.
+the same ``tick`` at 1 kHz in its own process. ``python_tick`` is the tick of record, in Python;
+``tick`` runs its compiled twin (``hardware.control.compiled_tick``: the same samples bit for
+bit) wherever that knows the robot, the person, the estimator and the strategy, else it.
 """
 
 from __future__ import annotations
@@ -113,8 +114,11 @@ class Controller:
         self.dtype = sample_dtype(n, self.m)
         self.width = row_width(n, self.m)
         self.row = np.zeros(self.width)  # the last tick's record, as a flat row
-        self.reading = None  # the last tick's reading
+        self.reading = None  # the last tick's reading (compiled ticks: after ``sync``)
         self._zeros = np.zeros(n)
+        #: the compiled tick (``compiled_tick.CompiledTick``), False where it cannot run this
+        #: controller's ticks, None until the first tick decides
+        self._compiled = None
         self.start()
 
     def start(self) -> None:
@@ -131,17 +135,50 @@ class Controller:
         #: True until the first tick: that tick reads the robot as it is, later ones first let a
         #: simulated world move over their dt (set False to continue another controller's run)
         self.fresh = True
+        if self._compiled:  # it takes the fresh state at its next tick
+            self._compiled.loaded = False
 
     def tick(self, t: float, dt: float | None = None, out=None, xi_star=None):
         """One control tick at trial time t (s); dt (default: the nominal period) is the time
         since the previous tick, over which a simulated robot moves before it is read.
 
         Writes the tick's record as a flat row (``hardware.control.samples.row_slices``) into
-        ``out``
-        or ``self.row`` and returns it; ``sample`` gives it as a structured record.
+        ``out`` or ``self.row`` and returns it; ``sample`` gives it as a structured record.
         xi_star: ξ(θ*, t) when the caller has it already (``run`` samples a whole trial at
         once); else it is evaluated here.
+
+        The compiled tick (``compiled_tick.CompiledTick``) runs it where ``live_for`` accepts
+        this controller at its first tick, else ``python_tick``; the compiled tick keeps the
+        strategy's θ, ξ and the last reading in its arrays until ``sync``. A twin given a
+        reading fault hook later goes on in Python.
         """
+        compiled = self._compiled
+        if compiled is None:
+            from hardware.control import compiled_tick  # (its kernels load in ~1 s)
+
+            compiled = self._compiled = (compiled_tick.CompiledTick(self)
+                                         if compiled_tick.live_for(self) else False)
+        if compiled and getattr(self.robot, "reading_fault", None) is not None:
+            self.sync()  # a fault hook is the Python tick's: hand the state over for good
+            compiled = self._compiled = False
+        if not compiled:
+            return self.python_tick(t, dt, out, xi_star)
+        row = self.row if out is None else out
+        if xi_star is None:
+            xi_star = self.correct.state(self.theta_star, t)
+        compiled.tick(t, self.dt if dt is None else dt, row, xi_star)
+        return row
+
+    def sync(self) -> None:
+        """Hand what the compiled tick holds back to the objects (the strategy's θ and clock,
+        ξ, the last reading, the person's effort): before Python reads them after compiled
+        ticks (a no-op after Python ticks)."""
+        if self._compiled:
+            self._compiled.store()
+
+    def python_tick(self, t: float, dt: float | None = None, out=None, xi_star=None):
+        """``tick`` in Python: the tick of record (see the module docstring), which the compiled
+        tick is tested equal to."""
         dt = self.dt if dt is None else dt
         robot, sup = self.robot, self.supervisor
         row = self.row if out is None else out
@@ -212,8 +249,8 @@ class Controller:
         """Tick unpaced from t = 0 for ``duration`` s; the structured samples, one per tick.
 
         Where ``hardware.control.compiled_tick.compiled_for`` accepts this controller the trial runs
-        as one compiled loop of the same tick (``CompiledTrial``, tested equal to ``tick``
-        sample for sample); else ``tick`` runs here, once per tick."""
+        as one compiled loop of the same tick (``CompiledTick.run``, tested equal to
+        ``python_tick`` sample for sample); else ``tick`` runs here, once per tick."""
         if not duration > 0:
             raise InputError(f"trial duration must be > 0 s, got {duration}")
         steps = int(round(duration / self.dt))
@@ -221,12 +258,13 @@ class Controller:
         from hardware.control import compiled_tick
 
         if compiled_tick.compiled_for(self):  # the same ticks, in one compiled loop
-            return from_rows(compiled_tick.CompiledTrial(self, steps).run(), self.n, self.m)
+            return from_rows(compiled_tick.CompiledTick(self, steps).run(), self.n, self.m)
         rows = np.zeros((steps, self.width))
         dt = self.dt
         xi_star = self.correct.sample(self.theta_star, np.arange(steps) * dt)  # at each k·dt
         for k in range(steps):
             self.tick(k * dt, dt, rows[k], xi_star[k])
+        self.sync()
         return from_rows(rows, self.n, self.m)
 
 

@@ -10,7 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from lqrl.errors import InputError
+from lqrl.layouts import StepKind
 from lqrl.strategies import Strategy
+from lqrl.strategies.base import KernelState
 from lqrl.trajectories import WristFamily
 
 #: the authors' PD gains once ramped (docs/design.md §4):
@@ -40,9 +42,9 @@ class GoTo(Strategy):
 
     def step(self, t, x, u_h, dt):
         if self.duration > 0 and self.tau < self.duration:
-            s = self.tau / self.duration
-            shape = s**3 * (10 - 15 * s + 6 * s * s)
-            rate = 30 * s * s * (1 - s) ** 2 / self.duration
+            s = self.tau / self.duration  # (products, not powers: the kernel's operations)
+            shape = s * s * s * (10 - 15 * s + 6 * s * s)
+            rate = 30 * s * s * ((1 - s) * (1 - s)) / self.duration
         else:
             shape, rate = 1.0, 0.0
         d = self.goal - self.start
@@ -50,3 +52,9 @@ class GoTo(Strategy):
         self.theta = self._theta(xi[:3])
         self.tau += dt
         return self._track(x, xi), xi
+
+    def kernel_state(self):
+        """``lqrl._compiled.goto_point`` and Eq. 12 (``StepKind.GOTO``): H = [start, goal,
+        duration]."""
+        return KernelState.of(self, StepKind.GOTO,
+                              H=np.concatenate((self.start, self.goal, [self.duration])))

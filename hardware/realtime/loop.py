@@ -2,7 +2,7 @@
 ``hardware.realtime.process.ControllerProcess``
 starts (docs/design.md §3): it owns the robot and runs
 ``hardware.control.controller.Controller.tick`` — the
-one tick — every period.
+one tick, compiled (``hardware.control.compiled_tick``) — every period.
 
 - timing: hybrid wait in a trial — sleep until ``spin`` s before the deadline, then spin;
   between trials (holding a pose) sleep the whole wait: ticks ~0.1 ms later, a third of the
@@ -15,7 +15,8 @@ one tick — every period.
   period, so the twin does not move while the loop does not run — and the supervisor trips
   only beyond the robot's own ``stall_limit`` (the twin's is longer; the OpenWrist's 10 ms);
 - out: every trial tick's sample row into the shared-memory ring, the live state into the
-  status block (``hardware.realtime.status``), each tick's timing into the timing ring;
+  status block (``hardware.realtime.status``), each tick's timing (its start, lateness and
+  work) into the timing ring;
 - in: commands (start, abort, estop, reenable, stop) through a pipe polled once per tick; the
   heartbeat and the drag handle are plain values in the status block;
 - a trial's life: start-up ramp (``spec.ramp``), the task, then the end — back to rest along a
@@ -281,6 +282,7 @@ class Loop:
             dt_now[0] = dt
             stat[0] = start - self.t0
             stat[1] = late
+            stat[2] = mono() - start
             timing.push(stat)
             if missed:
                 missed_n[0] += 1

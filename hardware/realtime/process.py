@@ -364,8 +364,9 @@ class ControllerProcess:
             late = timing["late"] * 1e6
             p50, p99 = np.percentile(late, [50, 99])
             lmax = float(late.max())
+            busy50, busy99 = np.percentile(timing["busy"] * 1e6, [50, 99])
         else:
-            rate = p50 = p99 = lmax = 0.0
+            rate = p50 = p99 = lmax = busy50 = busy99 = 0.0
         proc = self._proc
         alive = bool(proc is not None and proc.is_alive() and v["life"] == Life.TICKING
                      and time.monotonic() - v["loop_beat"] < 0.5)
@@ -380,7 +381,8 @@ class ControllerProcess:
             state=state, alive=alive, trial_running=trial_running,
             fault=fault if state in HALTED else None, t=float(v["t"]),
             origin=float(v["origin"]), rate_hz=float(rate), late_p50_us=float(p50),
-            late_p99_us=float(p99), late_max_us=lmax, missed=int(v["missed"]), q=v["q"],
+            late_p99_us=float(p99), late_max_us=lmax, missed=int(v["missed"]),
+            busy_p50_us=float(busy50), busy_p99_us=float(busy99), q=v["q"],
             qd=v["qd"], u_h=v["u_h"], ticks=int(v["ticks"]), dt=float(v["dt"]),
             trials_started=int(v["trial_seq"]), lost=self.lost,
             priority=Priority(int(v["priority"])), stalls=int(v["stalls"]),

@@ -106,7 +106,9 @@ STATUS = np.dtype([
     ("handle_seq", "f8"), ("handle_valid", "f8"), ("handle", *_VEC),  # the drag handle (rad)
     ("fault", "u1", (FAULT_BYTES,)),
 ])
-TIMING = np.dtype([("at", "f8"), ("late", "f8")])  # a tick's start since the loop's (s), lateness
+#: a tick's start since the loop's (s), its lateness (s) and its work: from its start until its
+#: sample is out (s; the tick and the loop's inputs around it)
+TIMING = np.dtype([("at", "f8"), ("late", "f8"), ("busy", "f8")])
 
 
 class Status:
@@ -170,6 +172,8 @@ class ControllerStatus:
     late_p99_us: float | None = None  #: 99th percentile of that lateness (µs)
     late_max_us: float | None = None  #: the largest lateness (µs)
     missed: int | None = None  #: deadlines missed since the loop started (late ticks, skips)
+    busy_p50_us: float | None = None  #: median of a tick's work, its start to its sample out (µs)
+    busy_p99_us: float | None = None  #: 99th percentile of that work (µs)
     q: np.ndarray | None = None  #: (n,) the last tick's joint angles (rad)
     qd: np.ndarray | None = None  #: (n,) the last tick's joint velocities (rad/s)
     u_h: np.ndarray | None = None  #: (n,) the last tick's human torque estimate (N·m)

@@ -7,6 +7,10 @@ turns a code into its one-line cause.
   previous reading than the velocity limit allows; a joint beyond its soft limits; a joint
   faster than the velocity limit.
 - ``clamp``: a torque that is not finite, or clamped per joint to ±``tau_max``.
+- ``follow_limits``: the soft limits of a joint re-enabled beyond them, following it inwards.
+
+A paced supervisor's clock checks (a stalled tick, a lost heartbeat) have their codes here too:
+they compare two times, which the supervisor and the compiled tick do inline.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ class Problem(enum.IntEnum):
     TOO_FAST = 6
     TORQUE_NOT_FINITE = 7
     CLAMPED = 8
+    STALLED = 9  # no tick for longer than the stall limit (a paced loop's clock)
+    HEARTBEAT_LOST = 10  # the app's heartbeat missing for longer than its timeout
 
 
 def reading_fault(q, qd, tau_h, prev_q, elapsed, jump_rate, jump_floor, lo, hi,
@@ -64,3 +70,12 @@ def clamp(tau, tau_max) -> tuple[Problem, np.ndarray]:
     if np.any(np.abs(tau) > tau_max):
         return Problem.CLAMPED, np.clip(tau, -tau_max, tau_max)
     return Problem.NONE, tau
+
+
+def follow_limits(lo, hi, q_lo, q_hi, q, tol) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(lo, hi, still recovering): the soft limits in force ``lo``/``hi`` of a robot re-enabled
+    with a joint beyond its normal ones ``q_lo``/``q_hi`` follow the joint at q inwards (within
+    ``tol``), never outwards, and never inside the normal limits."""
+    lo = np.minimum(q_lo, np.maximum(lo, q - tol))
+    hi = np.maximum(q_hi, np.minimum(hi, q + tol))
+    return lo, hi, bool(np.any(lo < q_lo) or np.any(hi > q_hi))

@@ -21,6 +21,12 @@ A robot left beyond a soft limit (a limit trip, or gravity on an unpowered wrist
 re-enabled while inside its hard stops: that joint's limit then sits where the joint is, less
 ``recover_tol``, and tightens as the joint comes back (never loosens), until it is inside the
 normal soft limit again. So the robot can be brought back, but not pushed further out.
+
+Its state is arrays the compiled tick (``hardware.control.compiled_tick``) moves in place as
+this class's methods do: the scalars ``state`` (``SUPERVISION``), the previous reading's q
+``prev_q``, the bounds in force ``bounds`` (``hardware._compiled.BOUND_ROWS``) and the normal
+soft limits ``soft`` = [q_lo; q_hi]. A trip in compiled code sets ``safe`` and leaves its cause
+to ``record_trip``: the cause's text, the history and a "disable" robot's amplifiers stay here.
 """
 
 from __future__ import annotations
@@ -33,8 +39,23 @@ from hardware import _compiled as checks
 from hardware.robots.robot import Reading, Robot
 from hardware.safety.checks import Problem
 from lqrl.errors import InputError
+from lqrl.layouts import flat_layout
 
 _NONE = np.empty(0)  # no human torque measured, no previous reading
+
+#: the supervisor's scalars, one flat float64 array (``Supervisor.state``): safe, recovering,
+#: the previous reading's time (``has_prev``: there is one), the previous tick's clock time
+#: (``has_prev_now``), the last heartbeat (NaN until the first arms the check), whether the
+#: clock checks run and their limits, what the last reading check found, the jump check's
+#: floor, the recovery's tolerance, and whether the safe action is "disable"
+SUPERVISION = np.dtype([
+    ("safe", "f8"), ("recovering", "f8"), ("has_prev", "f8"), ("prev_t", "f8"),
+    ("has_prev_now", "f8"), ("prev_now", "f8"), ("heartbeat", "f8"), ("clocked", "f8"),
+    ("stall", "f8"), ("heartbeat_timeout", "f8"), ("problem", "f8"), ("jump_floor", "f8"),
+    ("recover_tol", "f8"), ("disable", "f8"),
+])
+SV = flat_layout(SUPERVISION, "SupervisionLayout")
+_LO, _HI = checks.BOUND.lo, checks.BOUND.hi
 
 
 class Supervisor:
@@ -68,44 +89,92 @@ class Supervisor:
         self.q_hi = self.q_max - soft_margin
         if np.any(self.q_lo >= self.q_hi):
             raise InputError("safety: soft_margin leaves no room between the joint limits")
-        self.recover_tol = float(recover_tol)
-        self._lo, self._hi = self.q_lo, self.q_hi  # the soft limits in force (see recovery)
+        self.soft = np.array([self.q_lo, self.q_hi])
         self.qd_max = np.broadcast_to(
             np.asarray(lim.qd_max if qd_max is None else qd_max, dtype=float), (n,)).copy()
-        self.stall = float(robot.stall_limit if stall is None else stall)
-        self.heartbeat_timeout = float(heartbeat_timeout)
         self.damping = np.broadcast_to(np.asarray(damping, dtype=float), (n,)).copy()
         self.clock = clock
         self.action = robot.safe_action
         if self.action not in ("damp", "disable"):
             raise InputError(f"safety: unknown safe action {self.action!r}")
-        self.safe = False
-        self.recovering = False  # a joint re-enabled beyond its soft limit is coming back
+        self.state = np.zeros(SV.size)
+        s = self.state
+        s[SV.stall] = float(robot.stall_limit if stall is None else stall)
+        s[SV.heartbeat_timeout] = float(heartbeat_timeout)
+        s[SV.heartbeat] = math.nan
+        s[SV.clocked] = clock is not None
+        s[SV.recover_tol] = float(recover_tol)
+        # the jump check: the most a joint can move per second, plus a few encoder counts
+        s[SV.jump_floor] = 1e-3
+        s[SV.disable] = self.action == "disable"
+        #: the bounds in force (``BOUND_ROWS``): the soft limits (see recovery), q̇_max and the
+        #: jump check's rate
+        self.bounds = np.array([self.q_lo, self.q_hi, self.qd_max, 1.5 * self.qd_max])
+        self.prev_q = np.zeros(n)
         self.fault: str | None = None
         self.history: list[tuple[float, str]] = []
-        self._last_heartbeat: float | None = None
         self._zeros = np.zeros(n)
         self._joint, self._clamped = np.zeros(1, np.int64), np.zeros(n)  # the checks' outputs
-        self._problem = Problem.NONE  # what the last reading check found
-        self._bounds_of = (None, None)  # the soft limits ``_bounds`` holds
-        # the jump check: the most a joint can move per second, plus a few encoder counts
-        self._jump_rate = 1.5 * self.qd_max
-        self._jump_floor = 1e-3
         self.restart()
+
+    # -- the state, by name ----------------------------------------------------------------
+    @property
+    def safe(self) -> bool:
+        """In the safe state (a trip holds until ``reenable``)."""
+        return self.state[SV.safe] != 0.0
+
+    @property
+    def recovering(self) -> bool:
+        """A joint re-enabled beyond its soft limit is coming back (its limit follows it)."""
+        return self.state[SV.recovering] != 0.0
+
+    @property
+    def stall(self) -> float:
+        return float(self.state[SV.stall])
+
+    @property
+    def heartbeat_timeout(self) -> float:
+        return float(self.state[SV.heartbeat_timeout])
+
+    @property
+    def recover_tol(self) -> float:
+        return float(self.state[SV.recover_tol])
+
+    @property
+    def limits_in_force(self) -> tuple[np.ndarray, np.ndarray]:
+        """The soft limits the checks apply now (lo, hi), copies."""
+        return self.bounds[_LO].copy(), self.bounds[_HI].copy()
+
+    @property
+    def previous(self) -> tuple[float, np.ndarray] | None:
+        """The previous reading the jump check compares with: (t, q), or None."""
+        if not self.state[SV.has_prev]:
+            return None
+        return float(self.state[SV.prev_t]), self.prev_q.copy()
+
+    @property
+    def last_heartbeat(self) -> float | None:
+        h = self.state[SV.heartbeat]
+        return None if math.isnan(h) else float(h)
 
     # -- commands --------------------------------------------------------------------------
     def restart(self) -> None:
         """Forget the previous reading (a trial starts; its time begins at 0). Faults stay."""
-        self._prev_t: float | None = None
-        self._prev_q: np.ndarray | None = None
-        self._prev_now: float | None = None
+        self.state[SV.has_prev] = self.state[SV.has_prev_now] = 0.0
 
     def trip(self, cause: str, t: float = math.nan) -> None:
         """Enter the safe state now and record why (a no-op for the cause if already safe)."""
         if not self.safe:
-            self.safe = True
-            self.fault = cause
-            self.history.append((t, cause))
+            self.state[SV.safe] = 1.0
+            self.record_trip(cause, t)
+        elif self.action == "disable":
+            self.robot.disable()
+
+    def record_trip(self, cause: str, t: float) -> None:
+        """The safe state was entered at t (by ``trip``, or by a compiled tick, which sets
+        ``safe`` itself): keep its cause and, where that is the safe action, disable."""
+        self.fault = cause
+        self.history.append((t, cause))
         if self.action == "disable":
             self.robot.disable()
 
@@ -114,7 +183,7 @@ class Supervisor:
 
     def heartbeat(self, now: float | None = None) -> None:
         """The app is alive (call >= 10 Hz). The first call arms the lost-heartbeat check."""
-        self._last_heartbeat = self._now(now)
+        self.state[SV.heartbeat] = self._now(now)
 
     def reenable(self, reading: Reading | None = None) -> None:
         """Leave the safe state. Refused (InputError) while a cause persists: a bad reading, a
@@ -128,36 +197,40 @@ class Supervisor:
                                      "check the encoders (recalibrate)")
                 lo = np.minimum(self.q_lo, q - self.recover_tol)
                 hi = np.maximum(self.q_hi, q + self.recover_tol)
-            self._lo, self._hi = lo, hi
+            self.bounds[_LO], self.bounds[_HI] = lo, hi
             problem = self._reading_problem(reading, check_jump=False)
             if problem:
-                self._lo, self._hi = self.q_lo, self.q_hi
+                self.bounds[_LO], self.bounds[_HI] = self.q_lo, self.q_hi
                 raise InputError(f"cannot re-enable: {problem}")
         if self._heartbeat_lost(self._now(None)):
             raise InputError("cannot re-enable: the app's heartbeat is missing")
         if self.action == "disable":
             self.robot.enable()  # refuses (InputError) while the amplifiers report a fault
-        self._lo, self._hi = lo, hi
-        self.recovering = bool(np.any(lo < self.q_lo) or np.any(hi > self.q_hi))
-        self.safe = False
+        self.bounds[_LO], self.bounds[_HI] = lo, hi
+        self.state[SV.recovering] = bool(np.any(lo < self.q_lo) or np.any(hi > self.q_hi))
+        self.state[SV.safe] = 0.0
         self.fault = None
         self.restart()
 
     # -- every tick ------------------------------------------------------------------------
     def check(self, t: float, reading: Reading) -> bool:
         """True if the strategy may run this tick; trips (and returns False) on a fault."""
+        s = self.state
         now = self._now(t)
         if self.clock is not None:
-            if self._prev_now is not None and now - self._prev_now > self.stall:
-                self.trip(f"stalled tick: no tick for {1e3 * (now - self._prev_now):.1f} ms", t)
+            gap = now - s[SV.prev_now]
+            if s[SV.has_prev_now] and gap > s[SV.stall]:
+                self.trip(self.describe(Problem.STALLED, -1, 0.0, 0.0, 0.0, gap), t)
             if self._heartbeat_lost(now):
-                self.trip(f"lost heartbeat: none for {now - self._last_heartbeat:.2f} s", t)
-            self._prev_now = now
+                self.trip(self.describe(Problem.HEARTBEAT_LOST, -1, 0.0, 0.0, 0.0,
+                                        now - s[SV.heartbeat]), t)
+            s[SV.prev_now], s[SV.has_prev_now] = now, 1.0
         problem = self._reading_problem(reading, t=t)
         if problem:
             self.trip(problem, t)
-        if not self._problem or self._problem != Problem.Q_NOT_FINITE:
-            self._prev_t, self._prev_q = t, reading.q
+        if s[SV.problem] != Problem.Q_NOT_FINITE:
+            s[SV.prev_t], s[SV.has_prev] = t, 1.0
+            self.prev_q[:] = reading.q
         return not self.safe
 
     def limit(self, t: float, reading: Reading, tau: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -184,26 +257,23 @@ class Supervisor:
         return float(t) if t is not None else 0.0
 
     def _heartbeat_lost(self, now: float) -> bool:
-        last = self._last_heartbeat
-        return last is not None and self.clock is not None and now - last > self.heartbeat_timeout
+        # NaN until the first heartbeat: the comparison is then False
+        return self.clock is not None and now - self.state[SV.heartbeat] > \
+            self.state[SV.heartbeat_timeout]
 
     def _reading_problem(self, r: Reading, t: float = 0.0, check_jump: bool = True):
         # the checks of hardware.safety.checks, compiled (hardware._compiled)
+        s = self.state
         q, qd = r.q, r.qd
-        if self.recovering and np.all(np.isfinite(q)):
+        if s[SV.recovering] and np.all(np.isfinite(q)):
             # the recovery limits follow the joint inwards, never outwards
-            self._lo = np.minimum(self.q_lo, np.maximum(self._lo, q - self.recover_tol))
-            self._hi = np.maximum(self.q_hi, np.minimum(self._hi, q + self.recover_tol))
-            self.recovering = bool(np.any(self._lo < self.q_lo) or np.any(self._hi > self.q_hi))
-        lo, hi = self._lo, self._hi
-        if lo is not self._bounds_of[0] or hi is not self._bounds_of[1]:  # the limits moved
-            self._bounds = np.array([lo, hi, self.qd_max, self._jump_rate])  # BOUND_ROWS
-            self._bounds_of = (lo, hi)
+            s[SV.recovering] = checks.follow_limits(self.bounds, self.soft, q, s[SV.recover_tol])
         tau_h = _NONE if r.tau_h is None else r.tau_h
-        jump = check_jump and self._prev_q is not None
-        prev, elapsed = (self._prev_q, max(t - self._prev_t, 0.0)) if jump else (_NONE, 0.0)
-        problem = self._problem = checks.reading_fault(
-            r.x, tau_h, prev, elapsed, self._bounds, self._jump_floor, self._joint)
+        jump = check_jump and s[SV.has_prev]
+        prev, elapsed = (self.prev_q, max(t - s[SV.prev_t], 0.0)) if jump else (_NONE, 0.0)
+        problem = checks.reading_fault(r.x, tau_h, prev, elapsed, self.bounds,
+                                       s[SV.jump_floor], self._joint)
+        s[SV.problem] = problem
         if not problem:  # Problem.NONE (an enum member's lookup costs a tick's µs)
             return None
         j = int(self._joint[0])
@@ -215,7 +285,8 @@ class Supervisor:
     def describe(problem: Problem, j: int, q_j: float, qd_j: float, step: float,
                  elapsed: float) -> str:
         """The one-line cause of a check's ``Problem`` at joint j (−1: none), from that joint's
-        q and q̇, and for a jump its step (rad) over ``elapsed`` (s)."""
+        q and q̇, for a jump its step (rad) over ``elapsed`` (s), for a stall or a lost
+        heartbeat the time without a tick or a heartbeat (``elapsed``, s)."""
         if problem in (Problem.Q_NOT_FINITE, Problem.QD_NOT_FINITE):
             return "reading is not finite (NaN or inf in q or q̇)"
         if problem == Problem.TAU_H_NOT_FINITE:
@@ -226,4 +297,8 @@ class Supervisor:
             return f"impossible jump in joint {j}: {step:.4f} rad in {1e3 * elapsed:.1f} ms"
         if problem == Problem.SOFT_LIMIT:
             return f"joint {j} beyond its soft limit ({math.degrees(q_j):.1f}°)"
+        if problem == Problem.STALLED:
+            return f"stalled tick: no tick for {1e3 * elapsed:.1f} ms"
+        if problem == Problem.HEARTBEAT_LOST:
+            return f"lost heartbeat: none for {elapsed:.2f} s"
         return f"joint {j} faster than the velocity limit ({math.degrees(abs(qd_j)):.0f}°/s)"

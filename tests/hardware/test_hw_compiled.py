@@ -105,8 +105,8 @@ def test_reading_fault_is_the_supervisors_reading_check():
                                                qd_max)
         assert (got, int(joint[0])) == expected
         codes.add(got)
-    assert codes == set(safety_checks.Problem) - {safety_checks.Problem.TORQUE_NOT_FINITE,
-                                                  safety_checks.Problem.CLAMPED}
+    P = safety_checks.Problem
+    assert codes == set(P) - {P.TORQUE_NOT_FINITE, P.CLAMPED, P.STALLED, P.HEARTBEAT_LOST}
 
 
 def test_clamp_is_the_supervisors_torque_clamp():
@@ -182,6 +182,41 @@ def test_estimate_is_the_filter_and_deadband_of_record():
                 break
 
 
+def test_follow_limits_is_the_recovery_of_record():
+    outcomes = set()
+    for _ in range(2000):
+        q_lo, q_hi = -RNG.uniform(0.8, 1.2, 3), RNG.uniform(0.8, 1.2, 3)
+        lo, hi = q_lo - RNG.uniform(0, 0.3, 3), q_hi + RNG.uniform(0, 0.3, 3)
+        q = RNG.uniform(-1.5, 1.5, 3)
+        tol = float(RNG.uniform(0.01, 0.05))
+        bounds = np.array([lo, hi, np.ones(3), np.ones(3)])
+        still = kernels.follow_limits(bounds, np.array([q_lo, q_hi]), q, tol)
+        lo_ref, hi_ref, still_ref = safety_checks.follow_limits(lo, hi, q_lo, q_hi, q, tol)
+        np.testing.assert_array_equal(bounds[:2], [lo_ref, hi_ref])
+        assert still == still_ref
+        outcomes.add(still)
+    assert outcomes == {True, False}
+
+
+def test_spring_torque_is_the_hand_on_its_spring():
+    from person.kernel import SPRING_ROWS
+    from person.models import spring_push
+
+    clipped = held = 0
+    for _ in range(2000):
+        parts = {"handle": RNG.uniform(-1, 1, 3), "k": RNG.uniform(1, 20, 3),
+                 "b": RNG.uniform(0, 1, 3), "max_torque": RNG.uniform(0.5, 3, 3)}
+        parts["handle"][RNG.random(3) < 0.3] = np.nan
+        x = RNG.normal(0, 0.5, 6)
+        out = np.empty(3)
+        person_kernel.spring_torque(np.array([parts[r] for r in SPRING_ROWS]), x, out)
+        ref = spring_push(parts["handle"], parts["k"], parts["b"], parts["max_torque"], x)
+        np.testing.assert_array_equal(out, ref)
+        clipped += int(np.sum(np.abs(ref) == parts["max_torque"]))
+        held += int(np.sum(ref != 0))
+    assert clipped and held
+
+
 COVERED = {"estimate": test_estimate_is_the_filter_and_deadband_of_record,
            "dynamics": test_dynamics_is_the_mass_matrix_and_bias_of_the_model,
            "gravity_torque": test_gravity_torque_is_the_models,
@@ -189,7 +224,9 @@ COVERED = {"estimate": test_estimate_is_the_filter_and_deadband_of_record,
            "read": test_read_is_the_encoder_reading,
            "reading_fault": test_reading_fault_is_the_supervisors_reading_check,
            "clamp": test_clamp_is_the_supervisors_torque_clamp,
-           "realistic_torque": test_realistic_torque_is_the_persons_push}
+           "realistic_torque": test_realistic_torque_is_the_persons_push,
+           "follow_limits": test_follow_limits_is_the_recovery_of_record,
+           "spring_torque": test_spring_torque_is_the_hand_on_its_spring}
 
 
 #: every registered kernel of hardware/ and person/ with the equations of record it computes

@@ -50,19 +50,19 @@ def _python(c, steps, at=None, fault=None):
     for k in range(steps):
         if k == at:
             fault(c, k * c.dt)
-        c.tick(k * c.dt, c.dt, rows[k], xi_star[k])
+        c.python_tick(k * c.dt, c.dt, rows[k], xi_star[k])
     return rows
 
 
 def _jit() -> bool:
     """Whether ``Controller.run`` takes the compiled loop at all (not with LQRL_TICK=python or
-    NUMBA_DISABLE_JIT=1; the comparisons below run ``CompiledTrial`` either way)."""
+    NUMBA_DISABLE_JIT=1; the comparisons below run ``CompiledTick`` either way)."""
     return compiled_tick.TICK == "compiled" and not compiled_tick.numba.config.DISABLE_JIT
 
 
 def _compiled(c, steps, at=None, fault=None):
     assert compiled_tick.compiled_for(c) or not _jit()
-    trial = compiled_tick.CompiledTrial(c, steps)
+    trial = compiled_tick.CompiledTick(c, steps)
     if at is not None:
         trial.run(at)
         fault(c, at * c.dt)
@@ -73,8 +73,9 @@ def _assert_same(a, b, rows_a, rows_b):
     np.testing.assert_array_equal(rows_a, rows_b)
     sa, sb = a.supervisor, b.supervisor
     assert (sa.safe, sa.fault, sa.history) == (sb.safe, sb.fault, sb.history)
-    np.testing.assert_array_equal(sa._prev_q, sb._prev_q)
-    assert sa._prev_t == sb._prev_t
+    np.testing.assert_array_equal(sa.state, sb.state)
+    np.testing.assert_array_equal(sa.prev_q, sb.prev_q)
+    np.testing.assert_array_equal(sa.bounds, sb.bounds)
     np.testing.assert_array_equal(a.strategy.theta, b.strategy.theta)
     assert a.strategy.tau == b.strategy.tau
     np.testing.assert_array_equal(a.xi, b.xi)
@@ -112,7 +113,7 @@ def test_either_sensor_with_or_without_a_person(sensor, person):
 def test_a_trial_run_in_pieces_is_the_trial_run_at_once():
     a, steps = _controller("deform", "local")
     b, _ = _controller("deform", "local")
-    trial = compiled_tick.CompiledTrial(b, steps)
+    trial = compiled_tick.CompiledTick(b, steps)
     for k in (1, 700, 701, 2500):
         trial.run(k)
     _assert_same(a, b, _python(a, steps), trial.run())
@@ -151,7 +152,7 @@ def test_a_nan_reading_trips_both_the_same_way():
         return r
 
     a.robot.reading_fault = nan_on_the_1234th
-    trial = compiled_tick.CompiledTrial(b, steps)
+    trial = compiled_tick.CompiledTick(b, steps)
     trial.inject_nan_reading(1234)
     rows_a, rows_b = _python(a, steps), trial.run()
     assert a.supervisor.fault.startswith("reading is not finite")

@@ -55,6 +55,7 @@ def _flags(c, rows):
 def _assert_safe_now(tw, sup, cause, c):
     assert sup.safe and cause in sup.fault
     # the torque written in that same tick is the damping of what the tick read, only
+    c.sync()
     qd = np.nan_to_num(c.reading.qd, nan=0.0, posinf=0.0, neginf=0.0)
     np.testing.assert_allclose(tw.tau_cmd, -sup.damping * qd, atol=1e-12)
 
@@ -182,7 +183,7 @@ def test_lost_heartbeat_trips_once_armed():
         if sup.safe:
             break
     _assert_safe_now(tw, sup, "heartbeat", c)
-    assert clock.now - sup._last_heartbeat == pytest.approx(0.251, abs=1.5e-3)
+    assert clock.now - sup.last_heartbeat == pytest.approx(0.251, abs=1.5e-3)
     with pytest.raises(InputError, match="heartbeat"):
         sup.reenable(tw.read())
     sup.heartbeat()

@@ -17,8 +17,10 @@ from lqrl.trajectories import WristFamily
 
 MODULES = ("lqrl.learning", "lqrl.lqr", "lqrl.trajectories", "lqrl.strategies.base",
            "lqrl.strategies.share", "lqrl.strategies.deform", "lqrl.strategies.lqr_learning")
-#: helpers that only other kernels call, and what stands for them
-HELPERS = {"_pushing"}
+#: helpers that only other kernels call, and what stands for them: GoTo's set point
+#: (``hardware.control.motion``, not a strategy of lqrl/) is tested inside ``strategy_step``
+#: against ``GoTo.step`` (tests/hardware/test_hw_compiled_tick.py)
+HELPERS = {"_pushing", "goto_point"}
 TOL = dict(rtol=1e-12, atol=1e-14)
 
 
