@@ -66,7 +66,8 @@ def experience(samples: np.ndarray, family, effort: float, strength: float,
     ``effort`` is the person's own mean ‖u_h‖ over the trial, ``strength`` their correction
     strength (N·m) and ``held`` the fraction of the trial they had hold of the handle
     (``run_pool_participant``'s info: effort, strength, contact)."""
-    s = samples[(samples["flags"] & RAMP) == 0][::50]
+    # (indices first: masking the whole structured array would copy every sample)
+    s = samples[np.flatnonzero((samples["flags"] & RAMP) == 0)[::50]]
     scale = max(strength, 1e-9)
     if len(s) < 2:
         return Experience(0.0, 0.0, 0.0, effort / scale, held)
