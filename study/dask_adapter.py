@@ -37,7 +37,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Iterable
 
-from hardware.realtime.children import fork_context, has_fork_server
+from hardware.realtime.children import fork_context, has_fork_server, start_fork_server
 
 METHOD = "distributed.worker.multiprocessing-method"
 
@@ -116,5 +116,15 @@ def fork_workers(preload: Iterable[str]) -> dict:
 
     with dask.config.set({METHOD: "forkserver"}):
         get_mp_context()  # distributed sets its preload list now, not over ours later
-    fork_context(["distributed", *preload])
+    fork_context(_worker_preload(preload))
     return {METHOD: "forkserver"}
+
+
+def start_worker_fork_server(preload: Iterable[str]) -> None:
+    """Start the fork server that ``fork_workers`` forks the workers from now, before this
+    process imports distributed (which then finds it running and leaves its preload alone)."""
+    start_fork_server(_worker_preload(preload))
+
+
+def _worker_preload(preload: Iterable[str]) -> list[str]:
+    return ["distributed", *preload]

@@ -188,6 +188,13 @@ class Engine:
         self._futures: list = []  # the tasks of the current ``map``
 
     # --- life -------------------------------------------------------------------------------
+    def prefork(self) -> None:
+        """Start a local cluster's fork server now (``dask_adapter.start_worker_fork_server``):
+        its imports (distributed and ``preload``, ~2 s of CPU) then run beside this process's
+        own work, before the cluster starts; nothing for a scheduler given by address."""
+        if self.scheduler is None:
+            dask_adapter.start_worker_fork_server(self.preload)
+
     def __enter__(self) -> Engine:
         try:
             if self.scheduler is None:

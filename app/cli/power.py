@@ -95,6 +95,9 @@ def _engine(args):
 
 def run(args) -> int:
     _check_flags(args)
+    engine = _engine(args)
+    if engine is not None:
+        engine.prefork()  # the workers' imports beside this process's own (below)
     from analysis.power import estimate as power
     from analysis.power import output as power_output
 
@@ -118,7 +121,6 @@ def run(args) -> int:
         protocol = load_protocol(args.protocol)
     if source is not None:
         power.check_source(source, args.participants)
-    engine = _engine(args)
     with engine if engine is not None else contextlib.nullcontext(), _bars(status) as follow:
         info = engine.info if engine is not None else dict(power.IN_PROCESS)
         where = ("in this process" if engine is None else

@@ -7,9 +7,6 @@ import signal
 import sys
 
 from study.engine import Engine
-from study.folder_lock import FolderLock
-from study.protocol import load_protocol
-from study.simulated import check_target, simulate_study, study_path
 
 
 def _interrupt(signum, frame):
@@ -17,14 +14,20 @@ def _interrupt(signum, frame):
 
 
 def run(args) -> int:
+    engine = Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None),
+                    preload=["study.simulated"])
+    engine.prefork()  # the workers' imports beside this process's own (below)
+    from study.folder_lock import FolderLock
+    from study.protocol import load_protocol
+    from study.simulated import check_target, simulate_study, study_path
+
     protocol = load_protocol(args.protocol)
     signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, no partial file
     as_json = getattr(args, "json", False)
     with FolderLock.acquire(args.data, "lqrl-study simulate study"):  # it writes into --data
         force = getattr(args, "force", False)
         check_target(study_path(args.data, args.seed), force)  # before any cluster starts
-        with Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None),
-                    preload=["study.simulated"]) as engine:
+        with engine:
             info = engine.info
             print(f"lqrl-study: simulating on Dask, scheduler {info['scheduler']}, "
                   f"{info['workers']} workers", file=sys.stderr, flush=True)

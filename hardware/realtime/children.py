@@ -27,7 +27,7 @@ import contextlib
 import multiprocessing as mp
 import signal
 from collections.abc import Iterable, Iterator
-from multiprocessing import resource_tracker
+from multiprocessing import forkserver, resource_tracker
 
 #: the modules the fork server imports when it starts: every user's, in the order added
 _PRELOAD: list[str] = []
@@ -62,3 +62,15 @@ def fork_context(preload: Iterable[str]):
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(list(_PRELOAD))  # read once, when the fork server starts
     return ctx
+
+
+def start_fork_server(preload: Iterable[str]) -> None:
+    """Start the fork server now, with ``preload`` added (``fork_context``) and SIGINT blocked as
+    for every child, so that its imports run beside this process's own work instead of before
+    its first child; a no-op where there is no fork server or it runs already. (One whose
+    starter ends meanwhile finishes its imports, then ends too.)"""
+    if not has_fork_server():
+        return
+    fork_context(preload)
+    with sigint_blocked():
+        forkserver.ensure_running()

@@ -51,25 +51,40 @@ def worker(_item):
         with open(f"/proc/self/task/{tid}/status") as f:
             line = next(l for l in f if l.startswith("SigBlk:"))
         masks[tid] = bool(int(line.split()[1], 16) & 1 << (signal.SIGINT - 1))
-    parent = " ".join(psutil.Process().parent().cmdline())
+    parent = psutil.Process().parent()
     return {"masks": masks, "preloaded": "colorsys" in sys.modules,
-            "forked": "multiprocessing.forkserver" in parent}
+            "forked": "multiprocessing.forkserver" in " ".join(parent.cmdline()),
+            "parent": parent.pid}
 
-with Engine(workers=1, preload=["colorsys"]) as engine:
-    print(json.dumps(list(engine.client.run(worker, 0).values())))
+def fork_servers():
+    return [p.pid for p in psutil.Process().children()
+            if "multiprocessing.forkserver" in " ".join(p.cmdline())]
+
+engine = Engine(workers=1, preload=["colorsys"])
+early = []
+if sys.argv[1] == "prefork":
+    engine.prefork()
+    early = fork_servers()
+with engine:
+    (got,) = engine.client.run(worker, 0).values()
+    print(json.dumps(got | {"early": early}))
 """
 
 
-def test_the_workers_of_a_fresh_process_are_forked_with_sigint_blocked_and_the_preload():
+@pytest.mark.parametrize("start", ["prefork", "with-the-cluster"])
+def test_the_workers_of_a_fresh_process_are_forked_with_sigint_blocked_and_the_preload(start):
     """In a fresh process (its fork server not started yet by anything else; nothing imported
     colorsys): the worker is a fork of the fork server, which imported the engine's preload
     (study.dask_adapter.fork_workers: distributed does not replace the list), and every one of
     its threads has SIGINT blocked although starting the cluster also started
     multiprocessing's resource tracker, whose start unblocks SIGINT in its caller
     (hardware.realtime.children): a worker that can take Ctrl-C prints tracebacks over the
-    run's one line (CI, stop 34)."""
-    done = subprocess.run([sys.executable, "-c", FRESH_PROCESS], capture_output=True,
+    run's one line (CI, stop 34). The same when ``Engine.prefork`` started the fork server
+    before distributed was imported (``simulate study``): the worker is that server's fork."""
+    done = subprocess.run([sys.executable, "-c", FRESH_PROCESS, start], capture_output=True,
                           text=True, timeout=120, check=True)
-    (worker,) = json.loads(done.stdout)
+    worker = json.loads(done.stdout)
     assert worker["masks"] and all(worker["masks"].values()), worker
     assert worker["forked"] and worker["preloaded"], worker
+    if start == "prefork":
+        assert worker["early"] == [worker["parent"]], worker
