@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from hardware.control import compiled_tick
 from hardware.control.samples import (
     CEDED,
     RAMP,
@@ -154,8 +155,6 @@ class Controller:
         """
         compiled = self._compiled
         if compiled is None:
-            from hardware.control import compiled_tick  # (its kernels load in ~1 s)
-
             compiled = self._compiled = (compiled_tick.CompiledTick(self)
                                          if compiled_tick.live_for(self) else False)
         if compiled and getattr(self.robot, "reading_fault", None) is not None:
@@ -254,9 +253,6 @@ class Controller:
         if not duration > 0:
             raise InputError(f"trial duration must be > 0 s, got {duration}")
         steps = int(round(duration / self.dt))
-        # its kernels load in ~1 s: only where a run needs them
-        from hardware.control import compiled_tick
-
         if compiled_tick.compiled_for(self):  # the same ticks, in one compiled loop
             return from_rows(compiled_tick.CompiledTick(self, steps).run(), self.n, self.m)
         rows = np.zeros((steps, self.width))

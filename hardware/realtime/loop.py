@@ -203,7 +203,7 @@ class Loop:
         next_t = mono() + period
         prev = next_t - period
         self.ctrl_t0 = next_t
-        fault_shown = None
+        fault_shown = ticked = None
         k = 0
         stat = np.zeros(len(TIMING.names))
         beat[0] = mono()
@@ -255,6 +255,9 @@ class Loop:
                 self._end_trial(start, "done")
                 t = 0.0
             row = self.ctrl.tick(t, dt)
+            if self.ctrl is not ticked:  # a new controller: say which tick it runs
+                ticked = self.ctrl
+                f.compiled[0] = bool(ticked._compiled)
             missed = late > 0.5 * period
             if self.mode == "trial":
                 row[self.i_late] = late

@@ -101,6 +101,7 @@ STATUS = np.dtype([
     ("released", "f8"),  # 1 once the child has closed (disabled) the robot
     ("fault_seq", "f8"),  # bumped with every new fault text
     ("fault_kind", "f8"),  # a FaultKind: whose the fault text is
+    ("compiled", "f8"),  # 1 while the controller ticks compiled (``compiled_tick``), 0 in Python
     # written by the parent
     ("parent_hb", "f8"),  # the app's heartbeat (monotonic s)
     ("handle_seq", "f8"), ("handle_valid", "f8"), ("handle", *_VEC),  # the drag handle (rad)
@@ -173,6 +174,9 @@ class ControllerStatus:
     late_max_us: float | None = None  #: the largest lateness (µs)
     missed: int | None = None  #: deadlines missed since the loop started (late ticks, skips)
     busy_p50_us: float | None = None  #: median of a tick's work, its start to its sample out (µs)
+    #: whether the controller's tick is the compiled one (``hardware.control.compiled_tick``) or
+    #: the Python tick of record; None where no loop reports it
+    compiled: bool | None = None
     busy_p99_us: float | None = None  #: 99th percentile of that work (µs)
     q: np.ndarray | None = None  #: (n,) the last tick's joint angles (rad)
     qd: np.ndarray | None = None  #: (n,) the last tick's joint velocities (rad/s)

@@ -296,3 +296,16 @@ def test_the_loop_s_controllers_all_tick_compiled():
                            theta_star=spec.theta_star, participant=person, supervisor=sup)
             assert compiled_tick.live_for(c), strategy
     assert not math.isnan(robot.t)
+
+
+def test_the_compiled_tick_loads_with_the_controller_not_in_a_first_tick():
+    """Its kernels take ~0.6 s to load: in the first tick of the loop that would be a stall
+    (and on the OpenWrist, enabled by then, a Q8-USB watchdog expiry), so importing the
+    controller, which the loop's child does before it enables the robot, loads them."""
+    import subprocess
+
+    done = subprocess.run(
+        [sys.executable, "-c", "import sys, hardware.control.controller; "
+         "print('hardware.control.compiled_tick' in sys.modules)"],
+        capture_output=True, text=True, check=True, timeout=120)
+    assert done.stdout.strip() == "True"

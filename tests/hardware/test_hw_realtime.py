@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from hardware.control import compiled_tick
 from hardware.control.samples import RAMP, sample_dtype
 from hardware.control.trial import TrialSpec
 from hardware.realtime.process import ControllerProcess
@@ -68,8 +69,13 @@ def test_a_trial_runs_and_every_tick_comes_out_of_the_ring(proc):
     assert np.all(s["flags"][s["t"] < 0.2] & RAMP)
     assert st.alive and st.rate_hz > 0 and not st.trial_running
     assert proc.lost == 0
+    # the loop's controllers (the trial's, the hold after it) tick compiled unless told not to
+    assert st.compiled == (compiled_tick.TICK == "compiled"
+                           and not compiled_tick.numba.config.DISABLE_JIT)
+    assert 0 < st.busy_p50_us <= st.busy_p99_us
     print(f"\nrealtime: {st.rate_hz:.2f} Hz, p99 {st.late_p99_us:.0f} µs, "
-          f"missed {st.missed}, priority {st.priority.label}")
+          f"missed {st.missed}, priority {st.priority.label}, a tick's work p50 "
+          f"{st.busy_p50_us:.0f} µs")
 
 
 def test_abort_ends_the_trial_at_once_and_the_robot_returns_to_rest(proc):
