@@ -14,7 +14,8 @@ Measured, for each tree in turn (A = ``--base``, B = this checkout), ``--runs`` 
   ``study.simulated.run_pool_participant``: CPU µs per tick (imports and compilation done).
 The machine is shared (other engineers' tests on the same 2 cores): ``uptime`` is recorded
 before and after, CPU seconds are the robust measure, ratios come from the same minute.
-``--write`` records the result in benchmarks/results/compiled_tick.md.
+``--write`` adds the result to benchmarks/results/compiled_tick.md (a section at its end: the
+records before it stay).
 """
 
 from __future__ import annotations
@@ -129,7 +130,8 @@ def main(argv=None) -> int:
     text = report(rows, ticks, same, load, trees)
     print(text)
     if args.write:
-        RESULTS.write_text(text)
+        with RESULTS.open("a") as out:
+            out.write("\n" + text)
     return 0
 
 
@@ -138,7 +140,7 @@ def report(rows, ticks, same, load, trees) -> str:
         return statistics.median(r[key] for r in rows[name])
 
     lines = [
-        "# Issue 25: the compiled trial loop against the Python tick (A/B, one run)",
+        f"## A/B, one run, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
         "",
         f"Machine: {machine()}; shared with other engineers' work.",
         f"Load: before `{load[0]}`; after `{load[1]}`.",

@@ -17,8 +17,8 @@ one tick, compiled (``hardware.control.compiled_tick``) — every period.
 - out: every trial tick's sample row into the shared-memory ring, the live state into the
   status block (``hardware.realtime.status``), each tick's timing (its start, lateness and
   work) into the timing ring;
-- in: commands (start, abort, estop, reenable, stop) through a pipe polled once per tick; the
-  heartbeat and the drag handle are plain values in the status block;
+- in: commands (start, abort, estop, reenable, stop) through a pipe polled once per tick
+  (``_readable``); the heartbeat and the drag handle are plain values in the status block;
 - a trial's life: start-up ramp (``spec.ramp``), the task, then the end — back to rest along a
   minimum-jerk path (``end="rest"``) or hold where it is (``end="hold"``); an abort or a safety
   trip ends it at once. Between trials the robot holds its pose.
@@ -36,6 +36,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import select
 import signal
 import sys
 import time
@@ -198,6 +199,7 @@ class Loop:
         live_q, live_qd, live_uh = f.q, f.qd, f.u_h
         conn, ring, timing = self.conn, self.ring, self.timing
         mono, sleep = time.monotonic, time.sleep
+        pending = _readable(conn)
         parent = os.getppid()  # serve, or the fork server (see the module docstring)
         stall_gap, pause = Robot.stall_limit, self.simulated
         next_t = mono() + period
@@ -235,7 +237,7 @@ class Loop:
             if hb != self.hb_seen:
                 self.hb_seen = hb
                 self.sup.heartbeat(hb)
-            while not self.stop and conn.poll():
+            while not self.stop and pending():
                 try:
                     command = conn.recv()
                 except EOFError:  # serve's end of the pipe closed: serve is gone
@@ -303,6 +305,17 @@ class Loop:
                 if os.getppid() != parent:  # re-parented: serve or its fork server is gone
                     break
                 gc.collect(0)
+
+
+def _readable(conn):
+    """Whether the command pipe has a command (or its end-of-file) to read, without waiting: one
+    poll(2) on its descriptor, registered once (``Connection.poll`` builds a selector each call:
+    ~8 µs of every tick); ``Connection.poll`` where the platform has no poll(2)."""
+    if not hasattr(select, "poll"):
+        return conn.poll
+    poller = select.poll()
+    poller.register(conn.fileno(), select.POLLIN)
+    return lambda: bool(poller.poll(0))
 
 
 def realtime_priority() -> Priority:
