@@ -178,7 +178,9 @@ def status_text(status: ControllerStatus, frame: Frame | None, duration: float |
         f"<b>Loop:</b> {status.rate_hz or 0:.0f} Hz · late p50 {status.late_p50_us or 0:.0f} µs"
         f" · p99 {status.late_p99_us or 0:.0f} µs · max {status.late_max_us or 0:.0f}"
         " µs · " + (f"missed ticks {which}: {missed}" if missed is not None
-                    else "no trial yet"))
+                    else "no trial yet")
+        # the compiled tick is the norm; say when the Python tick of record runs instead
+        + (" · Python tick" if status.compiled is False else ""))
     if display and display.get("updates"):
         lines.append(f"<b>Participant display:</b> {display['rate_hz']:.0f} Hz · tick→sent "
                      f"p50 {display['delay_p50_ms']:.1f} ms · p99 {display['delay_p99_ms']:.1f} ms")

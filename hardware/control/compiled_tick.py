@@ -35,6 +35,7 @@ the Python tick), else it ticks in Python.
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 
@@ -303,6 +304,9 @@ def compiled_for(controller) -> bool:
     return (live_for(c) and type(c.robot) is OpenWristTwin and c.supervisor.clock is None)
 
 
+#: where each of ``step``'s arguments after the tick's own six sits in ``CompiledTick.args``
+_AT = {name: i for i, name in enumerate(list(inspect.signature(step).parameters)[6:])}
+
 _NO_PERSON = (np.zeros((1, 2)), np.zeros(4, np.int64), np.zeros(1), np.zeros(pk.TRAIT.size),
               np.zeros((3, 3)), np.zeros((2, 3)), np.zeros((0, 3)), np.zeros((4, 3)))
 _NO_ESTIMATE = (np.zeros(3), np.zeros(3), np.zeros((3, 2)), np.zeros(3), np.zeros(3))
@@ -331,7 +335,6 @@ class CompiledTick:
         self.work, self.scratch = np.empty(c.m), np.zeros((5, 3))
         self.twin = type(c.robot) is OpenWristTwin
         self.noise = _NO_NOISE
-        self._i_spring = self._i_person = self._i_buf = self._i_K = -1
 
     # -- the objects' state in and out ----------------------------------------------------
     def load(self) -> None:
@@ -373,17 +376,14 @@ class CompiledTick:
                      sup.soft, sup.tau_max, sup.damping, sup._joint, sup._clamped, *est_args,
                      *person_args, ks.kind, K, ks.theta, ks.clocks, ks.params, ks.rule, ks.share,
                      ks.buffer, ks.H, ks.mu, ks.step_dt, ks.theta0, self.work, self.scratch]
-        self._i_buf = 3
-        self._i_person = 13 + len(est_args)
-        self._i_spring = self._i_person + 7
-        self._i_K = self._i_spring + 2
+        assert len(self.args) == len(_AT)
         self.loaded = True
 
     def _person_moved(self) -> None:
         """The realistic person's arrays after a refill or a grown delay line."""
         p = self.c.participant
-        self.args[self._i_person:self._i_person + 7] = (p._seen, p._state, p._clock, p._p,
-                                                        p._gains, p._lag, p._draws)
+        self.args[_AT["seen"]:_AT["draws"] + 1] = (p._seen, p._state, p._clock, p._p, p._gains,
+                                                   p._lag, p._draws)
 
     def _tripped(self) -> None:
         """A trip in ``step``: its cause into the supervisor (``record_trip``)."""
@@ -440,7 +440,7 @@ class CompiledTick:
                     hk.read(robot._w, robot._p, self.buf)
                     robot._reading = self.buf
                 else:
-                    self.buf = args[self._i_buf] = buf
+                    self.buf = args[_AT["buf"]] = buf
             s = self.s
             s[L.robot_t] = robot.t
             s[L.enabled] = robot.state is RobotState.ENABLED
@@ -449,8 +449,8 @@ class CompiledTick:
                 else _NO_NOISE[0]
             person = c.participant
             if type(person) is VirtualSpringParticipant and person.spring is not \
-                    args[self._i_spring]:
-                args[self._i_spring] = person.spring  # the handle moved
+                    args[_AT["spring"]]:
+                args[_AT["spring"]] = person.spring  # the handle moved
         else:
             r = c.reading = robot.read()
             buf = self.buf
@@ -458,7 +458,7 @@ class CompiledTick:
             buf[_R.g:_R.g + 3] = robot.gravity(r.q)
             buf[_R.tau_h:_R.tau_h + 3] = r.tau_h
             noise = _NO_NOISE[0]
-        args[self._i_K] = c.strategy.gain  # (a test may change it between ticks)
+        args[_AT["K"]] = c.strategy.gain  # (a test may change it between ticks)
         now = sup.clock() if sup.clock is not None else math.nan
         while (got := step(t, dt, now, row, xi_star, noise, *args)) != DONE:
             self._resolve(got)  # (a refusal raises there)

@@ -133,10 +133,6 @@ class Supervisor:
         return float(self.state[SV.stall])
 
     @property
-    def heartbeat_timeout(self) -> float:
-        return float(self.state[SV.heartbeat_timeout])
-
-    @property
     def recover_tol(self) -> float:
         return float(self.state[SV.recover_tol])
 
@@ -144,13 +140,6 @@ class Supervisor:
     def limits_in_force(self) -> tuple[np.ndarray, np.ndarray]:
         """The soft limits the checks apply now (lo, hi), copies."""
         return self.bounds[_LO].copy(), self.bounds[_HI].copy()
-
-    @property
-    def previous(self) -> tuple[float, np.ndarray] | None:
-        """The previous reading the jump check compares with: (t, q), or None."""
-        if not self.state[SV.has_prev]:
-            return None
-        return float(self.state[SV.prev_t]), self.prev_q.copy()
 
     @property
     def last_heartbeat(self) -> float | None:

@@ -70,6 +70,14 @@ def test_the_missed_ticks_shown_are_the_trials_not_the_loops_lifetime_count():
     assert "missed ticks last trial: 3" in after
 
 
+def test_the_console_says_when_the_python_tick_runs_instead_of_the_compiled_one():
+    from app.console.page import status_text
+
+    assert "Python tick" in status_text(_status("idle", compiled=False), None, None)
+    for compiled in (True, None):  # the norm, or a runner that does not say
+        assert "Python tick" not in status_text(_status("idle", compiled=compiled), None, None)
+
+
 def test_the_publisher_counts_the_late_ticks_of_each_trial():
     import numpy as np
 
@@ -182,13 +190,23 @@ def test_simulate_study_piped_prints_lines_and_json_nothing(monkeypatch, tmp_pat
     import argparse
     import contextlib
 
+    import study.simulated
     from app.cli import simulate_study as cmd_simulate_study
     seen = []
-    monkeypatch.setattr(cmd_simulate_study, "simulate_study", lambda *a, **k: seen.append(
+    monkeypatch.setattr(study.simulated, "simulate_study", lambda *a, **k: seen.append(
         k["progress"]) or {"path": "p", "participants": 1, "trials": 1, "simulated_s": 1,
                            "wall_s": 1, "workers": 1, "realtime_factor": 1, "robot": "twin"})
-    monkeypatch.setattr(cmd_simulate_study, "Engine", lambda **k: contextlib.nullcontext(
-        type("E", (), {"info": {"scheduler": "s", "workers": 1}})()))
+
+    class Engine(contextlib.nullcontext):
+        info = {"scheduler": "s", "workers": 1}
+
+        def __init__(self, **kw):
+            super().__init__(self)
+
+        def prefork(self):
+            pass  # no cluster: the command's words are the test
+
+    monkeypatch.setattr(cmd_simulate_study, "Engine", Engine)
     args = argparse.Namespace(protocol=None, data=str(tmp_path), workers=1, scheduler=None,
                               participants=1, seed=0, person=[], recorded_only=False,
                               sim_robot="twin", force=False, json=False)
