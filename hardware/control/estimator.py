@@ -11,7 +11,6 @@ the threshold outside. Streaming: one sample in, one out, the filter state kept 
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from hardware import _compiled
 from lqrl.errors import InputError
@@ -61,6 +60,8 @@ class HumanTorqueEstimator:
                 f"estimator: cut-off must be between 0 and the Nyquist frequency "
                 f"{nyquist:g} Hz, got {cutoff}"
             )
+        from scipy import signal  # (0.9 s to import: only where an estimator is made)
+
         self.deadband = np.asarray(deadband, dtype=float)
         self.n = self.deadband.shape[0]
         self.b, self.a = signal.butter(order, cutoff / nyquist)  # 25/500 = 0.05 at 1 kHz
