@@ -235,7 +235,9 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
             finally:
                 sink.close()
             with_listener.update(sink.stats())
-        priority = proc.status().priority.label
+        last = proc.status()
+        priority = last.priority.label
+        tick = "compiled" if last.compiled else "python"  # what the loop reports it runs
     finally:
         if stop_client is not None:
             stop_client.set()
@@ -246,9 +248,9 @@ def measure_loop(seconds: float = 5.0, stream_hz: float = 50.0, listener=None) -
     p99_ratio = with_ui["late_p99_us"] / max(bare["late_p99_us"], 1e-3)
     out = {"idle": idle, "bare": bare, "with_ui": with_ui, "p99_ratio_ui_over_bare": p99_ratio,
            "priority": priority, "stream_hz": stream_hz,
-           # the controller's tick: "compiled" (``hardware.control.compiled_tick``) or, with
-           # LQRL_TICK=python in the environment, the Python tick of record
-           "tick": os.environ.get("LQRL_TICK", "compiled")}
+           # the controller's tick: "compiled" (``hardware.control.compiled_tick``) or the
+           # Python tick of record (e.g. with LQRL_TICK=python in the environment)
+           "tick": tick}
     if listener is not None:
         out["with_listener"] = with_listener
         out["p99_ratio_listener_over_bare"] = (with_listener["late_p99_us"]
