@@ -168,6 +168,11 @@ class Controller:
         compiled.tick(t, self.dt if dt is None else dt, row, xi_star)
         return row
 
+    @property
+    def ticks_compiled(self) -> bool:
+        """Whether its ticks so far ran the compiled tick (False before the first)."""
+        return bool(self._compiled)
+
     def sync(self) -> None:
         """Hand what the compiled tick holds back to the objects (the strategy's θ and clock,
         ξ, the last reading, the person's effort): before Python reads them after compiled

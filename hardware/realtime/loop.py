@@ -259,7 +259,7 @@ class Loop:
             row = self.ctrl.tick(t, dt)
             if self.ctrl is not ticked:  # a new controller: say which tick it runs
                 ticked = self.ctrl
-                f.compiled[0] = bool(ticked._compiled)
+                f.compiled[0] = ticked.ticks_compiled
             missed = late > 0.5 * period
             if self.mode == "trial":
                 row[self.i_late] = late

@@ -174,10 +174,10 @@ class ControllerStatus:
     late_max_us: float | None = None  #: the largest lateness (µs)
     missed: int | None = None  #: deadlines missed since the loop started (late ticks, skips)
     busy_p50_us: float | None = None  #: median of a tick's work, its start to its sample out (µs)
+    busy_p99_us: float | None = None  #: 99th percentile of that work (µs)
     #: whether the controller's tick is the compiled one (``hardware.control.compiled_tick``) or
     #: the Python tick of record; None where no loop reports it
     compiled: bool | None = None
-    busy_p99_us: float | None = None  #: 99th percentile of that work (µs)
     q: np.ndarray | None = None  #: (n,) the last tick's joint angles (rad)
     qd: np.ndarray | None = None  #: (n,) the last tick's joint velocities (rad/s)
     u_h: np.ndarray | None = None  #: (n,) the last tick's human torque estimate (N·m)

@@ -204,7 +204,7 @@ def test_simulate_study_piped_prints_lines_and_json_nothing(monkeypatch, tmp_pat
             super().__init__(self)
 
         def prefork(self):
-            pass  # no cluster: the command's words are the test
+            """No cluster: the command's words are the test."""
 
     monkeypatch.setattr(cmd_simulate_study, "Engine", Engine)
     args = argparse.Namespace(protocol=None, data=str(tmp_path), workers=1, scheduler=None,

@@ -211,6 +211,8 @@ def test_spring_torque_is_the_hand_on_its_spring():
         out = np.empty(3)
         person_kernel.spring_torque(np.array([parts[r] for r in SPRING_ROWS]), x, out)
         ref = spring_push(parts["handle"], parts["k"], parts["b"], parts["max_torque"], x)
+        # the same elementwise operations, each correctly rounded (numba without fast-math):
+        # equal on any machine, as the compiled tick's test against the Python tick needs
         np.testing.assert_array_equal(out, ref)
         clipped += int(np.sum(np.abs(ref) == parts["max_torque"]))
         held += int(np.sum(ref != 0))

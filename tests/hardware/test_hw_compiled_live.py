@@ -5,7 +5,12 @@ re-enable, a joint brought back from beyond its soft limit), every study strateg
 loop's own motions (``GoTo``), the browser's drag (the spring to the handle) and the OpenWrist on
 a fake Quanser card (its driver's I/O in Python around the compiled step).
 
-Both paths run the same kernels in the same order, so exact equality is asserted.
+Both paths run the same kernels in the same order, and where the Python tick does arithmetic
+of its own (the ramp's scaling, the gravity sum, the safe state's damping, GoTo's path, the
+spring's pull) it is NumPy's elementwise operations, which the compiled step repeats one by one.
+Each of those is one correctly rounded IEEE-754 operation on any machine, and numba compiles
+without fast-math (no fused multiply-adds, no reordered sums), so the two paths agree exactly
+on any machine, not just this one: exact equality is what is asserted.
 """
 
 import dataclasses

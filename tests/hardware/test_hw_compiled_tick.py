@@ -4,8 +4,10 @@ either twin sensor, with and without a person, and with faults injected (an e-st
 trip, a NaN reading, a joint driven into its soft limit, one too fast) — and the same state left
 behind in the supervisor, the strategy, the person and the twin.
 
-Both paths run the same kernels in the same order on the same machine, so exact equality is
-what is asserted (with ``NUMBA_DISABLE_JIT=1`` both are interpreted: equal too).
+Both paths run the same kernels in the same order, and the Python tick's own arithmetic is
+NumPy's elementwise operations, each correctly rounded, that the compiled loop repeats one by
+one (numba compiles without fast-math): so exact equality holds on any machine and is what is
+asserted (with ``NUMBA_DISABLE_JIT=1`` both are interpreted: equal too).
 """
 
 import dataclasses
