@@ -140,6 +140,15 @@ MIGRATIONS = {1: _DEMOGRAPHICS + "ALTER TABLE trials ADD COLUMN robot TEXT;"}
 SCRATCH_PAGE_SIZE = 65536
 
 
+def _flush_to_disk(path: Path) -> None:
+    """Wait until the file at ``path`` is on the disk (``os.fsync``)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 class DamagedStudy(InputError):
     """A file SQLite cannot read as a study (cut short, overwritten, its tables gone)."""
 
@@ -157,9 +166,12 @@ class Store:
 
     ``scratch=True`` is for a file that is built whole under a temporary name and only then
     becomes a study (``simulate study``): while it is open the rollback journal stays in memory
-    instead of the write-ahead log, so each page is written once, not twice (a crash leaves a
-    file to delete, which its builder does); closing turns it into WAL like every study. It is
-    created with larger pages (``SCRATCH_PAGE_SIZE``).
+    instead of the write-ahead log, so each page is written once, not twice, and a commit does
+    not wait for the disk (``synchronous = OFF``: a crash or a power cut leaves a file to
+    delete, which its builder does); closing turns it into WAL like every study and then
+    flushes it to the disk once (``os.fsync``), so it is whole on the disk before its builder
+    renames it into place. It is created with larger pages (``SCRATCH_PAGE_SIZE``). Measured
+    (benchmarks/results/compiled_tick.md): one simulated participant's 85 MB, 0.24 → 0.07 s.
     """
 
     def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
@@ -201,7 +213,8 @@ class Store:
             con = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode={mode}", uri=True,
                                   check_same_thread=False, timeout=10.0, isolation_level=None)
         con.execute("PRAGMA foreign_keys = ON")
-        con.execute(f"PRAGMA synchronous = {'FULL' if durable else 'NORMAL'}")
+        sync = "OFF" if self.scratch else "FULL" if durable else "NORMAL"
+        con.execute(f"PRAGMA synchronous = {sync}")
         return con
 
     def _connect_read_only(self) -> sqlite3.Connection:
@@ -318,6 +331,8 @@ class Store:
                     self._con.execute("PRAGMA journal_mode = WAL")
                 self._con.close()
                 self._con = None
+                if self.scratch:  # its commits did not wait for the disk: all of it now
+                    _flush_to_disk(self.path)
             if self._copy is not None:
                 shutil.rmtree(self._copy, ignore_errors=True)
                 self._copy = None

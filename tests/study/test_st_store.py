@@ -84,3 +84,30 @@ def test_a_study_opened_read_only_reads_and_never_writes(study):
         with pytest.raises(sqlite3.OperationalError, match="readonly"):
             ro._con.execute("INSERT INTO meta VALUES ('x', 'y')")
     assert path.read_bytes() == before
+
+
+def test_a_scratch_file_commits_without_waiting_for_the_disk_and_is_flushed_at_close(
+        tmp_path, tiny_protocol, monkeypatch):
+    import os
+
+    import study.store as store_module
+
+    flushed = []
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        flushed.append(os.readlink(f"/proc/self/fd/{fd}") if os.path.exists("/proc/self/fd")
+                       else fd)
+        real_fsync(fd)
+
+    monkeypatch.setattr(store_module.os, "fsync", fsync)
+    path = tmp_path / "built.sqlite.partial"
+    store = Store(path, create=True, protocol=tiny_protocol, durable=False, scratch=True)
+    assert store._con.execute("PRAGMA synchronous").fetchone()[0] == 0  # OFF
+    assert store._con.execute("PRAGMA journal_mode").fetchone()[0] == "memory"
+    assert not flushed
+    store.close()
+    assert len(flushed) == 1 and str(flushed[0]).endswith("built.sqlite.partial")
+    with Store(path, durable=True) as reopened:  # an ordinary study from then on
+        assert reopened._con.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
+        assert reopened.integrity_check() == "ok"
