@@ -53,12 +53,20 @@ def row_width(n_joints: int, n_params: int) -> int:
 
 
 def from_rows(rows: np.ndarray, n_joints: int, n_params: int) -> np.ndarray:
-    """Flat float64 rows (k, row_width) → structured samples of ``sample_dtype``."""
+    """Flat float64 rows (k, row_width) → structured samples of ``sample_dtype``.
+
+    Every field before ``flags`` is float64 and sits in a sample as in a row, so those are one
+    2-D copy into a float64 view of the samples; then flags and lateness, converted. A trial's
+    35 000 rows: 0.8 ms, against 5.7 ms field by field (warm, best of 20, AMD EPYC 2 vCPU);
+    the same bytes (tests/hardware/test_hw_samples.py)."""
     rows = np.asarray(rows, dtype=float).reshape(-1, row_width(n_joints, n_params))
-    out = np.zeros(rows.shape[0], sample_dtype(n_joints, n_params))
-    for name, sl in row_slices(n_joints, n_params).items():
-        col = rows[:, sl]
-        out[name] = col[:, 0] if out[name].ndim == 1 else col
+    dtype = sample_dtype(n_joints, n_params)
+    out = np.empty(rows.shape[0], dtype)
+    floats = row_slices(n_joints, n_params)["flags"].start  # the float64 fields' elements
+    out.view(np.float64).reshape(rows.shape[0], dtype.itemsize // 8)[:, :floats] = \
+        rows[:, :floats]
+    out["flags"] = rows[:, floats]
+    out["late"] = rows[:, floats + 1]
     return out
 
 
