@@ -38,7 +38,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import minimize
 
 from lqrl.errors import InputError
 from lqrl.learning import normalised_rates
@@ -158,6 +157,8 @@ class Replan(Strategy):
         def con(z):
             s = Dn @ z + offset
             return np.concatenate([lim - s, lim + s])
+
+        from scipy.optimize import minimize  # (0.2-0.4 s to import: only where Replan plans)
 
         res = minimize(
             cost, knots[lo:K - 1].ravel(), jac=True, method="SLSQP",
