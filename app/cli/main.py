@@ -14,6 +14,7 @@ import signal
 import sys
 import threading
 
+from app.cli import startup
 from lqrl.errors import Fault, InputError, one_line
 
 SCENARIOS = ("best-case", "observation-model", "hypothesis-space", "study")
@@ -327,7 +328,9 @@ def main(argv: list[str] | None = None) -> int:
         print(STARTING[args.command], file=sys.stderr, flush=True)
     previous, sys.unraisablehook = sys.unraisablehook, reraise_dropped_interrupts
     try:
-        return int(_load(_handler(args)).run(args) or 0)
+        handler = _load(_handler(args))
+        startup.release()
+        return int(handler.run(args) or 0)
     except InputError as exc:
         print(f"lqrl-study: error: {one_line(str(exc), 2000)}", file=sys.stderr)
         return 2
@@ -341,5 +344,14 @@ def main(argv: list[str] | None = None) -> int:
         sys.unraisablehook = previous
 
 
+def entry() -> None:
+    """The ``lqrl-study`` program: ``main``, with the collector held back while it starts and
+    left out of its end (``app.cli.startup``)."""
+    startup.hold()
+    code = main()
+    startup.at_exit()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
