@@ -64,21 +64,22 @@ def test_no_dead_code():
 
 
 #: what only the adapters may touch: viser's internals (and websockets' inside viser's server),
-#: distributed's internals (app/web/viser_adapter.py, study/dask_adapter.py)
-ADAPTERS = {"app/web/viser_adapter.py", "study/dask_adapter.py"}
+#: distributed's internals, numba's private options (app/web/viser_adapter.py,
+#: study/dask_adapter.py, hardware/numba_adapter.py)
+ADAPTERS = {"app/web/viser_adapter.py", "study/dask_adapter.py", "hardware/numba_adapter.py"}
 INTERNALS = re.compile("|".join((
     r"\._websock", r"\._impl\b", r"\b_messages\b", r"_handle_incoming_message",
     r"_subclass_from_type_string", r"_background_event_loop", r"_broadcast_buffer",
     r"_client_state_from_id", r"_live_connections", r"\.message_buffer", r"generator_cursors",
     r"message_event", r"websockets\.asyncio\.server", r"close_nannies", r"cluster\.sync",
     r"cluster\.workers", r"scheduler\.identity", r"scheduler\.address",
-    r"(from|import) distributed\.(comm|security)", r"get_connection_args")))
+    r"(from|import) distributed\.(comm|security)", r"get_connection_args", r"\b_nrt\b")))
 
 
 def test_third_party_internals_only_in_their_adapters():
-    """A private part of viser, websockets or distributed is used in its adapter only, where
-    the contract tests check it (tests/app/test_viser_adapter_contract.py,
-    tests/study/test_dask_adapter_contract.py)."""
+    """A private part of viser, websockets, distributed or numba is used in its adapter only,
+    where the contract tests check it (tests/app/test_viser_adapter_contract.py,
+    tests/study/test_dask_adapter_contract.py, tests/hardware/test_numba_adapter_contract.py)."""
     bad = []
     for package in PACKAGES:
         for path in sorted((ROOT / package).rglob("*.py")):

@@ -44,6 +44,7 @@ import numpy as np
 from numba import njit, types
 
 from hardware import _compiled as hk
+from hardware import numba_adapter
 from hardware.control.estimator import HumanTorqueEstimator
 from hardware.control.samples import CEDED, RAMP, SAFE, SATURATED, record
 from hardware.robots import owparams as ow
@@ -100,8 +101,11 @@ _ARGS = (_V, _V, _V, _V, _V, _V, _V, _M, _M, _V, _V, _IV, _V, _V, _V, _M, _V, _V
          _V, _M, _M, _M, _M, _I, _M, _V, _V, *STEP_STATE, _F, _F, _V, _V, _M)
 
 
-def _kernel(signature):
-    return njit(signature, cache=True, boundscheck=True)
+def _kernel(signature, trial=False):
+    """A kernel of the tick; ``trial``: the loop of a whole unpaced trial, compiled without the
+    GIL and without numba's reference counts (``hardware.numba_adapter``)."""
+    options = {"nogil": True, **numba_adapter.WITHOUT_REFCOUNTS} if trial else {}
+    return njit(signature, cache=True, boundscheck=True, **options)
 
 
 @_kernel(types.void(_V, _V, _F, _I, _I, _V, _V, _F))
@@ -259,7 +263,9 @@ def step(t, dt, now, row, xi_star, noise, s, w, p, buf, tpa, sv, prev_q, bounds,
     return DONE
 
 
-@_kernel(types.UniTuple(_I, 2)(_I, _I, _F, _M, _M, _M, *_ARGS))
+#: without the GIL: a simulated study's participants run as threads of one process
+#: (``study.engine.Engine(threads=True)``), each trial in here, side by side
+@_kernel(types.UniTuple(_I, 2)(_I, _I, _F, _M, _M, _M, *_ARGS), trial=True)
 def run_ticks(k0, k1, dt, rows, xi_star, noise, s, w, p, buf, tpa, sv, prev_q, bounds, soft,
               tau_max, damping, joint, clamped, eb, ea, ez, width, filtered, seen, pstate,
               pclock, pp, gains, lag, draws, spring, kind, K, theta, clocks, params, rule, share,
@@ -307,6 +313,8 @@ def compiled_for(controller) -> bool:
 #: where each of ``step``'s arguments after the tick's own six sits in ``CompiledTick.args``
 _AT = {name: i for i, name in enumerate(list(inspect.signature(step).parameters)[6:])}
 
+#: placeholders where a controller has no person, no estimator or no current sense: ``step``
+#: never writes them, so every instance (and thread) may share them
 _NO_PERSON = (np.zeros((1, 2)), np.zeros(4, np.int64), np.zeros(1), np.zeros(pk.TRAIT.size),
               np.zeros((3, 3)), np.zeros((2, 3)), np.zeros((0, 3)), np.zeros((4, 3)))
 _NO_ESTIMATE = (np.zeros(3), np.zeros(3), np.zeros((3, 2)), np.zeros(3), np.zeros(3))
