@@ -1,7 +1,12 @@
 """Where many simulations run: a Dask cluster (``dask.distributed``), local or by address.
 
 ``Engine(workers=K)`` starts a ``LocalCluster`` on 127.0.0.1 with K worker processes of one
-thread each (K defaults to the core count); ``Engine(scheduler="tcp://HOST:PORT")``, or the
+thread each (K defaults to the core count); ``Engine(workers=K, threads=True)`` a local cluster
+of K worker threads in this process, for tasks that spend their time in compiled code that
+releases the GIL (a simulated participant's trials: ``hardware.control.compiled_tick``, as
+Dask advises for such work): then no worker process starts and imports the tasks' modules,
+and a task's result reaches the caller without being serialised and copied over a socket (a
+simulated participant's 85 MB of samples); ``Engine(scheduler="tcp://HOST:PORT")``, or the
 ``DASK_SCHEDULER_ADDRESS`` environment variable, uses a cluster started elsewhere with
 ``dask scheduler`` and ``dask worker``. ``engine.map(fn, items)`` runs one task per item and
 yields ``(key, result)`` as tasks finish. Tasks carry their inputs and return results; whoever
@@ -46,6 +51,7 @@ nannies, parsing an address) is in ``study.dask_adapter``, with its contract tes
 from __future__ import annotations
 
 import asyncio
+import importlib
 import logging
 import os
 import signal
@@ -114,18 +120,32 @@ def silence_distributed(below: int = logging.CRITICAL + 1) -> None:
             logging.getLogger(name).setLevel(below)
 
 
+def one_blas_thread():
+    """Limit this process's BLAS libraries to one thread each (``threadpoolctl``) and return
+    the limit (``restore_original_limits()`` undoes it). A local cluster has a worker per core;
+    BLAS's own threads, which spin for a while after each call, would only take the workers'
+    cores. Dask gives the worker processes it spawns the same (``OPENBLAS_NUM_THREADS=1``,
+    ``distributed.nanny.pre-spawn-environ``), but a forked worker's BLAS was loaded before (by
+    the fork server) and a cluster of threads has none of its own. Measured: the BLAS threads'
+    spinning was 4 % of a simulated study's CPU (perf, benchmarks/results/compiled_tick.md)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _local_worker_plugin():
     from distributed.diagnostics.plugin import WorkerPlugin
 
     class LocalWorker(WorkerPlugin):
-        """In each local worker process as it joins: ``die_with_parent`` and
-        ``silence_distributed``."""
+        """In each local worker process as it joins: ``die_with_parent``,
+        ``silence_distributed`` and ``one_blas_thread``."""
 
         name = "lqrl-study-local-worker"
 
         def setup(self, worker) -> None:
             die_with_parent()
             silence_distributed()
+            one_blas_thread()
 
     return LocalWorker()
 
@@ -169,14 +189,17 @@ class Engine:
     """A Dask client on a local cluster (default) or on a scheduler given by address."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
-                 preload: Iterable[str] = ()):
+                 preload: Iterable[str] = (), threads: bool = False):
         if workers is not None and workers < 1:
             raise InputError(f"workers must be >= 1, got {workers}")
         if workers is not None and scheduler:
             raise InputError("--workers sets the size of a local cluster; a scheduler given "
                              "by address has the workers started for it")
         self.workers = workers
-        self.preload = tuple(preload)  # the tasks' modules, imported once by the fork server
+        #: the tasks' modules: imported once by the fork server (processes) or by this
+        #: process before its worker threads start (``threads``)
+        self.preload = tuple(preload)
+        self.threads = threads  # a local cluster's workers are threads of this process
         if scheduler:
             self.scheduler = check_address(scheduler)
         elif workers is None and os.environ.get(ADDRESS_VARIABLE):  # --workers: local
@@ -185,14 +208,16 @@ class Engine:
             self.scheduler = None
         self.client = None
         self.cluster = None
+        self._blas = None  # this process's BLAS limit while its threads are the workers
         self._futures: list = []  # the tasks of the current ``map``
 
     # --- life -------------------------------------------------------------------------------
     def prefork(self) -> None:
         """Start a local cluster's fork server now (``dask_adapter.start_worker_fork_server``):
         its imports (distributed and ``preload``, ~2 s of CPU) then run beside this process's
-        own work, before the cluster starts; nothing for a scheduler given by address."""
-        if self.scheduler is None:
+        own work, before the cluster starts; nothing for a scheduler given by address or a
+        cluster of threads."""
+        if self.scheduler is None and not self.threads:
             dask_adapter.start_worker_fork_server(self.preload)
 
     def __enter__(self) -> Engine:
@@ -230,17 +255,24 @@ class Engine:
             old_term = signal.signal(signal.SIGTERM, lambda *a: terms.append(a))
         try:  # the workers (and the cluster's own threads) inherit the blocked SIGINT; a
             # Ctrl-C pressed meanwhile is delivered when the block ends, as KeyboardInterrupt
-            forked = dask_adapter.fork_workers(self.preload)
+            if self.threads:  # the tasks' modules now, not raced for by the first tasks
+                for name in self.preload:
+                    importlib.import_module(name)
+                self._blas = one_blas_thread()  # until ``close``
+                where, forked = {"processes": False}, {}
+            else:
+                where = {"processes": True, "host": "127.0.0.1"}
+                forked = dask_adapter.fork_workers(self.preload)
             with sigint_blocked(), dask.config.set({**QUIET, **forked}):
                 self.cluster = LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                    n_workers=n, threads_per_worker=1, **where,
                     dashboard_address=None, silence_logs=logging.CRITICAL,
                     # the scheduler's HTTP server (health, metrics) runs even without a
                     # dashboard, on 8787 by default: keep it on loopback, on a free port
                     scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
                 self.client = Client(self.cluster)
-                # also on workers started later
-                self.client.register_plugin(_local_worker_plugin())
+                if not self.threads:  # also on workers started later
+                    self.client.register_plugin(_local_worker_plugin())
         finally:
             if main:
                 signal.signal(signal.SIGTERM, old_term)
@@ -268,12 +300,14 @@ class Engine:
 
     def close(self) -> None:
         """Close the client and, for a local cluster, the cluster (idempotent)."""
-        client, cluster = self.client, self.cluster
-        self.client = self.cluster = None
+        client, cluster, blas = self.client, self.cluster, self._blas
+        self.client = self.cluster = self._blas = None
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
+        if blas is not None:
+            blas.restore_original_limits()
 
     def _stop(self) -> None:
         """Cancel this engine's tasks and close at once: a local cluster's nannies end their
@@ -291,6 +325,11 @@ class Engine:
             return None
 
     # --- use --------------------------------------------------------------------------------
+    @property
+    def in_process(self) -> bool:
+        """Whether the tasks run in this process (a local cluster of threads)."""
+        return self.threads and self.scheduler is None
+
     @property
     def info(self) -> dict:
         """``{"scheduler": address, "workers": N}``: the engine a run used, for its report."""

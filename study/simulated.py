@@ -130,12 +130,13 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
     kind, family, theta0, theta_star, seed, the person's ``strength`` (N·m, mean over joints),
     ``effort`` (their mean ‖u_h‖ over the trial, N·m) and ``contact`` (the fraction of the
     trial they had hold of the handle), and ``cpu_s`` (the trial's CPU
-    seconds in the worker: what it costs, whatever else the machine runs).
+    seconds in the worker's thread: what it costs, whatever else the machine, or the process,
+    runs).
     """
     inertia, damping, dt = job.plant
     out = []
     for trial in job.trials:
-        start = time.process_time()
+        start = time.thread_time()
         # the person's differences (delay, stiffness, strength, when they let go, noise) come
         # from the participant's seed, drawn from ``POPULATION`` changed by ``job.person``
         person = make_participant("realistic", seed=job.seed, dt=trial.spec.dt,
@@ -153,7 +154,7 @@ def run_pool_participant(job: PoolJob) -> list[tuple[dict, np.ndarray]]:
                 "seed": trial.seed, "strength": strength,
                 "effort": person.effort / max(trial.spec.duration, 1e-9),
                 "contact": person.contact / max(trial.spec.duration, 1e-9),
-                "cpu_s": time.process_time() - start}
+                "cpu_s": time.thread_time() - start}
         out.append((info, samples))
     return out
 
@@ -242,6 +243,7 @@ def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: 
                 while next_number in waiting:  # in number order: the same file on any cluster
                     trials = waiting.pop(next_number)
                     _record_participant(store, protocol, jobs[next_number - 1], trials)
+                    store.flush()  # to the disk while the workers go on, not all at the end
                     cpu += sum(info["cpu_s"] for info, _ in trials)
                     sim_seconds += sum(len(s) for _, s in trials) * protocol.dt
                     next_number += 1
@@ -256,7 +258,8 @@ def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: 
     wall = time.perf_counter() - wall0
     return {"path": str(target), "participants": len(jobs), "trials": n_trials,
             "simulated_s": sim_seconds, "wall_s": wall, "worker_cpu_s": cpu,
-            "parent_cpu_s": time.process_time() - cpu0,
+            # this process's own work: without the tasks' when they ran in its threads
+            "parent_cpu_s": time.process_time() - cpu0 - (cpu if engine.in_process else 0.0),
             "us_per_tick": 1e6 * cpu / max(sim_seconds / protocol.dt, 1),
             "realtime_factor": sim_seconds / wall if wall > 0 else float("inf"),
             "workers": engine.info["workers"], "engine": engine.info,

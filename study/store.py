@@ -169,9 +169,11 @@ class Store:
     instead of the write-ahead log, so each page is written once, not twice, and a commit does
     not wait for the disk (``synchronous = OFF``: a crash or a power cut leaves a file to
     delete, which its builder does); closing turns it into WAL like every study and then
-    flushes it to the disk once (``os.fsync``), so it is whole on the disk before its builder
-    renames it into place. It is created with larger pages (``SCRATCH_PAGE_SIZE``). Measured
-    (benchmarks/results/compiled_tick.md): one simulated participant's 85 MB, 0.24 → 0.07 s.
+    flushes it to the disk (``os.fsync``), so it is whole on the disk before its builder
+    renames it into place; ``flush`` on the way (between simulated participants) leaves that
+    last flush little to write. It is created with larger pages (``SCRATCH_PAGE_SIZE``).
+    Measured (benchmarks/results/compiled_tick.md): one simulated participant's 85 MB,
+    0.24 → 0.07 s.
     """
 
     def __init__(self, path: str | Path = DEFAULT_PATH, create: bool = False,
@@ -336,6 +338,13 @@ class Store:
             if self._copy is not None:
                 shutil.rmtree(self._copy, ignore_errors=True)
                 self._copy = None
+
+    def flush(self) -> None:
+        """A scratch file: put what is committed on the disk now (``os.fsync``); else nothing,
+        its commits wait for the disk themselves."""
+        with self._lock:
+            if self.scratch and self._con is not None:
+                _flush_to_disk(self.path)
 
     def __enter__(self):
         return self

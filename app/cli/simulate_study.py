@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import signal
 import sys
 
+from app.cli import startup
 from study.engine import Engine
+
+#: what a participant's task runs: the simulation, and the estimator's filter design
+#: (``scipy.signal``, which the estimator imports when the first one is made)
+WORKER_MODULES = ["study.simulated", "scipy.signal"]
+
+
+def threads_for(robot: str) -> bool:
+    """Whether a local cluster of ``robot``'s simulated participants runs as worker threads:
+    the twin's trials run in the compiled tick, which releases the GIL
+    (``study.simulated.ROBOTS``); the linear plant's tick is Python, which holds it."""
+    return robot == "twin"
 
 
 def _interrupt(signum, frame):
@@ -14,12 +27,18 @@ def _interrupt(signum, frame):
 
 
 def run(args) -> int:
+    robot = getattr(args, "sim_robot", "twin")
     engine = Engine(workers=args.workers, scheduler=getattr(args, "scheduler", None),
-                    preload=["study.simulated"])
+                    preload=WORKER_MODULES, threads=threads_for(robot))
     engine.prefork()  # the workers' imports beside this process's own (below)
-    from study.folder_lock import FolderLock
-    from study.protocol import load_protocol
-    from study.simulated import check_target, simulate_study, study_path
+    with startup.importing():
+        from study.folder_lock import FolderLock
+        from study.protocol import load_protocol
+        from study.simulated import check_target, simulate_study, study_path
+
+        if engine.in_process:  # the workers' modules are this process's
+            for name in WORKER_MODULES:
+                importlib.import_module(name)
 
     protocol = load_protocol(args.protocol)
     signal.signal(signal.SIGTERM, _interrupt)  # like Ctrl-C: stop the workers, no partial file
@@ -40,7 +59,7 @@ def run(args) -> int:
                 protocol=protocol,
                 progress=False if as_json else "bar" if sys.stderr.isatty() else "lines",
                 practice=not getattr(args, "recorded_only", False),
-                robot=getattr(args, "sim_robot", "twin"), person=dict(args.person),
+                robot=robot, person=dict(args.person),
                 force=force,
             )
     if as_json:

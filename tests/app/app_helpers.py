@@ -49,6 +49,7 @@ class SerialEngine:
     """``study.engine.Engine``'s map, in this process: the tests' simulated studies are small."""
 
     info = {"workers": 1, "scheduler": "this process"}
+    in_process = True
 
     def map(self, fn, items, keys=None, on_done=None):
         items = list(items)

@@ -1,10 +1,14 @@
 """`lqrl-study simulate study` as a person runs it: stopped by Ctrl-C, SIGTERM or kill -9.
 
 The run is the paper's whole protocol, 4 participants on 2 local Dask workers (two tasks of
-~2 s of CPU each per worker), interrupted as soon as both workers are in a task: the test asks
-the run's own scheduler (the address it printed) which tasks its workers are processing.
+~2 s of CPU each per worker), interrupted as soon as both workers are in a task. On the twin
+(the default) the workers are threads of the run's own process (``Engine(threads=True)``):
+two of its threads are then busy in a trial (their CPU time grows). On the linear plant they
+are worker processes: the test asks the run's own scheduler (the address it printed) which
+tasks its workers are processing.
 """
 
+import contextlib
 import os
 import re
 import signal
@@ -31,36 +35,60 @@ def _foreground_ctrl_c() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _start(data: Path) -> tuple[subprocess.Popen, list[psutil.Process]]:
+def _start(data: Path, robot: str = "twin") -> tuple[subprocess.Popen, list[psutil.Process]]:
     """Start a run in its own session (as a terminal's foreground job); return it and its
-    processes (workers, fork server) once both workers are processing a task."""
-    from distributed import Client
-
-    proc = subprocess.Popen(CLI + ["--data", str(data)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=_foreground_ctrl_c)
+    processes (workers, fork server: none on the twin) once both workers are in a task."""
+    proc = subprocess.Popen(CLI + ["--data", str(data), "--robot", robot],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, preexec_fn=_foreground_ctrl_c)
     line = proc.stderr.readline()  # the engine's line: the cluster is up
     found = re.search(r"scheduler (\S+), 2 workers", line)
     assert found, line + proc.stderr.read()
     deadline = time.monotonic() + 300  # a loaded 2-core machine takes minutes to get there
-    with Client(found[1], timeout=60) as client:
-        while True:
-            busy = client.processing()
-            if len(busy) == 2 and all(busy.values()):
-                break
+    busy = _busy_threads if robot == "twin" else _busy_workers
+    with busy(proc, found[1]) as both:
+        while not both():
             assert proc.poll() is None, "the run ended before both workers were in a task"
             assert time.monotonic() < deadline, "the workers never got into their tasks"
             time.sleep(0.05)
     return proc, psutil.Process(proc.pid).children(recursive=True)
 
 
+@contextlib.contextmanager
+def _busy_workers(proc, scheduler):
+    """Whether both worker processes are processing a task, as their scheduler says."""
+    from distributed import Client
+
+    with Client(scheduler, timeout=60) as client:
+        def both():
+            busy = client.processing()
+            return len(busy) == 2 and all(busy.values())
+        yield both
+
+
+@contextlib.contextmanager
+def _busy_threads(proc, scheduler):
+    """Whether two threads of the run, besides its main thread, have each run 0.5 s of CPU
+    since the cluster was up: its two worker threads in a trial."""
+    assert scheduler.startswith("inproc://")  # the workers are the run's own threads
+    run = psutil.Process(proc.pid)
+    start = {t.id: t.user_time + t.system_time for t in run.threads()}
+
+    def both():
+        grown = [t for t in run.threads() if t.id != proc.pid
+                 and t.user_time + t.system_time - start.get(t.id, 0.0) > 0.5]
+        return len(grown) >= 2
+    yield both
+
+
 def _alive(processes):
     return [p.pid for p in processes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
 
 
-@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
-def test_one_interrupt_stops_the_run_promptly_with_one_line(tmp_path, how):
-    proc, kids = _start(tmp_path)
+@pytest.mark.parametrize(("how", "robot"), [("ctrl-c", "twin"), ("sigterm", "twin"),
+                                            ("ctrl-c", "linear")])
+def test_one_interrupt_stops_the_run_promptly_with_one_line(tmp_path, how, robot):
+    proc, kids = _start(tmp_path, robot)
     if how == "ctrl-c":  # the terminal sends SIGINT to the whole foreground process group
         os.killpg(proc.pid, signal.SIGINT)
     else:
@@ -81,8 +109,19 @@ def test_one_interrupt_stops_the_run_promptly_with_one_line(tmp_path, how):
     assert not list(tmp_path.glob("*.sqlite*"))  # no study file, no .partial
 
 
-def test_after_kill_9_of_the_parent_no_process_of_it_is_left_30_s_later(tmp_path):
-    proc, kids = _start(tmp_path)
+def _workers(kids):
+    """The processes that are not multiprocessing's resource tracker (which every run starts,
+    and which ends when its pipe from the run closes)."""
+    return [p for p in kids if "resource_tracker" not in " ".join(p.cmdline())]
+
+
+@pytest.mark.parametrize("robot", ["twin", "linear"])
+def test_after_kill_9_of_the_parent_no_process_of_it_is_left_30_s_later(tmp_path, robot):
+    proc, kids = _start(tmp_path, robot)
+    if robot == "twin":  # its workers are the run's own threads: no process of theirs
+        assert _workers(kids) == []
+    else:  # worker processes and their fork server
+        assert len(_workers(kids)) >= 3
     proc.kill()
     proc.wait()
     deadline = time.monotonic() + 30

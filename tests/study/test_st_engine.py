@@ -126,3 +126,42 @@ def test_a_pool_participant_reports_what_each_trial_was(tiny_protocol):
     assert info["theta_star"] == spec.theta_star and info["family"] == tiny_protocol.family
     assert info["strategy"] in tiny_protocol.strategies and info["kind"] == "recorded"
     assert len(samples) == round(tiny_protocol.duration / tiny_protocol.dt)
+
+
+def _pid(_item):
+    import os
+
+    return os.getpid()
+
+
+def test_a_local_cluster_of_threads_runs_the_tasks_in_this_process(tiny_protocol, engine):
+    """``threads=True``: the workers are threads of this process (no fork server, no worker
+    process, results handed over as they are), with the same results as worker processes."""
+    import os
+
+    import psutil
+
+    jobs = pool_jobs(tiny_protocol, 3, seed=11)
+    keys = [j.number for j in jobs]
+    children = {p.pid for p in psutil.Process().children(recursive=True)}
+    with Engine(workers=2, threads=True, preload=["study.simulated"]) as threads:
+        assert threads.in_process and not engine.in_process
+        assert threads.info["workers"] == 2
+        assert threads.info["scheduler"].startswith("inproc://")  # no socket at all
+        assert {pid for _, pid in threads.map(_pid, range(4))} == {os.getpid()}
+        assert {p.pid for p in psutil.Process().children(recursive=True)} == children
+        in_threads = _by_participant(threads.map(run_pool_participant, jobs, keys=keys))
+    assert in_threads == _by_participant(engine.map(run_pool_participant, jobs, keys=keys))
+
+
+def test_a_cluster_by_address_is_never_in_process(monkeypatch):
+    monkeypatch.delenv(engine_module.ADDRESS_VARIABLE, raising=False)
+    assert not Engine(scheduler="tcp://127.0.0.1:1", threads=True).in_process
+
+
+def test_the_compiled_trial_lets_other_threads_run():
+    """A simulated participant's trial runs in ``run_ticks`` without the GIL, so the threads of
+    a local cluster run trials side by side (the speed is benchmarks/compiled_tick.py's)."""
+    from hardware.control import compiled_tick
+
+    assert compiled_tick.run_ticks.targetoptions["nogil"] is True

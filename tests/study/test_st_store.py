@@ -106,8 +106,12 @@ def test_a_scratch_file_commits_without_waiting_for_the_disk_and_is_flushed_at_c
     assert store._con.execute("PRAGMA synchronous").fetchone()[0] == 0  # OFF
     assert store._con.execute("PRAGMA journal_mode").fetchone()[0] == "memory"
     assert not flushed
-    store.close()
+    store.flush()  # on the way
     assert len(flushed) == 1 and str(flushed[0]).endswith("built.sqlite.partial")
+    store.close()
+    assert len(flushed) == 2 and str(flushed[1]).endswith("built.sqlite.partial")
     with Store(path, durable=True) as reopened:  # an ordinary study from then on
         assert reopened._con.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
         assert reopened.integrity_check() == "ok"
+        reopened.flush()  # its commits waited for the disk themselves
+    assert len(flushed) == 2
