@@ -4,7 +4,8 @@ Each participant is a seeded ``RealisticParticipant`` on the OpenWrist twin, mea
 real session: u_h from the twin's current sense through the Butterworth filter and deadband of
 ``hardware.control.estimator`` (``ROBOTS``); every trial of their plan (familiarisation and
 recorded, at the protocol's 1 kHz) runs through the one controller tick
-(``hardware.control.controller.run_trial``, via ``study.session.InProcessRunner``);
+(``hardware.control.controller.run_trial``, via ``study.session.InProcessRunner``; on the twin
+the compiled tick's ``run_ticks``, without the GIL);
 each participant is one Dask task (``run_pool_participant``, on ``study.engine.Engine``), seeded
 from a ``SeedSequence``; the parent alone writes the study file, through the same
 ``SessionManager`` as a real session, so the file is a study like any other — with every
@@ -199,8 +200,10 @@ def simulate_study(data_dir: str | Path = "data", participants: int = 12, seed: 
                    person: dict | None = None, force: bool = False) -> dict:
     """Run the protocol for ``participants`` simulated people into a new study file.
 
-    Each participant is one task (``run_pool_participant``) on ``engine``, or on an
-    ``Engine(workers, scheduler)`` made for the run; ``person`` changes the population they come
+    Each participant is one task (``run_pool_participant``) on ``engine`` (``lqrl-study
+    simulate study`` passes a local cluster of threads on the twin, ``Engine(threads=True)``),
+    or on an ``Engine(workers, scheduler)`` of worker processes made for the run; ``person``
+    changes the population they come
     from ({trait: (median, σ)}, ``pool_jobs``; the study file keeps the changes in its meta
     table, key ``simulated_person``). This process alone writes the file, one
     participant after another in number order, so the file is the same for the same seed on
@@ -247,7 +250,7 @@ def _write_study(target: Path, protocol: Protocol, jobs: list[PoolJob], engine: 
                     cpu += sum(info["cpu_s"] for info, _ in trials)
                     sim_seconds += sum(len(s) for _, s in trials) * protocol.dt
                     next_number += 1
-        n_trials = len(store.trials())
+        n_trials = store.count_trials()
     except BaseException:  # Ctrl-C, a failed task: no partial file is left
         store.close()
         _remove(partial)

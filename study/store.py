@@ -30,13 +30,16 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from hardware.control.samples import sample_dtype
 from lqrl.errors import InputError, one_line
 from study.protocol import PREFER_NOT, Protocol, load_protocol, protocol_from_json
+
+if TYPE_CHECKING:  # the read API's tables (``_pandas``)
+    import pandas as pd
 
 SCHEMA_VERSION = 2
 DEFAULT_PATH = Path("data") / "lqrl-study.sqlite"
@@ -153,8 +156,16 @@ class DamagedStudy(InputError):
     """A file SQLite cannot read as a study (cut short, overwritten, its tables gone)."""
 
 
+def _pandas():
+    """pandas, for the read API's tables: imported when a table is first read (0.3 s), not
+    by a process that only writes (a session's recording, a simulated study's writer)."""
+    import pandas
+
+    return pandas
+
+
 def _utc(series: pd.Series) -> pd.Series:
-    return pd.to_datetime(series, unit="s", utc=True)
+    return _pandas().to_datetime(series, unit="s", utc=True)
 
 
 class Store:
@@ -392,12 +403,16 @@ class Store:
             return df
         answers = (self._df("SELECT participant_id, field, value FROM demographics")
                    if self.schema_version >= 2 else
-                   pd.DataFrame(columns=["participant_id", "field", "value"]))
+                   _pandas().DataFrame(columns=["participant_id", "field", "value"]))
         for name in fields:
             mine = answers.loc[answers["field"] == name].set_index("participant_id")["value"]
             values = df["participant_id"].map(mine).astype(object)
             df[name] = values.where(values.notna(), None)
         return df
+
+    def count_trials(self) -> int:
+        """How many trial attempts the file holds (``len(trials())``, without the table)."""
+        return int(self._q("SELECT COUNT(*) FROM trials").fetchone()[0])
 
     def trials(self) -> pd.DataFrame:
         """One row per trial attempt (practice and recorded, every status)."""
@@ -466,7 +481,7 @@ class Store:
 
     def _df(self, sql: str, params=()) -> pd.DataFrame:
         with self._lock:  # never read half of another thread's transaction on this connection
-            return pd.read_sql_query(sql, self._con, params=params)
+            return _pandas().read_sql_query(sql, self._con, params=params)
 
     # --- lookups ---------------------------------------------------------------------------
     def participant_id(self, code: str) -> int:

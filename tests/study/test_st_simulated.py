@@ -39,7 +39,8 @@ def test_simulated_study_is_a_complete_synthetic_study(simulated):
     (path,) = find_studies(root / "data")
     with Store(path) as store:
         trials = store.trials()
-        assert len(trials) == 2 * 21 and set(trials["status"]) == {"complete"}
+        assert len(trials) == store.count_trials() == 2 * 21
+        assert set(trials["status"]) == {"complete"}
         assert trials["synthetic"].all() and store.participants()["synthetic"].all()
         p = store.protocol()
         n = int(round(p.duration / p.dt))
