@@ -199,6 +199,7 @@ def test_simulate_study_piped_prints_lines_and_json_nothing(monkeypatch, tmp_pat
 
     class Engine(contextlib.nullcontext):
         info = {"scheduler": "s", "workers": 1}
+        in_process = False
 
         def __init__(self, **kw):
             super().__init__(self)
