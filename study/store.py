@@ -627,7 +627,8 @@ class Store:
         for k in range(0, len(samples), batch_size):
             chunk = samples[k:k + batch_size]
             stmts.append(("INSERT INTO samples (trial_id, batch, n, data) VALUES (?, ?, ?, ?)",
-                          (trial_id, self._batches[trial_id], len(chunk), chunk.tobytes())))
+                          # the chunk's own memory (contiguous): SQLite copies it once
+                          (trial_id, self._batches[trial_id], len(chunk), chunk.data)))
             self._batches[trial_id] += 1
         stmts.append(("UPDATE trials SET n_samples = n_samples + ? WHERE trial_id = ?",
                       (len(samples), trial_id)))
