@@ -42,7 +42,10 @@ which ends when this process is gone), since a worker inside a compiled trial
 holds the GIL for seconds and distributed's own watch of the parent's pipe (``AsyncProcess``)
 cannot run then; so nothing is left behind (no worker, and their semaphores in /dev/shm are
 then released by their resource trackers). On a cluster started elsewhere a task already
-running finishes on its worker and its result is dropped.
+running finishes on its worker and its result is dropped. A local cluster of threads has no
+worker process to leave behind (a kill -9 ends it whole); its threads are daemons, so Ctrl-C
+cancels the futures, closes the cluster and the process exits with a trial still running in
+them (``lqrl-study simulate study``: exit 130 within 1.0-1.2 s, measured with a pty).
 
 What this needs of distributed beyond its public API (the scheduler's identity, closing the
 nannies, parsing an address) is in ``study.dask_adapter``, with its contract tests.
