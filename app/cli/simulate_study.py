@@ -10,9 +10,8 @@ import sys
 from app.cli import startup
 from study.engine import Engine
 
-#: what a participant's task runs: the simulation, and the estimator's filter design
-#: (``scipy.signal``, which the estimator imports when the first one is made)
-WORKER_MODULES = ["study.simulated", "scipy.signal"]
+#: what a participant's task runs (and imports when it is first run: the controller's tick)
+WORKER_MODULES = ["study.simulated", "hardware.control.controller"]
 
 
 def threads_for(robot: str) -> bool:

@@ -4,8 +4,9 @@ u_h = deadband(butter₂(−τ_m)) where τ_m is the joint torque the motors exe
 amplifiers' current sense (kt·i/η, the gravity compensation removed): while the controller holds
 the handle, the motors push back against the person, so the negated motor torque is the
 person's. Filter: 2nd-order Butterworth low-pass from ``scipy.signal.butter`` with normalised
-cut-off 0.05 (25 Hz at 1 kHz). Deadband: soft, [0.3, 0.2, 0.3] N·m — zero inside, reduced by
-the threshold outside. Streaming: one sample in, one out, the filter state kept between calls.
+cut-off 0.05 (25 Hz at 1 kHz); the protocol's design is kept as ``BUTTER`` (below). Deadband:
+soft, [0.3, 0.2, 0.3] N·m — zero inside, reduced by the threshold outside. Streaming: one
+sample in, one out, the filter state kept between calls.
 """
 
 from __future__ import annotations
@@ -17,6 +18,27 @@ from lqrl.errors import InputError
 
 CUTOFF_HZ = 25.0
 DEADBAND = (0.3, 0.2, 0.3)  # N·m, PS, FE, RU
+
+#: (order, normalised cut-off) → (b, a): ``scipy.signal.butter``'s design of the protocol's
+#: filter (2nd order, 25 Hz at 1 kHz), as scipy 1.17.1 computes it, kept with the protocol's
+#: other numbers: a trial's estimate then does not move with the installed scipy's last bits,
+#: and a process that runs the protocol does not import ``scipy.signal`` for two triples
+#: (0.6 s, mostly the ``scipy.stats`` that package imports: a simulated study's start). Any
+#: other design is scipy's, computed when the estimator is made; tests/hardware/
+#: test_hw_estimator.py checks this one against the installed scipy.
+BUTTER = {(2, 0.05): ((0.005542717210280682, 0.011085434420561363, 0.005542717210280682),
+                      (1.0, -1.7786317778245846, 0.8008026466657073))}
+
+
+def butter(order: int, wn: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of the ``order``-th order Butterworth low-pass of normalised cut-off ``wn``
+    (``scipy.signal.butter(order, wn)``; the protocol's from ``BUTTER``)."""
+    if (order, wn) in BUTTER:
+        b, a = BUTTER[order, wn]
+        return np.array(b), np.array(a)
+    from scipy import signal  # (0.6 s to import)
+
+    return signal.butter(order, wn)
 
 
 def soft_deadband(x: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -60,11 +82,9 @@ class HumanTorqueEstimator:
                 f"estimator: cut-off must be between 0 and the Nyquist frequency "
                 f"{nyquist:g} Hz, got {cutoff}"
             )
-        from scipy import signal  # (0.9 s to import: only where an estimator is made)
-
         self.deadband = np.asarray(deadband, dtype=float)
         self.n = self.deadband.shape[0]
-        self.b, self.a = signal.butter(order, cutoff / nyquist)  # 25/500 = 0.05 at 1 kHz
+        self.b, self.a = butter(order, cutoff / nyquist)  # 25/500 = 0.05 at 1 kHz
         self.order = order
         self.reset()
 

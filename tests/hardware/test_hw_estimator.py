@@ -49,3 +49,31 @@ def test_bad_settings_are_refused():
         HumanTorqueEstimator(dt=1e-3, cutoff=600.0)
     with pytest.raises(InputError, match="period"):
         HumanTorqueEstimator(dt=0.0)
+
+
+def test_the_protocols_filter_is_scipys_butterworth_design():
+    """``BUTTER`` holds scipy's design of the protocol's filter (to the last bit with the scipy
+    it was taken from; within 4 ulp with another, whose last bits may differ: then the table,
+    the protocol's record, stays and this says so)."""
+    from hardware.control.estimator import BUTTER, butter
+
+    for (order, wn), (b, a) in BUTTER.items():
+        sb, sa = signal.butter(order, wn)
+        np.testing.assert_array_max_ulp(np.array(b), sb, maxulp=4)
+        np.testing.assert_array_max_ulp(np.array(a), sa, maxulp=4)
+        got_b, got_a = butter(order, wn)
+        assert got_b.tolist() == list(b) and got_a.tolist() == list(a)
+    assert BUTTER[2, 25.0 / 500.0] is BUTTER[2, 0.05]  # what the estimator asks at 1 kHz
+    b, a = butter(3, 0.1)  # any other design: scipy's
+    sb, sa = signal.butter(3, 0.1)
+    assert b.tolist() == sb.tolist() and a.tolist() == sa.tolist()
+
+
+def test_making_the_protocols_estimator_does_not_import_scipy_signal():
+    import subprocess
+    import sys
+
+    code = ("import sys; from hardware.control.estimator import HumanTorqueEstimator; "
+            "HumanTorqueEstimator(); print('scipy.signal' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stdout.strip() == "False", done.stderr
