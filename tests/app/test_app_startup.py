@@ -21,8 +21,8 @@ def clean_collector(monkeypatch):
     gc.enable()
 
 
-def test_a_command_runs_with_the_collector_on_and_the_start_up_set_aside(
-        clean_collector, monkeypatch):
+@pytest.mark.usefixtures("clean_collector")
+def test_a_command_runs_with_the_collector_on_and_the_start_up_set_aside(monkeypatch):
     seen = {}
 
     def run(args):
@@ -41,7 +41,8 @@ def test_a_command_runs_with_the_collector_on_and_the_start_up_set_aside(
     assert seen["importing"] is False and seen["after"] is True
 
 
-def test_called_from_other_code_main_leaves_the_collector_alone(clean_collector, monkeypatch):
+@pytest.mark.usefixtures("clean_collector")
+def test_called_from_other_code_main_leaves_the_collector_alone(monkeypatch):
     seen = {}
 
     def run(args):
