@@ -28,7 +28,10 @@ def test_without_refcounts_compiles_no_reference_counts_and_the_same_result():
     counted = njit(SIGNATURE)(_sum_of_halves)
     uncounted = njit(SIGNATURE, **numba_adapter.WITHOUT_REFCOUNTS)(_sum_of_halves)
     x = np.random.default_rng(1).normal(size=101)
-    relied(uncounted(x) == counted(x) == _sum_of_halves(x), "_nrt=False compiling the same")
+    # the same compiled sums (the counts are all that differs): equal on any machine; NumPy's
+    # own (pairwise) sum may round otherwise, so against it only to rounding
+    relied(uncounted(x) == counted(x), "_nrt=False compiling the same")
+    assert counted(x) == pytest.approx(_sum_of_halves(x), rel=1e-12)
 
     def counts(dispatcher):
         (ir,) = dispatcher.inspect_llvm().values()

@@ -77,7 +77,7 @@ def test_people_get_one_line_errors_for_a_bad_scheduler(monkeypatch):
     monkeypatch.setattr(engine_module, "CONNECT_TIMEOUT", 1.0)
     monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:1")  # nothing listens there
     with pytest.raises(Fault, match="cannot reach the Dask scheduler at tcp://127.0.0.1:1"):
-        with Engine():
+        with Engine():  # entering is what fails
             pass
 
 
