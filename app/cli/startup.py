@@ -44,12 +44,10 @@ def release() -> None:
 def importing() -> Iterator[None]:
     """A command's own imports before its work: held back like the start-up's, then set aside
     (in the program only: from other code, nothing changes)."""
-    global _held
     if not program:
         yield
         return
-    _held = True
-    gc.disable()
+    hold()
     try:
         yield
     finally:
